@@ -1,0 +1,229 @@
+//! Radar point clouds: a field list and row-major float32 values, plus the `.bin` reader/writer.
+
+use std::fmt;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{DataError, Result};
+
+/// One named per-point value. VoD stores all seven, in this order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Field {
+    X,
+    Y,
+    Z,
+    /// Radar cross-section in dBsm.
+    Rcs,
+    /// Raw (relative) radial velocity in m/s; negative means approaching.
+    VR,
+    /// Radial velocity with the ego motion removed, in m/s.
+    VRCompensated,
+    /// Scan index (0 = current scan).
+    Time,
+}
+
+impl Field {
+    /// The seven fields of a VoD radar `.bin`, in file order.
+    pub const VOD: [Field; 7] = [
+        Field::X,
+        Field::Y,
+        Field::Z,
+        Field::Rcs,
+        Field::VR,
+        Field::VRCompensated,
+        Field::Time,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Field::X => "x",
+            Field::Y => "y",
+            Field::Z => "z",
+            Field::Rcs => "rcs",
+            Field::VR => "v_r",
+            Field::VRCompensated => "v_r_compensated",
+            Field::Time => "time",
+        }
+    }
+
+    pub fn parse(name: &str) -> Result<Field> {
+        Field::VOD
+            .into_iter()
+            .find(|f| f.name() == name)
+            .ok_or_else(|| DataError::UnknownField { name: name.to_owned() })
+    }
+}
+
+impl fmt::Display for Field {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Field names joined by ", " for messages.
+pub fn field_list(fields: &[Field]) -> String {
+    fields.iter().map(|f| f.name()).collect::<Vec<_>>().join(", ")
+}
+
+/// A radar scan: `len() × fields.len()` float32 values, one point after another.
+///
+/// The first three fields are always x, y, z (metres, radar frame: x forward, y left, z up).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PointCloud {
+    fields: Vec<Field>,
+    values: Vec<f32>,
+}
+
+impl PointCloud {
+    /// Builds a cloud; `values.len()` must be a multiple of `fields.len()` and fields start with x, y, z.
+    pub fn new(fields: Vec<Field>, values: Vec<f32>) -> Self {
+        assert!(
+            fields.starts_with(&[Field::X, Field::Y, Field::Z]),
+            "a point cloud's fields must start with x, y, z (got [{}])",
+            field_list(&fields)
+        );
+        assert_eq!(values.len() % fields.len(), 0, "values are not whole points");
+        Self { fields, values }
+    }
+
+    pub fn empty(fields: Vec<Field>) -> Self {
+        Self::new(fields, Vec::new())
+    }
+
+    pub fn fields(&self) -> &[Field] {
+        &self.fields
+    }
+
+    pub fn stride(&self) -> usize {
+        self.fields.len()
+    }
+
+    pub fn len(&self) -> usize {
+        self.values.len() / self.stride()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.values.is_empty()
+    }
+
+    pub fn values(&self) -> &[f32] {
+        &self.values
+    }
+
+    /// All values of point `i`, in field order.
+    pub fn point(&self, i: usize) -> &[f32] {
+        let s = self.stride();
+        &self.values[i * s..(i + 1) * s]
+    }
+
+    pub fn xyz(&self, i: usize) -> [f32; 3] {
+        let p = self.point(i);
+        [p[0], p[1], p[2]]
+    }
+
+    /// Column index of `field`, if the cloud has it.
+    pub fn column(&self, field: Field) -> Option<usize> {
+        self.fields.iter().position(|&f| f == field)
+    }
+
+    /// All xyz positions.
+    pub fn positions(&self) -> Vec<[f32; 3]> {
+        (0..self.len()).map(|i| self.xyz(i)).collect()
+    }
+
+    /// Keeps the points for which `keep(point values)` is true, in order.
+    pub fn retain(&self, mut keep: impl FnMut(&[f32]) -> bool) -> PointCloud {
+        let values = self
+            .values
+            .chunks_exact(self.stride())
+            .filter(|p| keep(p))
+            .flatten()
+            .copied()
+            .collect();
+        PointCloud {
+            fields: self.fields.clone(),
+            values,
+        }
+    }
+
+    /// Reads a little-endian float32 `.bin` with `fields.len()` values per point.
+    pub fn read_bin(path: &Path, fields: &[Field]) -> Result<PointCloud> {
+        let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
+        Self::from_bin_bytes(path, &bytes, fields)
+    }
+
+    /// Parses `.bin` bytes (see [`PointCloud::read_bin`]); `path` only names the source in errors.
+    pub fn from_bin_bytes(path: &Path, bytes: &[u8], fields: &[Field]) -> Result<PointCloud> {
+        let point_bytes = 4 * fields.len();
+        if bytes.len() % point_bytes != 0 {
+            return Err(DataError::MalformedRadarFile {
+                path: path.to_owned(),
+                len_bytes: bytes.len() as u64,
+                point_bytes,
+                fields: fields.len(),
+            });
+        }
+        let values: Vec<f32> = bytes
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .collect();
+        if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+            return Err(DataError::NonFinitePoint {
+                path: path.to_owned(),
+                point: i / fields.len(),
+                field: fields[i % fields.len()].name(),
+                value: values[i],
+            });
+        }
+        Ok(PointCloud::new(fields.to_vec(), values))
+    }
+
+    /// The cloud as little-endian float32 bytes, the inverse of [`PointCloud::from_bin_bytes`].
+    pub fn to_bin_bytes(&self) -> Vec<u8> {
+        self.values.iter().flat_map(|v| v.to_le_bytes()).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bin_round_trips() {
+        let cloud = PointCloud::new(Field::VOD.to_vec(), (0..14).map(|v| v as f32 * 0.5).collect());
+        let bytes = cloud.to_bin_bytes();
+        assert_eq!(bytes.len(), 56);
+        let back = PointCloud::from_bin_bytes(Path::new("x.bin"), &bytes, &Field::VOD).unwrap();
+        assert_eq!(back, cloud);
+        assert_eq!(back.len(), 2);
+        assert_eq!(back.xyz(1), [3.5, 4.0, 4.5]);
+    }
+
+    #[test]
+    fn rejects_size_not_multiple_of_point() {
+        let err = PointCloud::from_bin_bytes(Path::new("f/00001.bin"), &[0u8; 30], &Field::VOD).unwrap_err();
+        let msg = err.to_string();
+        assert!(matches!(err, DataError::MalformedRadarFile { len_bytes: 30, .. }), "{msg}");
+        assert!(msg.contains("f/00001.bin") && msg.contains("multiple of 28"), "{msg}");
+    }
+
+    #[test]
+    fn rejects_non_finite_value_naming_the_point() {
+        let mut values = vec![1.0f32; 21];
+        values[7 + 4] = f32::NAN; // point 1, v_r
+        let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+        let err = PointCloud::from_bin_bytes(Path::new("a.bin"), &bytes, &Field::VOD).unwrap_err();
+        assert!(matches!(err, DataError::NonFinitePoint { point: 1, field: "v_r", .. }), "{err}");
+        assert!(err.to_string().contains("point 1"), "{err}");
+    }
+
+    #[test]
+    fn field_names_parse_back() {
+        for f in Field::VOD {
+            assert_eq!(Field::parse(f.name()).unwrap(), f);
+        }
+        assert!(Field::parse("doppler").is_err());
+    }
+}

@@ -1,0 +1,109 @@
+//! SE(3) helpers on nalgebra 4x4 matrices. Transforms are named `a_from_b`: they map b coordinates into a.
+
+use nalgebra::{Matrix3, Matrix4, Rotation3, Vector3};
+
+/// A homogeneous rigid transform (4x4, f64). Kept as a matrix so ground truth is used exactly as stored.
+pub type Pose = Matrix4<f64>;
+
+/// A pose from 12 row-major numbers of a 3x4 `[R | t]`.
+pub fn pose_from_3x4(v: &[f64; 12]) -> Pose {
+    let mut m = Pose::identity();
+    for r in 0..3 {
+        for c in 0..4 {
+            m[(r, c)] = v[4 * r + c];
+        }
+    }
+    m
+}
+
+/// A pose from 16 row-major numbers.
+pub fn pose_from_4x4(v: &[f64; 16]) -> Pose {
+    Pose::from_row_slice(v)
+}
+
+/// The 12 row-major numbers of the top 3x4 block.
+pub fn pose_to_3x4(p: &Pose) -> [f64; 12] {
+    let mut out = [0.0; 12];
+    for r in 0..3 {
+        for c in 0..4 {
+            out[4 * r + c] = p[(r, c)];
+        }
+    }
+    out
+}
+
+/// Inverse of a rigid transform: `[Rᵀ | −Rᵀt]`. For nearly-rigid matrices read from files use
+/// [`inverse`], which does not assume an orthonormal block.
+pub fn rigid_inverse(p: &Pose) -> Pose {
+    let r = rotation(p);
+    let t = translation(p);
+    let rt = r.transpose();
+    let mut out = Pose::identity();
+    out.fixed_view_mut::<3, 3>(0, 0).copy_from(&rt);
+    out.fixed_view_mut::<3, 1>(0, 3).copy_from(&(-(rt * t)));
+    out
+}
+
+/// The exact matrix inverse (falls back to [`rigid_inverse`] for a singular matrix, which a rigid
+/// transform never is).
+pub fn inverse(p: &Pose) -> Pose {
+    p.try_inverse().unwrap_or_else(|| rigid_inverse(p))
+}
+
+pub fn rotation(p: &Pose) -> Matrix3<f64> {
+    p.fixed_view::<3, 3>(0, 0).into_owned()
+}
+
+pub fn translation(p: &Pose) -> Vector3<f64> {
+    p.fixed_view::<3, 1>(0, 3).into_owned()
+}
+
+/// Rotation angle of the 3x3 block in radians, `acos((trace − 1) / 2)` clamped to [0, π].
+pub fn rotation_angle(p: &Pose) -> f64 {
+    let r = rotation(p);
+    ((r.trace() - 1.0) / 2.0).clamp(-1.0, 1.0).acos()
+}
+
+/// `[R | t]` from intrinsic yaw (about z), pitch (about y), roll (about x), in radians: R = Rz·Ry·Rx.
+pub fn pose_from_ypr(translation: Vector3<f64>, yaw: f64, pitch: f64, roll: f64) -> Pose {
+    let r = Rotation3::from_euler_angles(roll, pitch, yaw);
+    let mut m = Pose::identity();
+    m.fixed_view_mut::<3, 3>(0, 0).copy_from(r.matrix());
+    m.fixed_view_mut::<3, 1>(0, 3).copy_from(&translation);
+    m
+}
+
+/// Applies a pose to a point.
+pub fn transform_point(p: &Pose, x: [f32; 3]) -> [f32; 3] {
+    let v = p.fixed_view::<3, 3>(0, 0) * Vector3::new(x[0] as f64, x[1] as f64, x[2] as f64)
+        + translation(p);
+    [v.x as f32, v.y as f32, v.z as f32]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rigid_inverse_matches_matrix_inverse() {
+        let p = pose_from_ypr(Vector3::new(1.0, -2.0, 0.5), 0.3, -0.1, 0.05);
+        let diff = (rigid_inverse(&p) - inverse(&p)).abs().max();
+        assert!(diff < 1e-12, "{diff}");
+        assert!((rotation_angle(&(p * inverse(&p)))).abs() < 1e-7);
+    }
+
+    #[test]
+    fn ypr_is_z_then_y_then_x() {
+        let p = pose_from_ypr(Vector3::zeros(), std::f64::consts::FRAC_PI_2, 0.0, 0.0);
+        let x = transform_point(&p, [1.0, 0.0, 0.0]);
+        assert!((x[1] - 1.0).abs() < 1e-6 && x[0].abs() < 1e-6);
+        assert!((rotation_angle(&p) - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn row_major_round_trip() {
+        let v: [f64; 12] = std::array::from_fn(|i| i as f64);
+        assert_eq!(pose_to_3x4(&pose_from_3x4(&v)), v);
+        assert_eq!(pose_from_3x4(&v)[(1, 3)], 7.0);
+    }
+}

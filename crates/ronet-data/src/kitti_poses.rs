@@ -1,0 +1,95 @@
+//! KITTI pose files: one pose per line, 12 numbers of the row-major 3x4 `[R | t]`, any whitespace,
+//! optionally preceded by a frame index (13 numbers). Blank lines and `#` comments are skipped.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use crate::error::{DataError, Result};
+use crate::geometry::{Pose, pose_from_3x4, pose_to_3x4};
+
+/// Reads a KITTI pose file.
+pub fn read_kitti_poses(path: &Path) -> Result<Vec<Pose>> {
+    let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
+    parse_kitti_poses(path, &text)
+}
+
+/// Parses KITTI pose text; `path` only names the source in errors.
+pub fn parse_kitti_poses(path: &Path, text: &str) -> Result<Vec<Pose>> {
+    let mut poses = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let content = line.trim();
+        if content.is_empty() || content.starts_with('#') {
+            continue;
+        }
+        let bad = |message: String| DataError::MalformedPoseLine {
+            path: path.to_owned(),
+            line: i + 1,
+            message,
+            content: content.chars().take(200).collect(),
+        };
+        let mut numbers = Vec::with_capacity(13);
+        for word in content.split_whitespace() {
+            let v: f64 = word.parse().map_err(|_| bad(format!("`{word}`, which is not a number")))?;
+            if !v.is_finite() {
+                return Err(bad(format!("a non-finite value `{word}`")));
+            }
+            numbers.push(v);
+        }
+        let values: &[f64] = match numbers.len() {
+            12 => &numbers,
+            13 => &numbers[1..],
+            n => return Err(bad(format!("{n} numbers"))),
+        };
+        let array: [f64; 12] = values.try_into().expect("length checked above");
+        poses.push(pose_from_3x4(&array));
+    }
+    Ok(poses)
+}
+
+/// KITTI text at full precision (shortest representation that round-trips an f64).
+pub fn format_kitti_poses(poses: &[Pose]) -> String {
+    let mut out = String::with_capacity(poses.len() * 200);
+    for pose in poses {
+        let words: Vec<String> = pose_to_3x4(pose).iter().map(|v| format!("{v:e}")).collect();
+        let _ = writeln!(out, "{}", words.join(" "));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::pose_from_ypr;
+    use nalgebra::Vector3;
+
+    #[test]
+    fn round_trips_at_full_precision() {
+        let poses = vec![
+            Pose::identity(),
+            pose_from_ypr(Vector3::new(0.1234567890123, -2.0, 1e-9), 0.3, 0.01, -0.02),
+        ];
+        let back = parse_kitti_poses(Path::new("p.txt"), &format_kitti_poses(&poses)).unwrap();
+        assert_eq!(back, poses);
+    }
+
+    #[test]
+    fn accepts_leading_index_tabs_and_blank_lines() {
+        let text = "0\t1 0 0 0  0 1 0 0 0 0 1 0\n\n# comment\n1 1 0 0 5 0 1 0 0 0 0 1 0\n";
+        let poses = parse_kitti_poses(Path::new("p.txt"), text).unwrap();
+        assert_eq!(poses.len(), 2);
+        assert_eq!(poses[1][(0, 3)], 5.0);
+    }
+
+    #[test]
+    fn rejects_line_without_12_numbers_with_its_line_number() {
+        let text = "1 0 0 0 0 1 0 0 0 0 1 0\n1 0 0 0 0 1 0 0 0 0 1\n";
+        let err = parse_kitti_poses(Path::new("seq/poses.txt"), text).unwrap_err();
+        let msg = err.to_string();
+        assert!(matches!(err, DataError::MalformedPoseLine { line: 2, .. }), "{msg}");
+        assert!(msg.contains("seq/poses.txt:2") && msg.contains("11 numbers"), "{msg}");
+        let err = parse_kitti_poses(Path::new("p.txt"), "1 0 0 0 0 1 0 0 0 0 1 nan").unwrap_err();
+        assert!(err.to_string().contains("non-finite"), "{err}");
+        let err = parse_kitti_poses(Path::new("p.txt"), "1 0 0 0 0 1 0 0 0 0 1 x").unwrap_err();
+        assert!(err.to_string().contains("not a number"), "{err}");
+    }
+}

@@ -1,0 +1,35 @@
+//! ronet-data: everything between radar files on disk and the point arrays that the network and the
+//! classical baselines consume.
+//!
+//! * [`vod`]: View-of-Delft radar `.bin`, calib and three-line pose files (ARCHITECTURE §2.1);
+//! * [`clips`]: the 24-clip table and the paper's split (§2.2), overridable by `clips.toml`;
+//! * [`radar_sequence`]: the generic radar-sequence folder format (§2.3);
+//! * [`sequence`]: sequences with ground-truth radar poses, split at gaps and pose jumps;
+//! * [`preprocess`]: FoV and height crop, FPS to N points with padding, features by name (§2.4);
+//! * [`neighbors`]: reference FPS / kNN / ball query, the oracle of the model's custom ops;
+//! * [`samples`]: pairs, clips, sequence flip and rigid offsets (§2.5);
+//! * [`synth`]: the synthetic VoD generator (§2.6);
+//! * [`inspect`]: per-frame and per-sequence statistics of a data root.
+
+pub mod clips;
+pub mod cloud;
+pub mod error;
+pub mod geometry;
+
+pub mod kitti_poses;
+pub mod neighbors;
+pub mod preprocess;
+pub mod radar_sequence;
+pub mod samples;
+pub mod sequence;
+
+pub mod vod;
+
+pub use clips::{ClipSpec, ClipTable, Split};
+pub use cloud::{Field, PointCloud};
+pub use error::{DataError, Result};
+pub use geometry::Pose;
+pub use preprocess::{PreprocessConfig, SampledFrame};
+pub use samples::{AugmentConfig, ClipRef, ClipSample, Dataset, PairSample};
+pub use sequence::{DataRoot, Sequence, SequenceSet, load_sequences};
+pub use vod::{Calib, FramePoses, VodRoot};

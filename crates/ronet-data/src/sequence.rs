@@ -1,0 +1,287 @@
+//! Sequences of consecutive radar frames with ground-truth poses, from a VoD root (ARCHITECTURE §2.1–2.2)
+//! or from radar-sequence folders (§2.3), with gap/jump detection that splits a sequence and reports it.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use serde::Serialize;
+
+use crate::clips::{ClipTable, Split};
+use crate::cloud::{Field, PointCloud};
+use crate::error::{DataError, Result};
+use crate::geometry::{Pose, inverse, rotation_angle, translation};
+use crate::radar_sequence::RadarSequenceDir;
+use crate::vod::{Calib, VodRoot};
+
+/// The largest plausible motion between consecutive frames; a bigger step splits the sequence.
+pub const MAX_STEP_M: f64 = 3.0;
+pub const MAX_STEP_DEG: f64 = 15.0;
+
+/// One frame of a sequence: where its points are and how they map into the camera.
+#[derive(Debug, Clone)]
+pub struct FrameRef {
+    /// The frame's name as on disk (`01047` for VoD, `000012` for radar-sequence folders).
+    pub name: String,
+    pub radar_path: PathBuf,
+    /// Camera calibration for the FoV crop; `None` where the source has none (already cropped data).
+    pub calib: Option<Arc<Calib>>,
+}
+
+/// Consecutive frames with poses: `poses[k]` is radar frame k in radar frame 0 (`first_from_radar_k`).
+#[derive(Debug, Clone)]
+pub struct Sequence {
+    pub name: String,
+    pub split: Split,
+    pub fields: Vec<Field>,
+    pub frames: Vec<FrameRef>,
+    pub poses: Vec<Pose>,
+}
+
+impl Sequence {
+    pub fn len(&self) -> usize {
+        self.frames.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.frames.is_empty()
+    }
+
+    /// Number of (k, k+1) pairs.
+    pub fn pair_count(&self) -> usize {
+        self.len().saturating_sub(1)
+    }
+
+    /// Target of pair k: `T = radar_{k+1}_from_radar_k = inv(P_{k+1}) · P_k` (maps frame-k points into
+    /// frame k+1; ARCHITECTURE §2.5).
+    pub fn target(&self, k: usize) -> Pose {
+        inverse(&self.poses[k + 1]) * self.poses[k]
+    }
+
+    /// Ground-truth path length in metres (sum of consecutive position distances).
+    pub fn path_length_m(&self) -> f64 {
+        self.poses
+            .windows(2)
+            .map(|w| (translation(&w[1]) - translation(&w[0])).norm())
+            .sum()
+    }
+
+    pub fn read_frame(&self, k: usize) -> Result<PointCloud> {
+        PointCloud::read_bin(&self.frames[k].radar_path, &self.fields)
+    }
+}
+
+/// Why a sequence was cut.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum SplitReason {
+    MissingFrame { frame: String },
+    PoseJump { from: String, to: String, step_m: f64, step_deg: f64 },
+}
+
+/// One place where a sequence was cut instead of bridged.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SequenceCut {
+    pub sequence: String,
+    #[serde(flatten)]
+    pub reason: SplitReason,
+}
+
+impl std::fmt::Display for SequenceCut {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match &self.reason {
+            SplitReason::MissingFrame { frame } => {
+                write!(f, "{}: frame {frame} is missing; sequence split there", self.sequence)
+            }
+            SplitReason::PoseJump { from, to, step_m, step_deg } => write!(
+                f,
+                "{}: pose jumps {step_m:.2} m / {step_deg:.1} deg from frame {from} to {to} \
+                 (limit {MAX_STEP_M} m / {MAX_STEP_DEG} deg); sequence split there",
+                self.sequence
+            ),
+        }
+    }
+}
+
+/// The sequences of a data root plus every cut that was made.
+#[derive(Debug, Clone, Default)]
+pub struct SequenceSet {
+    pub sequences: Vec<Sequence>,
+    pub cuts: Vec<SequenceCut>,
+    /// Clips of the table with no frame on disk at all (e.g. a partial download).
+    pub absent_clips: Vec<String>,
+}
+
+impl SequenceSet {
+    pub fn by_split(&self, split: Split) -> impl Iterator<Item = &Sequence> {
+        self.sequences.iter().filter(move |s| s.split == split)
+    }
+}
+
+/// A frame candidate with its pose in some world frame (odom for VoD, frame 0 for folders).
+struct Candidate {
+    frame: FrameRef,
+    world_from_radar: Pose,
+}
+
+/// A frame that is on disk, or the name of one that is missing.
+type Slot = std::result::Result<Candidate, String>;
+
+/// What [`split_runs`] cuts: a named run of frame slots.
+struct Run<'a> {
+    name: &'a str,
+    split: Split,
+    fields: &'a [Field],
+}
+
+/// Splits runs of frames at missing frames and implausible pose steps. Runs shorter than two frames
+/// make no pair and are dropped. Parts are named `name` if there is one, `name.1`, `name.2`... else.
+fn split_runs(run: Run<'_>, frames: Vec<Slot>, cuts: &mut Vec<SequenceCut>) -> Vec<Sequence> {
+    let Run { name, split, fields } = run;
+    let mut runs: Vec<Vec<Candidate>> = vec![Vec::new()];
+    for slot in frames {
+        let c = match slot {
+            Ok(c) => c,
+            Err(frame) => {
+            cuts.push(SequenceCut { sequence: name.to_owned(), reason: SplitReason::MissingFrame { frame } });
+            runs.push(Vec::new());
+            continue;
+            }
+        };
+        let run = runs.last_mut().expect("runs is never empty");
+        if let Some(prev) = run.last() {
+            let step = inverse(&prev.world_from_radar) * c.world_from_radar;
+            let (step_m, step_deg) = (translation(&step).norm(), rotation_angle(&step).to_degrees());
+            if step_m > MAX_STEP_M || step_deg > MAX_STEP_DEG {
+                cuts.push(SequenceCut {
+                    sequence: name.to_owned(),
+                    reason: SplitReason::PoseJump { from: prev.frame.name.clone(), to: c.frame.name.clone(), step_m, step_deg },
+                });
+                runs.push(Vec::new());
+            }
+        }
+        runs.last_mut().expect("runs is never empty").push(c);
+    }
+    let runs: Vec<Vec<Candidate>> = runs.into_iter().filter(|r| r.len() >= 2).collect();
+    let numbered = runs.len() > 1;
+    runs.into_iter()
+        .enumerate()
+        .map(|(i, run)| {
+            let first_from_world = inverse(&run[0].world_from_radar);
+            let poses = run.iter().map(|c| first_from_world * c.world_from_radar).collect();
+            Sequence {
+                name: if numbered { format!("{name}.{}", i + 1) } else { name.to_owned() },
+                split,
+                fields: fields.to_vec(),
+                frames: run.into_iter().map(|c| c.frame).collect(),
+                poses,
+            }
+        })
+        .collect()
+}
+
+/// Builds the sequences of a VoD root from its clip table (`clips.toml` or the built-in one).
+pub fn vod_sequences(root: &VodRoot, table: &ClipTable) -> Result<SequenceSet> {
+    let mut set = SequenceSet::default();
+    let mut last_calib: Option<Arc<Calib>> = None;
+    for clip in &table.clips {
+        let ids: Vec<u32> = (clip.first_frame..=clip.last_frame).collect();
+        if !ids.iter().any(|&id| root.radar_path(id).is_file()) {
+            set.absent_clips.push(clip.name.clone());
+            continue;
+        }
+        let mut frames = Vec::with_capacity(ids.len());
+        for id in ids {
+            if !root.has_frame(id) {
+                frames.push(Err(VodRoot::frame_name(id)));
+                continue;
+            }
+            let calib = root.read_calib(id)?;
+            let calib = match &last_calib {
+                Some(c) if **c == calib => c.clone(),
+                _ => Arc::new(calib),
+            };
+            last_calib = Some(calib.clone());
+            let odom_from_camera = root.read_poses(id)?.odom_from_camera;
+            frames.push(Ok(Candidate {
+                world_from_radar: odom_from_camera * calib.camera_from_radar,
+                frame: FrameRef { name: VodRoot::frame_name(id), radar_path: root.radar_path(id), calib: Some(calib) },
+            }));
+        }
+        let run = Run { name: &clip.name, split: clip.split, fields: &Field::VOD };
+        set.sequences.extend(split_runs(run, frames, &mut set.cuts));
+    }
+    Ok(set)
+}
+
+/// Builds the sequences of one radar-sequence folder (§2.3).
+pub fn folder_sequences(dir: &RadarSequenceDir, set: &mut SequenceSet) -> Result<()> {
+    let poses = dir.read_poses()?;
+    let calib = dir.read_calib()?.map(Arc::new);
+    let mut frames = Vec::with_capacity(poses.len());
+    for (k, pose) in poses.into_iter().enumerate() {
+        let path = dir.frame_path(k);
+        if !path.is_file() {
+            frames.push(Err(RadarSequenceDir::frame_name(k)));
+            continue;
+        }
+        frames.push(Ok(Candidate {
+            world_from_radar: pose,
+            frame: FrameRef { name: RadarSequenceDir::frame_name(k), radar_path: path, calib: calib.clone() },
+        }));
+    }
+    let run = Run { name: &dir.meta.name, split: dir.meta.split, fields: &dir.fields };
+    set.sequences.extend(split_runs(run, frames, &mut set.cuts));
+    Ok(())
+}
+
+/// What kind of data root a path is.
+#[derive(Debug, Clone)]
+pub enum DataRoot {
+    Vod(VodRoot),
+    /// One or more radar-sequence folders (the root itself, or its sub-folders).
+    Folders(Vec<PathBuf>),
+}
+
+impl DataRoot {
+    /// Detects the layout: a VoD root, a radar-sequence folder, or a folder of them.
+    pub fn open(path: &Path) -> Result<DataRoot> {
+        if !path.exists() {
+            return Err(DataError::Missing { path: path.to_owned(), message: "no such file or directory".into() });
+        }
+        if VodRoot::detect(path) {
+            return Ok(DataRoot::Vod(VodRoot::open(path)?));
+        }
+        if RadarSequenceDir::detect(path) {
+            return Ok(DataRoot::Folders(vec![path.to_owned()]));
+        }
+        let entries = std::fs::read_dir(path).map_err(|e| DataError::io(path, e))?;
+        let mut dirs: Vec<PathBuf> = entries
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| RadarSequenceDir::detect(p))
+            .collect();
+        if dirs.is_empty() {
+            return Err(DataError::UnknownLayout { path: path.to_owned() });
+        }
+        dirs.sort();
+        Ok(DataRoot::Folders(dirs))
+    }
+
+    /// Every sequence of the root, split at gaps and jumps.
+    pub fn sequences(&self) -> Result<SequenceSet> {
+        match self {
+            DataRoot::Vod(root) => vod_sequences(root, &ClipTable::for_root(&root.root)?),
+            DataRoot::Folders(dirs) => {
+                let mut set = SequenceSet::default();
+                for dir in dirs {
+                    folder_sequences(&RadarSequenceDir::open(dir)?, &mut set)?;
+                }
+                Ok(set)
+            }
+        }
+    }
+}
+
+/// Opens a data root and builds its sequences.
+pub fn load_sequences(path: &Path) -> Result<SequenceSet> {
+    DataRoot::open(path)?.sequences()
+}
