@@ -96,7 +96,11 @@ impl ClipTable {
                 name: name.to_owned(),
                 first_frame,
                 last_frame,
-                split: if VOD_TEST_INDICES.contains(&i) { Split::Test } else { Split::Train },
+                split: if VOD_TEST_INDICES.contains(&i) {
+                    Split::Test
+                } else {
+                    Split::Train
+                },
             })
             .collect();
         ClipTable {
@@ -110,7 +114,11 @@ impl ClipTable {
     /// `<root>/clips.toml` if present, the built-in VoD table otherwise.
     pub fn for_root(root: &Path) -> Result<ClipTable> {
         let path = root.join(CLIPS_FILE);
-        if path.is_file() { Self::read(&path) } else { Ok(Self::vod()) }
+        if path.is_file() {
+            Self::read(&path)
+        } else {
+            Ok(Self::vod())
+        }
     }
 
     pub fn read(path: &Path) -> Result<ClipTable> {
@@ -119,7 +127,10 @@ impl ClipTable {
     }
 
     pub fn parse(path: &Path, text: &str) -> Result<ClipTable> {
-        let bad = |message: String| DataError::MalformedClipsToml { path: path.to_owned(), message };
+        let bad = |message: String| DataError::MalformedClipsToml {
+            path: path.to_owned(),
+            message,
+        };
         let table: ClipTable = toml::from_str(text).map_err(|e| bad(e.to_string()))?;
         let mut names = std::collections::HashSet::new();
         for clip in &table.clips {
@@ -155,12 +166,21 @@ mod tests {
         assert_eq!(table.clips.len(), 24);
         let frames = |c: &ClipSpec| (c.last_frame - c.first_frame + 1) as usize;
         assert_eq!(table.clips.iter().map(frames).sum::<usize>(), 8682);
-        let test: Vec<&str> = table.by_split(Split::Test).map(|c| c.name.as_str()).collect();
-        assert_eq!(test, ["delft_1", "delft_4", "delft_6", "delft_9", "delft_27"]);
+        let test: Vec<&str> = table
+            .by_split(Split::Test)
+            .map(|c| c.name.as_str())
+            .collect();
+        assert_eq!(
+            test,
+            ["delft_1", "delft_4", "delft_6", "delft_9", "delft_27"]
+        );
         assert_eq!(table.by_split(Split::Test).map(frames).sum::<usize>(), 1726);
         assert_eq!(table.by_split(Split::Train).count(), 19);
         for pair in table.clips.windows(2) {
-            assert!(pair[0].last_frame < pair[1].first_frame, "clips overlap: {pair:?}");
+            assert!(
+                pair[0].last_frame < pair[1].first_frame,
+                "clips overlap: {pair:?}"
+            );
         }
     }
 
@@ -175,7 +195,10 @@ mod tests {
     fn rejects_bad_clips_toml() {
         let text = "[[clip]]\nname = \"a\"\nfirst_frame = 5\nlast_frame = 2\nsplit = \"train\"\n";
         let err = ClipTable::parse(Path::new("r/clips.toml"), text).unwrap_err();
-        assert!(err.to_string().contains("r/clips.toml") && err.to_string().contains("ends"), "{err}");
+        assert!(
+            err.to_string().contains("r/clips.toml") && err.to_string().contains("ends"),
+            "{err}"
+        );
         let text = "[[clip]]\nname = \"a\"\nfirst_frame = 0\nlast_frame = 2\nsplit = \"val\"\n";
         assert!(ClipTable::parse(Path::new("clips.toml"), text).is_err());
     }

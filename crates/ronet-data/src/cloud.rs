@@ -52,7 +52,9 @@ impl Field {
         Field::VOD
             .into_iter()
             .find(|f| f.name() == name)
-            .ok_or_else(|| DataError::UnknownField { name: name.to_owned() })
+            .ok_or_else(|| DataError::UnknownField {
+                name: name.to_owned(),
+            })
     }
 }
 
@@ -64,7 +66,11 @@ impl fmt::Display for Field {
 
 /// Field names joined by ", " for messages.
 pub fn field_list(fields: &[Field]) -> String {
-    fields.iter().map(|f| f.name()).collect::<Vec<_>>().join(", ")
+    fields
+        .iter()
+        .map(|f| f.name())
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// A radar scan: `len() × fields.len()` float32 values, one point after another.
@@ -84,7 +90,11 @@ impl PointCloud {
             "a point cloud's fields must start with x, y, z (got [{}])",
             field_list(&fields)
         );
-        assert_eq!(values.len() % fields.len(), 0, "values are not whole points");
+        assert_eq!(
+            values.len() % fields.len(),
+            0,
+            "values are not whole points"
+        );
         Self { fields, values }
     }
 
@@ -192,7 +202,10 @@ mod tests {
 
     #[test]
     fn bin_round_trips() {
-        let cloud = PointCloud::new(Field::VOD.to_vec(), (0..14).map(|v| v as f32 * 0.5).collect());
+        let cloud = PointCloud::new(
+            Field::VOD.to_vec(),
+            (0..14).map(|v| v as f32 * 0.5).collect(),
+        );
         let bytes = cloud.to_bin_bytes();
         assert_eq!(bytes.len(), 56);
         let back = PointCloud::from_bin_bytes(Path::new("x.bin"), &bytes, &Field::VOD).unwrap();
@@ -203,10 +216,17 @@ mod tests {
 
     #[test]
     fn rejects_size_not_multiple_of_point() {
-        let err = PointCloud::from_bin_bytes(Path::new("f/00001.bin"), &[0u8; 30], &Field::VOD).unwrap_err();
+        let err = PointCloud::from_bin_bytes(Path::new("f/00001.bin"), &[0u8; 30], &Field::VOD)
+            .unwrap_err();
         let msg = err.to_string();
-        assert!(matches!(err, DataError::MalformedRadarFile { len_bytes: 30, .. }), "{msg}");
-        assert!(msg.contains("f/00001.bin") && msg.contains("multiple of 28"), "{msg}");
+        assert!(
+            matches!(err, DataError::MalformedRadarFile { len_bytes: 30, .. }),
+            "{msg}"
+        );
+        assert!(
+            msg.contains("f/00001.bin") && msg.contains("multiple of 28"),
+            "{msg}"
+        );
     }
 
     #[test]
@@ -215,7 +235,17 @@ mod tests {
         values[7 + 4] = f32::NAN; // point 1, v_r
         let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
         let err = PointCloud::from_bin_bytes(Path::new("a.bin"), &bytes, &Field::VOD).unwrap_err();
-        assert!(matches!(err, DataError::NonFinitePoint { point: 1, field: "v_r", .. }), "{err}");
+        assert!(
+            matches!(
+                err,
+                DataError::NonFinitePoint {
+                    point: 1,
+                    field: "v_r",
+                    ..
+                }
+            ),
+            "{err}"
+        );
         assert!(err.to_string().contains("point 1"), "{err}");
     }
 

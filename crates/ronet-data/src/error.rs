@@ -45,7 +45,9 @@ pub enum DataError {
         message: String,
     },
 
-    #[error("{path}: pose file holds no JSON object (expected odomToCamera, mapToCamera, UTMToCamera, one per line)")]
+    #[error(
+        "{path}: pose file holds no JSON object (expected odomToCamera, mapToCamera, UTMToCamera, one per line)"
+    )]
     EmptyPoseFile { path: PathBuf },
 
     #[error("{path}: pose file is not valid JSON: {message}")]
@@ -93,7 +95,9 @@ pub enum DataError {
         available: String,
     },
 
-    #[error("{path}: not a VoD root (no radar/training/velodyne) nor a radar-sequence folder (no sequence.toml)")]
+    #[error(
+        "{path}: not a VoD root (no radar/training/velodyne) nor a radar-sequence folder (no sequence.toml)"
+    )]
     UnknownLayout { path: PathBuf },
 
     #[error("{path}: {message}")]

@@ -29,7 +29,9 @@ pub fn parse_kitti_poses(path: &Path, text: &str) -> Result<Vec<Pose>> {
         };
         let mut numbers = Vec::with_capacity(13);
         for word in content.split_whitespace() {
-            let v: f64 = word.parse().map_err(|_| bad(format!("`{word}`, which is not a number")))?;
+            let v: f64 = word
+                .parse()
+                .map_err(|_| bad(format!("`{word}`, which is not a number")))?;
             if !v.is_finite() {
                 return Err(bad(format!("a non-finite value `{word}`")));
             }
@@ -85,8 +87,14 @@ mod tests {
         let text = "1 0 0 0 0 1 0 0 0 0 1 0\n1 0 0 0 0 1 0 0 0 0 1\n";
         let err = parse_kitti_poses(Path::new("seq/poses.txt"), text).unwrap_err();
         let msg = err.to_string();
-        assert!(matches!(err, DataError::MalformedPoseLine { line: 2, .. }), "{msg}");
-        assert!(msg.contains("seq/poses.txt:2") && msg.contains("11 numbers"), "{msg}");
+        assert!(
+            matches!(err, DataError::MalformedPoseLine { line: 2, .. }),
+            "{msg}"
+        );
+        assert!(
+            msg.contains("seq/poses.txt:2") && msg.contains("11 numbers"),
+            "{msg}"
+        );
         let err = parse_kitti_poses(Path::new("p.txt"), "1 0 0 0 0 1 0 0 0 0 1 nan").unwrap_err();
         assert!(err.to_string().contains("non-finite"), "{err}");
         let err = parse_kitti_poses(Path::new("p.txt"), "1 0 0 0 0 1 0 0 0 0 1 x").unwrap_err();

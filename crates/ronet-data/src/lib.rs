@@ -15,6 +15,7 @@ pub mod clips;
 pub mod cloud;
 pub mod error;
 pub mod geometry;
+pub mod inspect;
 
 pub mod kitti_poses;
 pub mod neighbors;
@@ -22,6 +23,7 @@ pub mod preprocess;
 pub mod radar_sequence;
 pub mod samples;
 pub mod sequence;
+pub mod synth;
 
 pub mod vod;
 

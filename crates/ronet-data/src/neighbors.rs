@@ -23,7 +23,11 @@ pub fn squared_distance(a: [f32; 3], b: [f32; 3]) -> f32 {
 /// keeps picking the lowest such index; callers that need `m > n` should use [`fps_cycled`] instead.
 /// Panics if `points` is empty or `start` is out of range (callers check; these are bugs, not input).
 pub fn farthest_point_sample(points: &[[f32; 3]], m: usize, start: usize) -> Vec<usize> {
-    assert!(start < points.len(), "FPS start {start} out of range for {} points", points.len());
+    assert!(
+        start < points.len(),
+        "FPS start {start} out of range for {} points",
+        points.len()
+    );
     let mut picked = Vec::with_capacity(m);
     if m == 0 {
         return picked;
@@ -69,14 +73,24 @@ pub fn knn(points: &[[f32; 3]], query: [f32; 3], k: usize) -> Vec<(usize, f32)> 
 }
 
 /// Like [`knn`] but never returns the point with index `exclude` (a point's neighbours in its own set).
-pub fn knn_excluding(points: &[[f32; 3]], query: [f32; 3], k: usize, exclude: usize) -> Vec<(usize, f32)> {
+pub fn knn_excluding(
+    points: &[[f32; 3]],
+    query: [f32; 3],
+    k: usize,
+    exclude: usize,
+) -> Vec<(usize, f32)> {
     nearest_within(points, query, k, f32::INFINITY, |i| i != exclude)
 }
 
 /// Ball query: the `k` nearest points with squared distance `< radius²`, nearest first (ties: lower
 /// index), padded with the nearest one when fewer are inside. With none inside the ball, the single
 /// nearest point is repeated `k` times, so a group is never empty.
-pub fn ball_query(points: &[[f32; 3]], query: [f32; 3], radius: f32, k: usize) -> Vec<(usize, f32)> {
+pub fn ball_query(
+    points: &[[f32; 3]],
+    query: [f32; 3],
+    radius: f32,
+    k: usize,
+) -> Vec<(usize, f32)> {
     let inside = nearest_within(points, query, k, radius * radius, |_| true);
     if !inside.is_empty() || k == 0 {
         return inside;
@@ -85,7 +99,13 @@ pub fn ball_query(points: &[[f32; 3]], query: [f32; 3], radius: f32, k: usize) -
     nearest.first().map(|&n| vec![n; k]).unwrap_or_default()
 }
 
-fn nearest_within(points: &[[f32; 3]], query: [f32; 3], k: usize, max_d2: f32, allowed: impl Fn(usize) -> bool) -> Vec<(usize, f32)> {
+fn nearest_within(
+    points: &[[f32; 3]],
+    query: [f32; 3],
+    k: usize,
+    max_d2: f32,
+    allowed: impl Fn(usize) -> bool,
+) -> Vec<(usize, f32)> {
     let mut best: Vec<(usize, f32)> = Vec::with_capacity(k + 1);
     if k == 0 {
         return best;
@@ -117,15 +137,21 @@ mod tests {
 
     fn cloud(n: usize, seed: u64) -> Vec<[f32; 3]> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        (0..n).map(|_| std::array::from_fn(|_| rng.random_range(-30.0f32..30.0))).collect()
+        (0..n)
+            .map(|_| std::array::from_fn(|_| rng.random_range(-30.0f32..30.0)))
+            .collect()
     }
 
     /// FPS straight from its definition, O(m² n).
     fn fps_brute_force(points: &[[f32; 3]], m: usize, start: usize) -> Vec<usize> {
         let mut picked = vec![start];
         while picked.len() < m {
-            let min_to_picked =
-                |i: usize| picked.iter().map(|&j| squared_distance(points[i], points[j])).fold(f32::INFINITY, f32::min);
+            let min_to_picked = |i: usize| {
+                picked
+                    .iter()
+                    .map(|&j| squared_distance(points[i], points[j]))
+                    .fold(f32::INFINITY, f32::min)
+            };
             let mut best = 0;
             for i in 1..points.len() {
                 if min_to_picked(i) > min_to_picked(best) {
@@ -142,14 +168,23 @@ mod tests {
         for seed in 0..20 {
             let pts = cloud(50 + 13 * seed as usize, seed);
             let start = seed as usize % pts.len();
-            assert_eq!(farthest_point_sample(&pts, 40, start), fps_brute_force(&pts, 40, start), "seed {seed}");
+            assert_eq!(
+                farthest_point_sample(&pts, 40, start),
+                fps_brute_force(&pts, 40, start),
+                "seed {seed}"
+            );
         }
     }
 
     #[test]
     fn fps_breaks_ties_by_lower_index() {
         // Points 1 and 2 are equally far from point 0; 1 wins.
-        let pts = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [0.1, 0.0, 0.0]];
+        let pts = [
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [-1.0, 0.0, 0.0],
+            [0.1, 0.0, 0.0],
+        ];
         assert_eq!(farthest_point_sample(&pts, 3, 0), vec![0, 1, 2]);
     }
 
@@ -174,7 +209,11 @@ mod tests {
     fn knn_matches_sorting_everything() {
         let pts = cloud(200, 3);
         for q in cloud(20, 4) {
-            let mut all: Vec<(usize, f32)> = pts.iter().enumerate().map(|(i, p)| (i, squared_distance(*p, q))).collect();
+            let mut all: Vec<(usize, f32)> = pts
+                .iter()
+                .enumerate()
+                .map(|(i, p)| (i, squared_distance(*p, q)))
+                .collect();
             all.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
             assert_eq!(knn(&pts, q, 16), all[..16].to_vec());
         }
@@ -191,20 +230,37 @@ mod tests {
     #[test]
     fn knn_pads_with_nearest_when_k_exceeds_n() {
         let pts = [[0.0, 0.0, 0.0], [2.0, 0.0, 0.0]];
-        let nn: Vec<usize> = knn(&pts, [1.5, 0.0, 0.0], 4).into_iter().map(|p| p.0).collect();
+        let nn: Vec<usize> = knn(&pts, [1.5, 0.0, 0.0], 4)
+            .into_iter()
+            .map(|p| p.0)
+            .collect();
         assert_eq!(nn, vec![1, 0, 1, 1]);
     }
 
     #[test]
     fn ball_query_keeps_inside_and_pads_with_nearest() {
-        let pts = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [3.0, 0.0, 0.0], [0.5, 0.0, 0.0]];
-        let bq: Vec<usize> = ball_query(&pts, [0.0; 3], 2.0, 5).into_iter().map(|p| p.0).collect();
+        let pts = [
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [3.0, 0.0, 0.0],
+            [0.5, 0.0, 0.0],
+        ];
+        let bq: Vec<usize> = ball_query(&pts, [0.0; 3], 2.0, 5)
+            .into_iter()
+            .map(|p| p.0)
+            .collect();
         assert_eq!(bq, vec![0, 3, 1, 0, 0]);
         // Strictly inside: a point exactly at the radius is out.
-        let bq: Vec<usize> = ball_query(&pts, [0.0; 3], 1.0, 3).into_iter().map(|p| p.0).collect();
+        let bq: Vec<usize> = ball_query(&pts, [0.0; 3], 1.0, 3)
+            .into_iter()
+            .map(|p| p.0)
+            .collect();
         assert_eq!(bq, vec![0, 3, 0]);
         // None inside: the nearest point repeated.
-        let bq: Vec<usize> = ball_query(&pts, [10.0, 0.0, 0.0], 1.0, 2).into_iter().map(|p| p.0).collect();
+        let bq: Vec<usize> = ball_query(&pts, [10.0, 0.0, 0.0], 1.0, 2)
+            .into_iter()
+            .map(|p| p.0)
+            .collect();
         assert_eq!(bq, vec![2, 2]);
     }
 }

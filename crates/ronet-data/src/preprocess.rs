@@ -25,7 +25,13 @@ pub struct PreprocessConfig {
 
 impl Default for PreprocessConfig {
     fn default() -> Self {
-        Self { num_points: 256, fov_crop: true, z_min_m: -3.0, z_max_m: 3.0, features: vec![Field::VR, Field::Rcs] }
+        Self {
+            num_points: 256,
+            fov_crop: true,
+            z_min_m: -3.0,
+            z_max_m: 3.0,
+            features: vec![Field::VR, Field::Rcs],
+        }
     }
 }
 
@@ -49,7 +55,11 @@ pub struct SampledFrame {
 
 impl SampledFrame {
     pub fn num_features(&self) -> usize {
-        if self.positions.is_empty() { 0 } else { self.features.len() / self.positions.len() }
+        if self.positions.is_empty() {
+            0
+        } else {
+            self.features.len() / self.positions.len()
+        }
     }
 }
 
@@ -81,19 +91,38 @@ impl PreprocessConfig {
     /// `frame` names the frame in the error for an empty cloud.
     pub fn sample(&self, cropped: &PointCloud, start: usize, frame: &str) -> Result<SampledFrame> {
         if cropped.is_empty() {
-            return Err(DataError::EmptyFrame { frame: frame.to_owned() });
+            return Err(DataError::EmptyFrame {
+                frame: frame.to_owned(),
+            });
         }
         self.check_fields(cropped.fields(), frame)?;
-        let columns: Vec<usize> = self.features.iter().map(|&f| cropped.column(f).expect("checked above")).collect();
+        let columns: Vec<usize> = self
+            .features
+            .iter()
+            .map(|&f| cropped.column(f).expect("checked above"))
+            .collect();
         let all = cropped.positions();
         let indices = fps_cycled(&all, self.num_points, start % all.len());
         let positions = indices.iter().map(|&i| all[i]).collect();
-        let features = indices.iter().flat_map(|&i| columns.iter().map(move |&c| cropped.point(i)[c])).collect();
-        Ok(SampledFrame { positions, features, valid_points: all.len().min(self.num_points), indices })
+        let features = indices
+            .iter()
+            .flat_map(|&i| columns.iter().map(move |&c| cropped.point(i)[c]))
+            .collect();
+        Ok(SampledFrame {
+            positions,
+            features,
+            valid_points: all.len().min(self.num_points),
+            indices,
+        })
     }
 
     /// Crop, then sample from index 0 (the evaluation setting).
-    pub fn run(&self, cloud: &PointCloud, calib: Option<&Calib>, frame: &str) -> Result<SampledFrame> {
+    pub fn run(
+        &self,
+        cloud: &PointCloud,
+        calib: Option<&Calib>,
+        frame: &str,
+    ) -> Result<SampledFrame> {
         self.sample(&self.crop(cloud, calib), 0, frame)
     }
 }
@@ -103,7 +132,10 @@ mod tests {
     use super::*;
 
     fn cloud(points: &[[f32; 7]]) -> PointCloud {
-        PointCloud::new(Field::VOD.to_vec(), points.iter().flatten().copied().collect())
+        PointCloud::new(
+            Field::VOD.to_vec(),
+            points.iter().flatten().copied().collect(),
+        )
     }
 
     #[test]
@@ -128,7 +160,10 @@ mod tests {
             [5.0, -2.0, 1.0, 7.0, -0.5, 0.0, 0.0],
             [9.0, 0.0, -1.0, 0.0, 0.25, 0.0, 0.0],
         ]);
-        let cfg = PreprocessConfig { num_points: 8, ..Default::default() };
+        let cfg = PreprocessConfig {
+            num_points: 8,
+            ..Default::default()
+        };
         let s = cfg.sample(&c, 0, "f").unwrap();
         assert_eq!(s.positions.len(), 8);
         assert_eq!(s.valid_points, 3);
@@ -136,7 +171,11 @@ mod tests {
         let mut distinct = s.indices[..3].to_vec();
         distinct.sort_unstable();
         assert_eq!(distinct, vec![0, 1, 2]);
-        let max = |n: usize, col: usize| (0..n).map(|i| s.features[2 * i + col]).fold(f32::MIN, f32::max);
+        let max = |n: usize, col: usize| {
+            (0..n)
+                .map(|i| s.features[2 * i + col])
+                .fold(f32::MIN, f32::max)
+        };
         assert_eq!(max(8, 0), max(3, 0));
         assert_eq!(max(8, 1), max(3, 1));
         // v_r then rcs, by name.
@@ -145,24 +184,43 @@ mod tests {
 
     #[test]
     fn empty_frame_is_an_explicit_error() {
-        let err = PreprocessConfig::default().sample(&PointCloud::empty(Field::VOD.to_vec()), 0, "01234").unwrap_err();
-        assert!(matches!(err, DataError::EmptyFrame { .. }) && err.to_string().contains("01234"), "{err}");
+        let err = PreprocessConfig::default()
+            .sample(&PointCloud::empty(Field::VOD.to_vec()), 0, "01234")
+            .unwrap_err();
+        assert!(
+            matches!(err, DataError::EmptyFrame { .. }) && err.to_string().contains("01234"),
+            "{err}"
+        );
     }
 
     #[test]
     fn missing_feature_names_both_sides() {
         let xyz = PointCloud::new(vec![Field::X, Field::Y, Field::Z], vec![1.0, 2.0, 0.0]);
-        let err = PreprocessConfig::default().sample(&xyz, 0, "delft_12").unwrap_err();
+        let err = PreprocessConfig::default()
+            .sample(&xyz, 0, "delft_12")
+            .unwrap_err();
         let msg = err.to_string();
-        assert!(msg.contains("v_r") && msg.contains("delft_12") && msg.contains("x, y, z"), "{msg}");
-        let geometry_only = PreprocessConfig { features: vec![], ..Default::default() };
-        assert_eq!(geometry_only.sample(&xyz, 0, "f").unwrap().features.len(), 0);
+        assert!(
+            msg.contains("v_r") && msg.contains("delft_12") && msg.contains("x, y, z"),
+            "{msg}"
+        );
+        let geometry_only = PreprocessConfig {
+            features: vec![],
+            ..Default::default()
+        };
+        assert_eq!(
+            geometry_only.sample(&xyz, 0, "f").unwrap().features.len(),
+            0
+        );
     }
 
     #[test]
     fn config_uses_field_names() {
         let text = toml::to_string(&PreprocessConfig::default()).unwrap();
         assert!(text.contains(r#"features = ["v_r", "rcs"]"#), "{text}");
-        assert_eq!(toml::from_str::<PreprocessConfig>(&text).unwrap(), PreprocessConfig::default());
+        assert_eq!(
+            toml::from_str::<PreprocessConfig>(&text).unwrap(),
+            PreprocessConfig::default()
+        );
     }
 }

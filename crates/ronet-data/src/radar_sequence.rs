@@ -52,7 +52,10 @@ impl RadarSequenceDir {
     pub fn open(dir: &Path) -> Result<RadarSequenceDir> {
         let path = dir.join("sequence.toml");
         let text = std::fs::read_to_string(&path).map_err(|e| DataError::io(&path, e))?;
-        let bad = |message: String| DataError::MalformedSequenceToml { path: path.clone(), message };
+        let bad = |message: String| DataError::MalformedSequenceToml {
+            path: path.clone(),
+            message,
+        };
         let meta: SequenceMeta = toml::from_str(&text).map_err(|e| bad(e.to_string()))?;
         let fields = meta
             .fields
@@ -61,12 +64,22 @@ impl RadarSequenceDir {
             .collect::<Result<Vec<_>>>()
             .map_err(|e| bad(e.to_string()))?;
         if !fields.starts_with(&[Field::X, Field::Y, Field::Z]) {
-            return Err(bad(format!("fields must start with x, y, z, got [{}]", field_list(&fields))));
+            return Err(bad(format!(
+                "fields must start with x, y, z, got [{}]",
+                field_list(&fields)
+            )));
         }
         if !(meta.frame_rate_hz.is_finite() && meta.frame_rate_hz > 0.0) {
-            return Err(bad(format!("frame_rate_hz must be positive, got {}", meta.frame_rate_hz)));
+            return Err(bad(format!(
+                "frame_rate_hz must be positive, got {}",
+                meta.frame_rate_hz
+            )));
         }
-        Ok(RadarSequenceDir { dir: dir.to_owned(), meta, fields })
+        Ok(RadarSequenceDir {
+            dir: dir.to_owned(),
+            meta,
+            fields,
+        })
     }
 
     pub fn frame_name(k: usize) -> String {
@@ -74,7 +87,9 @@ impl RadarSequenceDir {
     }
 
     pub fn frame_path(&self, k: usize) -> PathBuf {
-        self.dir.join("frames").join(format!("{}.bin", Self::frame_name(k)))
+        self.dir
+            .join("frames")
+            .join(format!("{}.bin", Self::frame_name(k)))
     }
 
     pub fn poses_path(&self) -> PathBuf {
@@ -86,7 +101,11 @@ impl RadarSequenceDir {
         let path = self.poses_path();
         let poses = read_kitti_poses(&path)?;
         if poses.len() != self.meta.frames {
-            return Err(DataError::PoseCountMismatch { path, count: poses.len(), frames: self.meta.frames });
+            return Err(DataError::PoseCountMismatch {
+                path,
+                count: poses.len(),
+                frames: self.meta.frames,
+            });
         }
         Ok(poses)
     }
@@ -94,6 +113,10 @@ impl RadarSequenceDir {
     /// `calib.txt` if the folder has one.
     pub fn read_calib(&self) -> Result<Option<Calib>> {
         let path = self.dir.join("calib.txt");
-        if path.is_file() { Calib::read(&path).map(Some) } else { Ok(None) }
+        if path.is_file() {
+            Calib::read(&path).map(Some)
+        } else {
+            Ok(None)
+        }
     }
 }

@@ -49,7 +49,11 @@ impl ClipRef {
     /// `(source frame, target frame)` indices of the clip's j-th pair.
     pub fn frames(&self, sequence_len: usize, j: usize) -> (usize, usize) {
         let k = self.first_pair + j;
-        if self.reversed { (sequence_len - 1 - k, sequence_len - 2 - k) } else { (k, k + 1) }
+        if self.reversed {
+            (sequence_len - 1 - k, sequence_len - 2 - k)
+        } else {
+            (k, k + 1)
+        }
     }
 }
 
@@ -62,7 +66,12 @@ pub fn clip_refs(sequences: &[Sequence], clip_len: usize, flip: bool) -> Vec<Cli
     for &reversed in directions {
         for (s, seq) in sequences.iter().enumerate() {
             for c in 0..seq.pair_count() / clip_len {
-                out.push(ClipRef { sequence: s, first_pair: c * clip_len, len: clip_len, reversed });
+                out.push(ClipRef {
+                    sequence: s,
+                    first_pair: c * clip_len,
+                    len: clip_len,
+                    reversed,
+                });
             }
         }
     }
@@ -111,14 +120,25 @@ impl AugmentConfig {
     }
 
     fn has_offset(&self) -> bool {
-        [self.offset_translation_std_m, self.offset_yaw_std_deg, self.offset_pitch_std_deg, self.offset_roll_std_deg]
-            .iter()
-            .any(|&s| s > 0.0)
+        [
+            self.offset_translation_std_m,
+            self.offset_yaw_std_deg,
+            self.offset_pitch_std_deg,
+            self.offset_roll_std_deg,
+        ]
+        .iter()
+        .any(|&s| s > 0.0)
     }
 
     /// Draws a random rigid offset A.
     pub fn draw_offset(&self, rng: &mut impl Rng) -> Pose {
-        let mut normal = |std: f64| if std > 0.0 { Normal::new(0.0, std).expect("std is positive").sample(rng) } else { 0.0 };
+        let mut normal = |std: f64| {
+            if std > 0.0 {
+                Normal::new(0.0, std).expect("std is positive").sample(rng)
+            } else {
+                0.0
+            }
+        };
         let t = Vector3::new(
             normal(self.offset_translation_std_m),
             normal(self.offset_translation_std_m),
@@ -183,19 +203,30 @@ impl Dataset {
         for seq in &sequences {
             preprocess.check_fields(&seq.fields, &seq.name)?;
         }
-        Ok(Dataset { sequences, preprocess })
+        Ok(Dataset {
+            sequences,
+            preprocess,
+        })
     }
 
     /// One frame cropped and sampled from `start` (taken modulo the cropped size).
-    pub fn frame(&self, sequence: usize, k: usize, start: Option<&mut ChaCha8Rng>) -> Result<SampledFrame> {
+    pub fn frame(
+        &self,
+        sequence: usize,
+        k: usize,
+        start: Option<&mut ChaCha8Rng>,
+    ) -> Result<SampledFrame> {
         let seq = &self.sequences[sequence];
         let frame = &seq.frames[k];
-        let cropped = self.preprocess.crop(&seq.read_frame(k)?, frame.calib.as_deref());
+        let cropped = self
+            .preprocess
+            .crop(&seq.read_frame(k)?, frame.calib.as_deref());
         let start = match start {
             Some(rng) if !cropped.is_empty() => rng.random_range(0..cropped.len()),
             _ => 0,
         };
-        self.preprocess.sample(&cropped, start, &format!("{}/{}", seq.name, frame.name))
+        self.preprocess
+            .sample(&cropped, start, &format!("{}/{}", seq.name, frame.name))
     }
 
     /// The pair `(k, k+1)` of a sequence, without augmentation.
@@ -209,7 +240,12 @@ impl Dataset {
 
     /// Loads a clip. With `augment`, FPS starts and offsets are drawn from `rng`: one offset A per clip
     /// (as in the authors' code), applied per pair to the source or the target frame by a coin flip.
-    pub fn clip(&self, clip: &ClipRef, augment: &AugmentConfig, rng: &mut ChaCha8Rng) -> Result<ClipSample> {
+    pub fn clip(
+        &self,
+        clip: &ClipRef,
+        augment: &AugmentConfig,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<ClipSample> {
         let seq = &self.sequences[clip.sequence];
         let offset = augment.has_offset().then(|| augment.draw_offset(rng));
         let mut pairs = Vec::with_capacity(clip.len);
@@ -220,13 +256,24 @@ impl Dataset {
             let target = self.frame(clip.sequence, t, random_start.then_some(&mut *rng))?;
             // poses[k] = first_from_k, so target_from_source = inv(P_t) · P_s in either direction.
             let target_from_source = inverse(&seq.poses[t]) * seq.poses[s];
-            let mut pair = PairSample { source, target, target_from_source };
+            let mut pair = PairSample {
+                source,
+                target,
+                target_from_source,
+            };
             if let Some(a) = &offset {
-                let which = if rng.random::<bool>() { PairFrame::Target } else { PairFrame::Source };
+                let which = if rng.random::<bool>() {
+                    PairFrame::Target
+                } else {
+                    PairFrame::Source
+                };
                 apply_offset(&mut pair, a, which);
             }
             pairs.push(pair);
         }
-        Ok(ClipSample { sequence: seq.name.clone(), pairs })
+        Ok(ClipSample {
+            sequence: seq.name.clone(),
+            pairs,
+        })
     }
 }

@@ -74,8 +74,18 @@ impl Sequence {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum SplitReason {
-    MissingFrame { frame: String },
-    PoseJump { from: String, to: String, step_m: f64, step_deg: f64 },
+    /// Frames `first..=last` (names as on disk) are missing.
+    MissingFrames {
+        first: String,
+        last: String,
+        count: usize,
+    },
+    PoseJump {
+        from: String,
+        to: String,
+        step_m: f64,
+        step_deg: f64,
+    },
 }
 
 /// One place where a sequence was cut instead of bridged.
@@ -89,10 +99,30 @@ pub struct SequenceCut {
 impl std::fmt::Display for SequenceCut {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match &self.reason {
-            SplitReason::MissingFrame { frame } => {
-                write!(f, "{}: frame {frame} is missing; sequence split there", self.sequence)
+            SplitReason::MissingFrames {
+                first,
+                last,
+                count: 1,
+            } if first == last => {
+                write!(
+                    f,
+                    "{}: frame {first} is missing; sequence split there",
+                    self.sequence
+                )
             }
-            SplitReason::PoseJump { from, to, step_m, step_deg } => write!(
+            SplitReason::MissingFrames { first, last, count } => {
+                write!(
+                    f,
+                    "{}: {count} frames {first}..{last} are missing; sequence split there",
+                    self.sequence
+                )
+            }
+            SplitReason::PoseJump {
+                from,
+                to,
+                step_m,
+                step_deg,
+            } => write!(
                 f,
                 "{}: pose jumps {step_m:.2} m / {step_deg:.1} deg from frame {from} to {to} \
                  (limit {MAX_STEP_M} m / {MAX_STEP_DEG} deg); sequence split there",
@@ -136,25 +166,59 @@ struct Run<'a> {
 /// Splits runs of frames at missing frames and implausible pose steps. Runs shorter than two frames
 /// make no pair and are dropped. Parts are named `name` if there is one, `name.1`, `name.2`... else.
 fn split_runs(run: Run<'_>, frames: Vec<Slot>, cuts: &mut Vec<SequenceCut>) -> Vec<Sequence> {
-    let Run { name, split, fields } = run;
+    let Run {
+        name,
+        split,
+        fields,
+    } = run;
     let mut runs: Vec<Vec<Candidate>> = vec![Vec::new()];
+    let mut previous_missing = false;
     for slot in frames {
         let c = match slot {
             Ok(c) => c,
             Err(frame) => {
-            cuts.push(SequenceCut { sequence: name.to_owned(), reason: SplitReason::MissingFrame { frame } });
-            runs.push(Vec::new());
-            continue;
+                match cuts.last_mut() {
+                    Some(SequenceCut {
+                        reason: SplitReason::MissingFrames { last, count, .. },
+                        ..
+                    }) if previous_missing => {
+                        *last = frame;
+                        *count += 1;
+                    }
+                    _ => {
+                        let reason = SplitReason::MissingFrames {
+                            first: frame.clone(),
+                            last: frame,
+                            count: 1,
+                        };
+                        cuts.push(SequenceCut {
+                            sequence: name.to_owned(),
+                            reason,
+                        });
+                        runs.push(Vec::new());
+                    }
+                }
+                previous_missing = true;
+                continue;
             }
         };
+        previous_missing = false;
         let run = runs.last_mut().expect("runs is never empty");
         if let Some(prev) = run.last() {
             let step = inverse(&prev.world_from_radar) * c.world_from_radar;
-            let (step_m, step_deg) = (translation(&step).norm(), rotation_angle(&step).to_degrees());
+            let (step_m, step_deg) = (
+                translation(&step).norm(),
+                rotation_angle(&step).to_degrees(),
+            );
             if step_m > MAX_STEP_M || step_deg > MAX_STEP_DEG {
                 cuts.push(SequenceCut {
                     sequence: name.to_owned(),
-                    reason: SplitReason::PoseJump { from: prev.frame.name.clone(), to: c.frame.name.clone(), step_m, step_deg },
+                    reason: SplitReason::PoseJump {
+                        from: prev.frame.name.clone(),
+                        to: c.frame.name.clone(),
+                        step_m,
+                        step_deg,
+                    },
                 });
                 runs.push(Vec::new());
             }
@@ -167,9 +231,16 @@ fn split_runs(run: Run<'_>, frames: Vec<Slot>, cuts: &mut Vec<SequenceCut>) -> V
         .enumerate()
         .map(|(i, run)| {
             let first_from_world = inverse(&run[0].world_from_radar);
-            let poses = run.iter().map(|c| first_from_world * c.world_from_radar).collect();
+            let poses = run
+                .iter()
+                .map(|c| first_from_world * c.world_from_radar)
+                .collect();
             Sequence {
-                name: if numbered { format!("{name}.{}", i + 1) } else { name.to_owned() },
+                name: if numbered {
+                    format!("{name}.{}", i + 1)
+                } else {
+                    name.to_owned()
+                },
                 split,
                 fields: fields.to_vec(),
                 frames: run.into_iter().map(|c| c.frame).collect(),
@@ -204,10 +275,18 @@ pub fn vod_sequences(root: &VodRoot, table: &ClipTable) -> Result<SequenceSet> {
             let odom_from_camera = root.read_poses(id)?.odom_from_camera;
             frames.push(Ok(Candidate {
                 world_from_radar: odom_from_camera * calib.camera_from_radar,
-                frame: FrameRef { name: VodRoot::frame_name(id), radar_path: root.radar_path(id), calib: Some(calib) },
+                frame: FrameRef {
+                    name: VodRoot::frame_name(id),
+                    radar_path: root.radar_path(id),
+                    calib: Some(calib),
+                },
             }));
         }
-        let run = Run { name: &clip.name, split: clip.split, fields: &Field::VOD };
+        let run = Run {
+            name: &clip.name,
+            split: clip.split,
+            fields: &Field::VOD,
+        };
         set.sequences.extend(split_runs(run, frames, &mut set.cuts));
     }
     Ok(set)
@@ -226,10 +305,18 @@ pub fn folder_sequences(dir: &RadarSequenceDir, set: &mut SequenceSet) -> Result
         }
         frames.push(Ok(Candidate {
             world_from_radar: pose,
-            frame: FrameRef { name: RadarSequenceDir::frame_name(k), radar_path: path, calib: calib.clone() },
+            frame: FrameRef {
+                name: RadarSequenceDir::frame_name(k),
+                radar_path: path,
+                calib: calib.clone(),
+            },
         }));
     }
-    let run = Run { name: &dir.meta.name, split: dir.meta.split, fields: &dir.fields };
+    let run = Run {
+        name: &dir.meta.name,
+        split: dir.meta.split,
+        fields: &dir.fields,
+    };
     set.sequences.extend(split_runs(run, frames, &mut set.cuts));
     Ok(())
 }
@@ -246,7 +333,10 @@ impl DataRoot {
     /// Detects the layout: a VoD root, a radar-sequence folder, or a folder of them.
     pub fn open(path: &Path) -> Result<DataRoot> {
         if !path.exists() {
-            return Err(DataError::Missing { path: path.to_owned(), message: "no such file or directory".into() });
+            return Err(DataError::Missing {
+                path: path.to_owned(),
+                message: "no such file or directory".into(),
+            });
         }
         if VodRoot::detect(path) {
             return Ok(DataRoot::Vod(VodRoot::open(path)?));
@@ -260,7 +350,9 @@ impl DataRoot {
             .filter(|p| RadarSequenceDir::detect(p))
             .collect();
         if dirs.is_empty() {
-            return Err(DataError::UnknownLayout { path: path.to_owned() });
+            return Err(DataError::UnknownLayout {
+                path: path.to_owned(),
+            });
         }
         dirs.sort();
         Ok(DataRoot::Folders(dirs))

@@ -21,11 +21,32 @@ pub const IMAGE_HEIGHT: f64 = 1216.0;
 
 /// P2 and `Tr_velo_to_cam` as published in every VoD radar calib file.
 pub const VOD_P2: [f64; 12] = [
-    1495.468642, 0.0, 961.272442, 0.0, 0.0, 1495.468642, 624.89592, 0.0, 0.0, 0.0, 1.0, 0.0,
+    1495.468642,
+    0.0,
+    961.272442,
+    0.0,
+    0.0,
+    1495.468642,
+    624.89592,
+    0.0,
+    0.0,
+    0.0,
+    1.0,
+    0.0,
 ];
 pub const VOD_CAMERA_FROM_RADAR: [f64; 12] = [
-    -0.013857, -0.9997468, 0.01772762, 0.05283124, 0.10934269, -0.01913807, -0.99381983, 0.98100483,
-    0.99390751, -0.01183297, 0.1095802, 1.44445002,
+    -0.013857,
+    -0.9997468,
+    0.01772762,
+    0.05283124,
+    0.10934269,
+    -0.01913807,
+    -0.99381983,
+    0.98100483,
+    0.99390751,
+    -0.01183297,
+    0.1095802,
+    1.44445002,
 ];
 
 /// Camera intrinsics and the radar → camera extrinsics of one frame.
@@ -57,25 +78,31 @@ impl Calib {
         let mut p2 = None;
         let mut tr = None;
         for (i, line) in text.lines().enumerate() {
-            let Some((key, rest)) = line.split_once(':') else { continue };
+            let Some((key, rest)) = line.split_once(':') else {
+                continue;
+            };
             let key = key.trim();
             if key != "P2" && key != "Tr_velo_to_cam" {
                 continue;
             }
-            let numbers = parse_numbers::<12>(rest).map_err(|message| DataError::MalformedCalib {
-                path: path.to_owned(),
-                line: i + 1,
-                key: key.to_owned(),
-                expected: 12,
-                message,
-            })?;
+            let numbers =
+                parse_numbers::<12>(rest).map_err(|message| DataError::MalformedCalib {
+                    path: path.to_owned(),
+                    line: i + 1,
+                    key: key.to_owned(),
+                    expected: 12,
+                    message,
+                })?;
             if key == "P2" {
                 p2 = Some(Matrix3x4::from_row_slice(&numbers));
             } else {
                 tr = Some(pose_from_3x4(&numbers));
             }
         }
-        let missing = |key| DataError::MissingCalibKey { path: path.to_owned(), key };
+        let missing = |key| DataError::MissingCalibKey {
+            path: path.to_owned(),
+            key,
+        };
         Ok(Calib {
             p2: p2.ok_or_else(|| missing("P2"))?,
             camera_from_radar: tr.ok_or_else(|| missing("Tr_velo_to_cam"))?,
@@ -116,7 +143,11 @@ impl Calib {
 
 fn fmt_num(v: f64) -> String {
     let s = format!("{v}");
-    if s.contains('.') || s.contains('e') { s } else { format!("{s}.0") }
+    if s.contains('.') || s.contains('e') {
+        s
+    } else {
+        format!("{s}.0")
+    }
 }
 
 fn parse_numbers<const N: usize>(text: &str) -> std::result::Result<[f64; N], String> {
@@ -126,7 +157,9 @@ fn parse_numbers<const N: usize>(text: &str) -> std::result::Result<[f64; N], St
     }
     let mut out = [0.0; N];
     for (slot, w) in out.iter_mut().zip(&words) {
-        *slot = w.parse::<f64>().map_err(|_| format!("`{w}` is not a number"))?;
+        *slot = w
+            .parse::<f64>()
+            .map_err(|_| format!("`{w}` is not a number"))?;
         if !slot.is_finite() {
             return Err(format!("`{w}` is not finite"));
         }
@@ -178,10 +211,14 @@ impl FramePoses {
             }
         }
         if objects == 0 {
-            return Err(DataError::EmptyPoseFile { path: path.to_owned() });
+            return Err(DataError::EmptyPoseFile {
+                path: path.to_owned(),
+            });
         }
         Ok(FramePoses {
-            odom_from_camera: odom.ok_or_else(|| DataError::MissingOdomPose { path: path.to_owned() })?,
+            odom_from_camera: odom.ok_or_else(|| DataError::MissingOdomPose {
+                path: path.to_owned(),
+            })?,
             map_from_camera: map,
             utm_from_camera: utm,
         })
@@ -193,7 +230,10 @@ impl FramePoses {
             let v: Vec<String> = p.transpose().iter().map(|v| format!("{v:?}")).collect();
             format!("[{}]", v.join(", "))
         };
-        let mut lines = vec![format!("{{\"odomToCamera\": {}}}", fmt(&self.odom_from_camera))];
+        let mut lines = vec![format!(
+            "{{\"odomToCamera\": {}}}",
+            fmt(&self.odom_from_camera)
+        )];
         if let Some(p) = &self.map_from_camera {
             lines.push(format!("{{\"mapToCamera\": {}}}", fmt(p)));
         }
@@ -210,7 +250,9 @@ fn parse_pose_array(path: &Path, key: &str, value: &serde_json::Value) -> Result
         key: key.to_owned(),
         message,
     };
-    let array = value.as_array().ok_or_else(|| bad(format!("got `{value}`")))?;
+    let array = value
+        .as_array()
+        .ok_or_else(|| bad(format!("got `{value}`")))?;
     if array.len() != 16 {
         return Err(bad(format!("got {} values", array.len())));
     }
@@ -242,12 +284,18 @@ impl VodRoot {
 
     pub fn open(root: &Path) -> Result<VodRoot> {
         if !Self::detect(root) {
-            return Err(DataError::UnknownLayout { path: root.to_owned() });
+            return Err(DataError::UnknownLayout {
+                path: root.to_owned(),
+            });
         }
         let radar = root.join("radar/training");
         let radar_pose = radar.join("pose");
         let lidar_pose = root.join("lidar/training/pose");
-        let pose_dir = if !radar_pose.is_dir() && lidar_pose.is_dir() { lidar_pose } else { radar_pose };
+        let pose_dir = if !radar_pose.is_dir() && lidar_pose.is_dir() {
+            lidar_pose
+        } else {
+            radar_pose
+        };
         Ok(VodRoot {
             root: root.to_owned(),
             velodyne_dir: radar.join("velodyne"),
@@ -263,7 +311,10 @@ impl VodRoot {
         for entry in std::fs::read_dir(dir).map_err(|e| DataError::io(dir, e))? {
             let path = entry.map_err(|e| DataError::io(dir, e))?.path();
             if path.extension().is_some_and(|e| e == "bin")
-                && let Some(id) = path.file_stem().and_then(|s| s.to_str()).and_then(|s| s.parse().ok())
+                && let Some(id) = path
+                    .file_stem()
+                    .and_then(|s| s.to_str())
+                    .and_then(|s| s.parse().ok())
             {
                 ids.push(id);
             }
@@ -277,7 +328,8 @@ impl VodRoot {
     }
 
     pub fn radar_path(&self, id: u32) -> PathBuf {
-        self.velodyne_dir.join(format!("{}.bin", Self::frame_name(id)))
+        self.velodyne_dir
+            .join(format!("{}.bin", Self::frame_name(id)))
     }
 
     pub fn calib_path(&self, id: u32) -> PathBuf {
@@ -290,7 +342,9 @@ impl VodRoot {
 
     /// True if the frame's radar, calib and pose files all exist.
     pub fn has_frame(&self, id: u32) -> bool {
-        self.radar_path(id).is_file() && self.calib_path(id).is_file() && self.pose_path(id).is_file()
+        self.radar_path(id).is_file()
+            && self.calib_path(id).is_file()
+            && self.pose_path(id).is_file()
     }
 
     pub fn read_radar(&self, id: u32) -> Result<PointCloud> {
@@ -347,8 +401,12 @@ mod tests {
 
     #[test]
     fn rejects_pose_array_not_16_numbers() {
-        let err = FramePoses::parse(Path::new("p.json"), r#"{"odomToCamera": [1, 0, 0]}"#).unwrap_err();
-        assert!(err.to_string().contains("16 numbers") && err.to_string().contains("3 values"), "{err}");
+        let err =
+            FramePoses::parse(Path::new("p.json"), r#"{"odomToCamera": [1, 0, 0]}"#).unwrap_err();
+        assert!(
+            err.to_string().contains("16 numbers") && err.to_string().contains("3 values"),
+            "{err}"
+        );
         let err = FramePoses::parse(Path::new("p.json"), r#"{"odomToCamera": "eye"}"#).unwrap_err();
         assert!(matches!(err, DataError::MalformedPoseArray { .. }), "{err}");
         let bad = r#"{"odomToCamera": [1, 0, 0, 1, 0, 1, 0, 2, 0, 0, 1, 3, 0, 0, 0, "x"]}"#;
@@ -363,10 +421,22 @@ mod tests {
         assert_eq!(back, calib);
         let text = "P2: 1 0 0 0 0 1 0 0 0 0 1 0\nTr_imu_to_velo: \n";
         let err = Calib::parse(Path::new("calib/00007.txt"), text).unwrap_err();
-        assert!(matches!(err, DataError::MissingCalibKey { key: "Tr_velo_to_cam", .. }), "{err}");
+        assert!(
+            matches!(
+                err,
+                DataError::MissingCalibKey {
+                    key: "Tr_velo_to_cam",
+                    ..
+                }
+            ),
+            "{err}"
+        );
         assert!(err.to_string().contains("calib/00007.txt"));
         let err = Calib::parse(Path::new("c.txt"), "P2: 1 2 3\nTr_velo_to_cam: 1").unwrap_err();
-        assert!(matches!(err, DataError::MalformedCalib { line: 1, .. }), "{err}");
+        assert!(
+            matches!(err, DataError::MalformedCalib { line: 1, .. }),
+            "{err}"
+        );
     }
 
     #[test]

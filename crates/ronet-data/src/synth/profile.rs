@@ -1,0 +1,188 @@
+//! Generator profiles: every tunable number of the simulator, in one place, with units in the names.
+
+use serde::{Deserialize, Serialize};
+
+/// Which preset a run uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum ProfileName {
+    /// Calibrated against real VoD statistics (`../shared/data/REAL_STATS.md`).
+    VodLike,
+    /// Slow, static, low-noise streets: a sanity check for learning.
+    Easy,
+    /// More traffic, occlusion, noise, ghosts and degraded stretches.
+    Hard,
+}
+
+impl ProfileName {
+    pub fn name(self) -> &'static str {
+        match self {
+            ProfileName::VodLike => "vod-like",
+            ProfileName::Easy => "easy",
+            ProfileName::Hard => "hard",
+        }
+    }
+}
+
+/// Every parameter of the simulator.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Profile {
+    // Ego motion.
+    pub cruise_speed_min_mps: f64,
+    pub cruise_speed_max_mps: f64,
+    pub accel_mps2: f64,
+    pub decel_mps2: f64,
+    pub lateral_accel_max_mps2: f64,
+    /// Expected stops per minute of driving, and their duration range.
+    pub stops_per_min: f64,
+    pub stop_duration_s: [f64; 2],
+    pub pitch_roll_jitter_deg: f64,
+    // Route and world.
+    pub straight_length_m: [f64; 2],
+    /// Radius of the gentle bend of "straight" pieces.
+    pub straight_radius_m: [f64; 2],
+    pub curve_radius_m: [f64; 2],
+    /// Probability that a route piece is a junction turn (tight, ~90°) rather than a gentle curve.
+    pub junction_turn_prob: f64,
+    pub facade_offset_m: [f64; 2],
+    pub facade_gap_prob: f64,
+    pub parked_car_prob: f64,
+    pub pole_spacing_m: [f64; 2],
+    pub tree_spacing_m: [f64; 2],
+    pub bush_spacing_m: [f64; 2],
+    /// Moving road users per 100 m of route.
+    pub moving_cars_per_100m: f64,
+    pub cyclists_per_100m: f64,
+    pub pedestrians_per_100m: f64,
+    // Sensor.
+    pub rays: usize,
+    /// Multiplies every material's scatterers per metre (the overall point density).
+    pub scatterer_density_scale: f64,
+    pub max_range_m: f64,
+    pub azimuth_fov_deg: f64,
+    /// Elevation of the beam's centre and its spread (where on a surface a return comes from).
+    pub beam_elevation_deg: f64,
+    pub beam_elevation_std_deg: f64,
+    /// Detection threshold: RCS needed at 5 m (dBsm), rising `range_loss_db_per_decade`·log10(r/5)
+    /// (40 for point targets; less for beam-filling surfaces such as façades).
+    pub rcs_threshold_at_5m_dbsm: f64,
+    pub range_loss_db_per_decade: f64,
+    pub detection_softness_db: f64,
+    /// Antenna gain loss at the edge of the azimuth FoV (dB, quadratic in azimuth).
+    pub edge_gain_loss_db: f64,
+    pub range_noise_m: f64,
+    pub azimuth_noise_deg: f64,
+    pub elevation_noise_deg: f64,
+    pub velocity_noise_mps: f64,
+    pub rcs_fluctuation_db: f64,
+    /// Probability that a return off a vehicle/person also appears mirrored across a near façade,
+    /// and across the ground.
+    pub facade_ghost_prob: f64,
+    pub ground_ghost_prob: f64,
+    /// Probability per ray of a road-surface scatterer, its farthest range and mean RCS.
+    pub ground_return_prob: f64,
+    pub ground_return_max_range_m: f64,
+    pub ground_rcs_dbsm: f64,
+    /// Mean uniform clutter detections per frame.
+    pub clutter_per_frame: f64,
+    /// Fraction of frames inside a degraded stretch (half the rays lost, triple clutter).
+    pub degraded_fraction: f64,
+}
+
+impl Profile {
+    /// A complete profile from a TOML file (every key required, unknown keys rejected).
+    pub fn read(path: &std::path::Path) -> crate::Result<Profile> {
+        let text = std::fs::read_to_string(path).map_err(|e| crate::DataError::Io {
+            path: path.to_owned(),
+            source: e,
+        })?;
+        toml::from_str(&text).map_err(|e| crate::DataError::InvalidArgument {
+            path: path.to_owned(),
+            message: e.to_string(),
+        })
+    }
+
+    pub fn preset(name: ProfileName) -> Profile {
+        let vod = Profile {
+            cruise_speed_min_mps: 1.5,
+            cruise_speed_max_mps: 13.0,
+            accel_mps2: 1.5,
+            decel_mps2: 2.0,
+            lateral_accel_max_mps2: 2.0,
+            stops_per_min: 1.5,
+            stop_duration_s: [2.0, 10.0],
+            pitch_roll_jitter_deg: 0.15,
+            straight_length_m: [15.0, 80.0],
+            straight_radius_m: [60.0, 250.0],
+            curve_radius_m: [12.0, 50.0],
+            junction_turn_prob: 0.35,
+            facade_offset_m: [8.0, 22.0],
+            facade_gap_prob: 0.2,
+            parked_car_prob: 0.25,
+            pole_spacing_m: [12.0, 35.0],
+            tree_spacing_m: [12.0, 35.0],
+            bush_spacing_m: [10.0, 30.0],
+            moving_cars_per_100m: 0.8,
+            cyclists_per_100m: 1.0,
+            pedestrians_per_100m: 1.5,
+            rays: 1000,
+            scatterer_density_scale: 3.8,
+            max_range_m: 100.0,
+            azimuth_fov_deg: 60.0,
+            beam_elevation_deg: -1.0,
+            beam_elevation_std_deg: 2.0,
+            rcs_threshold_at_5m_dbsm: -51.0,
+            range_loss_db_per_decade: 30.0,
+            detection_softness_db: 3.0,
+            edge_gain_loss_db: 35.0,
+            range_noise_m: 0.08,
+            azimuth_noise_deg: 0.6,
+            elevation_noise_deg: 2.0,
+            velocity_noise_mps: 0.04,
+            rcs_fluctuation_db: 4.0,
+            facade_ghost_prob: 0.25,
+            ground_ghost_prob: 0.08,
+            ground_return_prob: 0.1,
+            ground_return_max_range_m: 30.0,
+            ground_rcs_dbsm: -40.0,
+            clutter_per_frame: 12.0,
+            degraded_fraction: 0.0,
+        };
+        match name {
+            ProfileName::VodLike => vod,
+            ProfileName::Easy => Profile {
+                cruise_speed_max_mps: 6.0,
+                stops_per_min: 0.3,
+                junction_turn_prob: 0.2,
+                moving_cars_per_100m: 0.0,
+                cyclists_per_100m: 0.0,
+                pedestrians_per_100m: 0.0,
+                range_noise_m: 0.03,
+                azimuth_noise_deg: 0.2,
+                elevation_noise_deg: 0.8,
+                facade_ghost_prob: 0.0,
+                ground_ghost_prob: 0.0,
+                clutter_per_frame: 2.0,
+                ..vod
+            },
+            ProfileName::Hard => Profile {
+                cruise_speed_max_mps: 12.0,
+                stops_per_min: 1.2,
+                junction_turn_prob: 0.5,
+                parked_car_prob: 0.6,
+                moving_cars_per_100m: 2.5,
+                cyclists_per_100m: 2.5,
+                pedestrians_per_100m: 4.0,
+                azimuth_noise_deg: 1.0,
+                elevation_noise_deg: 3.0,
+                rcs_fluctuation_db: 6.0,
+                facade_ghost_prob: 0.45,
+                ground_ghost_prob: 0.15,
+                clutter_per_frame: 25.0,
+                degraded_fraction: 0.15,
+                ..vod
+            },
+        }
+    }
+}

@@ -1,0 +1,340 @@
+//! The radar model: ray casting with occlusion, detection probability from RCS and range, noise in
+//! range/azimuth/elevation, RCS fluctuation, Doppler, multipath ghosts and clutter.
+
+use nalgebra::{Vector2, Vector3};
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal, Poisson};
+
+use super::profile::Profile;
+use super::world::{Placed, Shape, World};
+use crate::geometry::{Pose, inverse};
+
+/// Half-width of the radar's elevation beam (deg): surfaces outside it are not illuminated.
+const ELEVATION_BEAM_HALF_DEG: f64 = 14.0;
+/// Nearest range the radar reports (m).
+const MIN_RANGE_M: f64 = 1.0;
+
+/// One detection in the radar frame, with what the simulator knows about it.
+#[derive(Debug, Clone, Copy)]
+pub struct Detection {
+    pub xyz: [f32; 3],
+    pub rcs_dbsm: f32,
+    pub v_r: f32,
+    pub v_r_compensated: f32,
+    /// True for returns off static surfaces (not clutter, not moving objects).
+    pub is_static: bool,
+}
+
+/// A return before measurement noise: where it is (odom frame) and how fast that point moves.
+#[derive(Debug, Clone, Copy)]
+struct Return {
+    point: Vector3<f64>,
+    velocity: Vector3<f64>,
+    rcs: f64,
+    is_static: bool,
+    /// Off a vehicle or person: bright, curved bodies whose returns bounce off walls.
+    road_user: bool,
+}
+
+/// The radar at one frame.
+#[derive(Debug)]
+pub struct Scan<'a> {
+    pub profile: &'a Profile,
+    pub odom_from_radar: Pose,
+    /// Radar velocity in odom (m/s).
+    pub radar_velocity: Vector3<f64>,
+    /// A degraded stretch: half the rays lost, triple clutter.
+    pub degraded: bool,
+}
+
+fn normal(rng: &mut ChaCha8Rng, std: f64) -> f64 {
+    if std > 0.0 {
+        Normal::new(0.0, std).expect("std is positive").sample(rng)
+    } else {
+        0.0
+    }
+}
+
+fn sigmoid(x: f64) -> f64 {
+    1.0 / (1.0 + (-x).exp())
+}
+
+impl Scan<'_> {
+    fn origin(&self) -> Vector3<f64> {
+        self.odom_from_radar.fixed_view::<3, 1>(0, 3).into_owned()
+    }
+
+    /// Azimuth spacing of the rays (rad).
+    fn ray_width_rad(&self) -> f64 {
+        2.0 * self.profile.azimuth_fov_deg.to_radians() / self.profile.rays as f64
+    }
+
+    fn heading(&self) -> f64 {
+        self.odom_from_radar[(1, 0)].atan2(self.odom_from_radar[(0, 0)])
+    }
+
+    /// Simulates the scan against `objects` (the world placed at this frame's time).
+    pub fn run(&self, world: &World, objects: &[Placed], rng: &mut ChaCha8Rng) -> Vec<Detection> {
+        let p = self.profile;
+        let origin = self.origin();
+        let o2 = origin.xy();
+        let heading = self.heading();
+        let forward = Vector2::new(heading.cos(), heading.sin());
+        let visible: Vec<&Placed> = objects
+            .iter()
+            .filter(|o| {
+                let d = o.centre - o2;
+                d.norm() - o.radius < p.max_range_m && d.dot(&forward) > -o.radius
+            })
+            .collect();
+        let fov = p.azimuth_fov_deg.to_radians();
+        let rays = if self.degraded { p.rays / 2 } else { p.rays };
+        let mut returns = Vec::with_capacity(rays / 2);
+        let mut hits: Vec<(f64, usize)> = Vec::new();
+        for i in 0..rays {
+            let az = -fov + (i as f64 + rng.random::<f64>()) * 2.0 * fov / rays as f64;
+            let dir = Vector2::new((heading + az).cos(), (heading + az).sin());
+            hits.clear();
+            hits.extend(visible.iter().enumerate().filter_map(|(k, o)| {
+                o.shape
+                    .intersect(o2, dir)
+                    .filter(|&t| t < p.max_range_m && t > MIN_RANGE_M)
+                    .map(|t| (t, k))
+            }));
+            hits.sort_by(|a, b| a.0.total_cmp(&b.0));
+            self.trace_ray(&visible, &hits, dir, az, rng, &mut returns);
+        }
+        let mut ghosts = Vec::new();
+        for r in &returns {
+            self.ghosts(world, r, rng, &mut ghosts);
+        }
+        returns.extend(ghosts);
+        self.clutter(rng, &mut returns);
+        returns
+            .into_iter()
+            .filter_map(|r| self.measure(&r, rng))
+            .collect()
+    }
+
+    /// Walks one ray's hits nearest first: each illuminated, unoccluded surface may return a point;
+    /// opaque surfaces shadow the elevations they cover for everything behind them.
+    fn trace_ray(
+        &self,
+        objects: &[&Placed],
+        hits: &[(f64, usize)],
+        dir: Vector2<f64>,
+        az: f64,
+        rng: &mut ChaCha8Rng,
+        out: &mut Vec<Return>,
+    ) {
+        let p = self.profile;
+        let h = self.origin().z;
+        let beam = ELEVATION_BEAM_HALF_DEG.to_radians();
+        let mut shadows: Vec<(f64, f64)> = Vec::new();
+        // A scatterer on the road surface (asphalt roughness, markings, drains) somewhere along the ray,
+        // visible unless a nearer opaque object covers its depression angle.
+        let ground = (rng.random::<f64>() < p.ground_return_prob)
+            .then(|| rng.random_range(3.0..p.ground_return_max_range_m));
+        let mut ground_blocked = false;
+        for &(t, k) in hits.iter().take(5) {
+            let o = objects[k];
+            let lo = ((o.z_min - h) / t).atan().max(-beam);
+            let hi = ((o.z_max - h) / t).atan().min(beam);
+            // The part of [lo, hi] not shadowed (shadows clip from below or above).
+            let (mut lo_v, mut hi_v) = (lo, hi);
+            for &(s_lo, s_hi) in &shadows {
+                if s_lo <= lo_v && s_hi > lo_v {
+                    lo_v = s_hi;
+                }
+                if s_hi >= hi_v && s_lo < hi_v {
+                    hi_v = s_lo;
+                }
+            }
+            if lo_v < hi_v {
+                let el = (p.beam_elevation_deg.to_radians()
+                    + normal(rng, p.beam_elevation_std_deg.to_radians()))
+                .clamp(lo_v, hi_v);
+                let cos_incidence = incidence_cos(&o.shape, dir);
+                // Surface swept by this ray, and the chance that it holds a scatterer.
+                let swept_m = t * self.ray_width_rad() / cos_incidence.max(0.2);
+                let p_scatterer =
+                    (swept_m * o.material.scatterers_per_m() * p.scatterer_density_scale).min(1.0);
+                // Walls seen at grazing angles mostly reflect away from the radar.
+                let strength = cos_incidence.max(0.12).sqrt();
+                let (mean, spread) = o.material.rcs_dbsm();
+                let rcs = mean + normal(rng, spread) + normal(rng, p.rcs_fluctuation_db);
+                let gain = p_scatterer * strength;
+                if rng.random::<f64>() < self.detection_probability(rcs, t, az, gain) {
+                    let o2 = self.origin().xy() + t * dir;
+                    let point = Vector3::new(o2.x, o2.y, h + t * el.tan());
+                    let velocity = Vector3::new(o.velocity.x, o.velocity.y, 0.0);
+                    let is_static = o.velocity.norm() == 0.0;
+                    out.push(Return {
+                        point,
+                        velocity,
+                        rcs,
+                        is_static,
+                        road_user: o.material.is_road_user(),
+                    });
+                }
+            }
+            if rng.random::<f64>() >= o.material.transmission() {
+                shadows.push((lo, hi));
+                if let Some(r_g) = ground {
+                    let el_g = (-h / r_g).atan();
+                    ground_blocked |= t < r_g && lo <= el_g && el_g <= hi;
+                }
+                if lo <= -beam && hi >= beam {
+                    break;
+                }
+            }
+        }
+        if let Some(r_g) = ground.filter(|_| !ground_blocked) {
+            let rcs = p.ground_rcs_dbsm + normal(rng, 5.0);
+            if rng.random::<f64>() < self.detection_probability(rcs, r_g, az, 1.0) {
+                let g = self.origin().xy() + r_g * dir;
+                let point = Vector3::new(g.x, g.y, 0.0);
+                out.push(Return {
+                    point,
+                    velocity: Vector3::zeros(),
+                    rcs,
+                    is_static: true,
+                    road_user: false,
+                });
+            }
+        }
+    }
+
+    /// Detection probability of a return of `rcs` at range `t` and azimuth `az`.
+    fn detection_probability(&self, rcs: f64, t: f64, az: f64, gain: f64) -> f64 {
+        let p = self.profile;
+        let threshold = p.rcs_threshold_at_5m_dbsm
+            + p.range_loss_db_per_decade * (t / 5.0).max(0.2).log10()
+            + p.edge_gain_loss_db * (az / p.azimuth_fov_deg.to_radians()).powi(2);
+        gain * sigmoid((rcs - threshold) / p.detection_softness_db)
+    }
+
+    /// Multipath: a road user's return also seen mirrored across a nearby façade, or across the ground.
+    fn ghosts(&self, world: &World, r: &Return, rng: &mut ChaCha8Rng, out: &mut Vec<Return>) {
+        let p = self.profile;
+        let origin = self.origin();
+        let range = (r.point - origin).norm();
+        if r.road_user
+            && rng.random::<f64>() < p.facade_ghost_prob
+            && let Some((a, b)) = nearest_facade(world, r.point.xy(), 15.0)
+        {
+            let e = (b - a).normalize();
+            let mirror = |v: Vector2<f64>, about: Vector2<f64>| {
+                about + 2.0 * e * e.dot(&(v - about)) - (v - about)
+            };
+            let m = mirror(r.point.xy(), a);
+            let vel = 2.0 * e * e.dot(&r.velocity.xy()) - r.velocity.xy();
+            out.push(Return {
+                point: Vector3::new(m.x, m.y, r.point.z),
+                velocity: Vector3::new(vel.x, vel.y, 0.0),
+                rcs: r.rcs - 8.0 + normal(rng, 3.0),
+                is_static: r.is_static,
+                road_user: false,
+            });
+        }
+        if range < 35.0 && rng.random::<f64>() < p.ground_ghost_prob {
+            out.push(Return {
+                point: Vector3::new(r.point.x, r.point.y, -r.point.z),
+                rcs: r.rcs - 6.0,
+                road_user: false,
+                ..*r
+            });
+        }
+    }
+
+    /// Uniform false alarms over the field of view with random Doppler.
+    fn clutter(&self, rng: &mut ChaCha8Rng, out: &mut Vec<Return>) {
+        let p = self.profile;
+        let mean = p.clutter_per_frame * if self.degraded { 3.0 } else { 1.0 };
+        if mean <= 0.0 {
+            return;
+        }
+        let count = Poisson::new(mean).expect("mean is positive").sample(rng) as usize;
+        let fov = p.azimuth_fov_deg.to_radians();
+        for _ in 0..count {
+            let r = rng.random_range(MIN_RANGE_M..p.max_range_m * 0.8);
+            let az = rng.random_range(-fov..fov);
+            let el = rng.random_range(-10.0f64..10.0).to_radians();
+            let local = Vector3::new(
+                r * el.cos() * az.cos(),
+                r * el.cos() * az.sin(),
+                r * el.sin(),
+            );
+            let point = (self.odom_from_radar * local.push(1.0)).xyz();
+            let speed = normal(rng, 1.5);
+            let velocity = speed * (point - self.origin()).normalize();
+            out.push(Return {
+                point,
+                velocity,
+                rcs: -37.0 + normal(rng, 6.0),
+                is_static: false,
+                road_user: false,
+            });
+        }
+    }
+
+    /// Noise in range/azimuth/elevation and velocity, then the radar-frame detection.
+    fn measure(&self, r: &Return, rng: &mut ChaCha8Rng) -> Option<Detection> {
+        let p = self.profile;
+        let radar_from_odom = inverse(&self.odom_from_radar);
+        let local = (radar_from_odom * r.point.push(1.0)).xyz();
+        let range = local.norm() + normal(rng, p.range_noise_m);
+        if range < MIN_RANGE_M {
+            return None;
+        }
+        let az = local.y.atan2(local.x) + normal(rng, p.azimuth_noise_deg.to_radians());
+        let el = (local.z / local.norm()).asin() + normal(rng, p.elevation_noise_deg.to_radians());
+        let unit = Vector3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
+        let xyz = range * unit;
+        // Radial velocity of the true point relative to the radar (positive = receding).
+        let true_unit = (r.point - self.origin()).normalize();
+        let v_r =
+            true_unit.dot(&(r.velocity - self.radar_velocity)) + normal(rng, p.velocity_noise_mps);
+        // Compensation as the radar does it: with its own velocity along the *measured* direction.
+        let radar_velocity_local = radar_from_odom.fixed_view::<3, 3>(0, 0) * self.radar_velocity;
+        let v_r_compensated = v_r + unit.dot(&radar_velocity_local);
+        Some(Detection {
+            xyz: [xyz.x as f32, xyz.y as f32, xyz.z as f32],
+            rcs_dbsm: r.rcs as f32,
+            v_r: v_r as f32,
+            v_r_compensated: v_r_compensated as f32,
+            is_static: r.is_static,
+        })
+    }
+}
+
+/// |cos| of the angle between the ray and the surface normal (1 for round and box shapes).
+fn incidence_cos(shape: &Shape, dir: Vector2<f64>) -> f64 {
+    match *shape {
+        Shape::Segment { a, b } => {
+            let e = (b - a).normalize();
+            (dir.x * e.y - dir.y * e.x).abs()
+        }
+        _ => 1.0,
+    }
+}
+
+fn nearest_facade(
+    world: &World,
+    q: Vector2<f64>,
+    max_dist: f64,
+) -> Option<(Vector2<f64>, Vector2<f64>)> {
+    let mut best = None;
+    let mut best_d = max_dist;
+    for &(a, b) in &world.facades {
+        let e = b - a;
+        let u = ((q - a).dot(&e) / e.norm_squared()).clamp(0.0, 1.0);
+        let d = (a + u * e - q).norm();
+        if d < best_d {
+            best_d = d;
+            best = Some((a, b));
+        }
+    }
+    best
+}
