@@ -167,7 +167,7 @@ impl PointCloud {
     /// Parses `.bin` bytes (see [`PointCloud::read_bin`]); `path` only names the source in errors.
     pub fn from_bin_bytes(path: &Path, bytes: &[u8], fields: &[Field]) -> Result<PointCloud> {
         let point_bytes = 4 * fields.len();
-        if bytes.len() % point_bytes != 0 {
+        if !bytes.len().is_multiple_of(point_bytes) {
             return Err(DataError::MalformedRadarFile {
                 path: path.to_owned(),
                 len_bytes: bytes.len() as u64,
@@ -231,7 +231,7 @@ mod tests {
 
     #[test]
     fn rejects_non_finite_value_naming_the_point() {
-        let mut values = vec![1.0f32; 21];
+        let mut values = [1.0f32; 21];
         values[7 + 4] = f32::NAN; // point 1, v_r
         let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
         let err = PointCloud::from_bin_bytes(Path::new("a.bin"), &bytes, &Field::VOD).unwrap_err();

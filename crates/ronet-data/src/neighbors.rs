@@ -115,7 +115,7 @@ fn nearest_within(
             continue;
         }
         let d = squared_distance(*p, query);
-        if !(d < max_d2) || (best.len() == k && d >= best[k - 1].1) {
+        if d >= max_d2 || (best.len() == k && d >= best[k - 1].1) {
             continue;
         }
         // Insert after every entry with distance <= d: equal distances keep index order.

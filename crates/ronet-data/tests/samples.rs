@@ -1,0 +1,191 @@
+//! Pairs, clips, sequence flip and rigid offsets (ARCHITECTURE §2.5).
+
+mod common;
+
+use common::write_folder;
+use nalgebra::Vector3;
+use ronet_data::geometry::{Pose, inverse, pose_from_ypr, transform_point};
+use ronet_data::samples::{PairFrame, apply_offset, clip_refs, clip_rng, epoch_order};
+use ronet_data::{AugmentConfig, Dataset, PairSample, PreprocessConfig, load_sequences};
+
+/// A static scene seen from a car that drives and turns: frame k holds the world points in radar k.
+fn moving_sequence(dir: &std::path::Path, n: usize) -> Dataset {
+    let world: Vec<Vector3<f64>> = (0..40)
+        .map(|i| {
+            let a = i as f64 * 0.7;
+            Vector3::new(
+                15.0 + 10.0 * a.sin(),
+                8.0 * (1.3 * a).cos(),
+                0.3 * (i % 5) as f64 - 0.6,
+            )
+        })
+        .collect();
+    let poses: Vec<Pose> = (0..n)
+        .map(|k| {
+            let k = k as f64;
+            pose_from_ypr(Vector3::new(0.5 * k, 0.02 * k * k, 0.0), 0.02 * k, 0.0, 0.0)
+        })
+        .collect();
+    let frames: Vec<Vec<[f32; 3]>> = poses
+        .iter()
+        .map(|p| {
+            let inv = inverse(p);
+            world
+                .iter()
+                .map(|w| transform_point(&inv, [w.x as f32, w.y as f32, w.z as f32]))
+                .collect()
+        })
+        .collect();
+    write_folder(dir, "moving", &poses, &frames);
+    let set = load_sequences(dir).unwrap();
+    let pre = PreprocessConfig {
+        num_points: 32,
+        features: vec![],
+        ..Default::default()
+    };
+    Dataset::new(set.sequences, pre).unwrap()
+}
+
+/// Largest distance between `T · source[i]` and the same world point in the target frame. Both frames
+/// hold the same 40 world points; `indices` say which, so the check needs no correspondence search.
+fn residual(pair: &PairSample) -> f32 {
+    let mut worst = 0.0f32;
+    let mut matched = 0;
+    for (i, &si) in pair.source.indices.iter().enumerate() {
+        let Some(j) = pair.target.indices.iter().position(|&ti| ti == si) else {
+            continue;
+        };
+        matched += 1;
+        let p = transform_point(&pair.target_from_source, pair.source.positions[i]);
+        let q = pair.target.positions[j];
+        worst = worst.max((0..3).map(|d| (p[d] - q[d]).abs()).fold(0.0, f32::max));
+    }
+    assert!(matched >= 20, "only {matched} common points");
+    worst
+}
+
+#[test]
+fn target_maps_source_points_into_the_target_frame() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = moving_sequence(dir.path(), 12);
+    for k in 0..11 {
+        assert!(residual(&data.pair(0, k).unwrap()) < 1e-4, "pair {k}");
+    }
+}
+
+#[test]
+fn clips_are_non_overlapping_runs_of_l_pairs() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = moving_sequence(dir.path(), 13); // 12 pairs → 2 clips of 5, 2 pairs dropped
+    let refs = clip_refs(&data.sequences, 5, false);
+    assert_eq!(
+        refs.iter()
+            .map(|c| (c.first_pair, c.reversed))
+            .collect::<Vec<_>>(),
+        [(0, false), (5, false)]
+    );
+    let clip = data
+        .clip(&refs[1], &AugmentConfig::none(), &mut clip_rng(0, 0, 1))
+        .unwrap();
+    assert_eq!(clip.pairs.len(), 5);
+    assert_eq!(clip.pairs[0], data.pair(0, 5).unwrap());
+    let with_flip = clip_refs(&data.sequences, 5, true);
+    assert_eq!(with_flip.len(), 4);
+    assert!(with_flip[2].reversed && with_flip[2].first_pair == 0);
+}
+
+#[test]
+fn flipped_clip_swaps_frames_and_inverts_targets() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = moving_sequence(dir.path(), 11); // 10 pairs
+    let refs = clip_refs(&data.sequences, 5, true);
+    let reversed = refs
+        .iter()
+        .find(|c| c.reversed && c.first_pair == 0)
+        .unwrap();
+    let clip = data
+        .clip(reversed, &AugmentConfig::none(), &mut clip_rng(0, 0, 0))
+        .unwrap();
+    // Reversed pair j joins frames 10-j → 9-j: the forward pair 9-j with frames swapped.
+    for (j, pair) in clip.pairs.iter().enumerate() {
+        let forward = data.pair(0, 9 - j).unwrap();
+        assert_eq!(pair.source, forward.target);
+        assert_eq!(pair.target, forward.source);
+        let identity = pair.target_from_source * forward.target_from_source;
+        assert!((identity - Pose::identity()).abs().max() < 1e-9, "pair {j}");
+        assert!(residual(pair) < 1e-4);
+    }
+}
+
+#[test]
+fn offsets_keep_points_and_target_consistent() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = moving_sequence(dir.path(), 8);
+    let augment = AugmentConfig {
+        offset_translation_std_m: 0.5,
+        offset_yaw_std_deg: 5.0,
+        offset_pitch_std_deg: 1.0,
+        offset_roll_std_deg: 1.0,
+        ..AugmentConfig::default()
+    };
+    let mut rng = clip_rng(7, 0, 0);
+    for _ in 0..20 {
+        let a = augment.draw_offset(&mut rng);
+        for which in [PairFrame::Source, PairFrame::Target] {
+            let mut pair = data.pair(0, 3).unwrap();
+            let before = pair.clone();
+            apply_offset(&mut pair, &a, which);
+            assert_ne!(pair, before, "the offset reaches the points");
+            assert!(residual(&pair) < 1e-5, "{which:?}: {}", residual(&pair));
+        }
+    }
+    // And through the clip loader with random FPS starts.
+    for c in clip_refs(&data.sequences, 3, true) {
+        let clip = data.clip(&c, &augment, &mut clip_rng(7, 1, 0)).unwrap();
+        for pair in &clip.pairs {
+            assert!(residual(pair) < 1e-5);
+        }
+    }
+}
+
+#[test]
+fn augmentation_is_seeded() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = moving_sequence(dir.path(), 12);
+    let refs = clip_refs(&data.sequences, 5, true);
+    let augment = AugmentConfig {
+        offset_yaw_std_deg: 2.0,
+        ..AugmentConfig::default()
+    };
+    let load = |seed, epoch| {
+        data.clip(&refs[1], &augment, &mut clip_rng(seed, epoch, 1))
+            .unwrap()
+    };
+    assert_eq!(load(3, 2), load(3, 2));
+    assert_ne!(load(3, 2), load(3, 3));
+    assert_ne!(load(3, 2), load(4, 2));
+    assert_eq!(epoch_order(50, 1, 2), epoch_order(50, 1, 2));
+    assert_ne!(epoch_order(50, 1, 2), epoch_order(50, 1, 3));
+}
+
+#[test]
+fn empty_frame_after_crop_is_reported_with_its_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let frames = vec![vec![[5.0f32, 0.0, 0.0]], vec![[5.0f32, 0.0, 9.0]]]; // second: above the crop
+    let poses = vec![Pose::identity(), Pose::identity()];
+    write_folder(dir.path(), "e", &poses, &frames);
+    let set = load_sequences(dir.path()).unwrap();
+    let data = Dataset::new(
+        set.sequences,
+        PreprocessConfig {
+            features: vec![],
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let err = data.pair(0, 0).unwrap_err();
+    assert!(
+        err.to_string().contains("e/000001") && err.to_string().contains("0 points"),
+        "{err}"
+    );
+}

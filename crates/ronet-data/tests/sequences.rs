@@ -1,0 +1,324 @@
+//! Sequences from VoD trees and radar-sequence folders: the ground-truth chain, the split table,
+//! gap/jump detection and bad input.
+
+mod common;
+
+use common::{VodTree, ahead_points, write_folder};
+use nalgebra::Vector3;
+use ronet_data::geometry::{Pose, inverse, pose_from_ypr, rotation_angle, translation};
+use ronet_data::sequence::SplitReason;
+use ronet_data::{Calib, DataError, Split, load_sequences};
+
+const TWO_CLIPS: &str = r#"
+source = "test"
+[[clip]]
+name = "a"
+first_frame = 0
+last_frame = 9
+split = "train"
+[[clip]]
+name = "b"
+first_frame = 10
+last_frame = 14
+split = "test"
+"#;
+
+#[test]
+fn pose_chain_matches_a_hand_computed_case() {
+    // Camera moves 1 m along its optical axis (camera z). In radar coordinates that is the third row
+    // of camera_from_radar's rotation: R_cr⁻¹ · (0, 0, 1).
+    let dir = tempfile::tempdir().unwrap();
+    let tree = VodTree::new(dir.path());
+    tree.clips(TWO_CLIPS);
+    tree.frame(0, &ahead_points(), Pose::identity());
+    tree.frame(
+        1,
+        &ahead_points(),
+        pose_from_ypr(Vector3::new(0.0, 0.0, 1.0), 0.0, 0.0, 0.0),
+    );
+    let set = load_sequences(dir.path()).unwrap();
+    let seq = &set.sequences[0];
+    assert_eq!(
+        (seq.name.as_str(), seq.len(), seq.split),
+        ("a", 2, Split::Train)
+    );
+    let t = translation(&seq.poses[1]);
+    let expected = Vector3::new(0.99390751, -0.01183297, 0.1095802);
+    assert!((t - expected).norm() < 1e-3, "{t:?}");
+    assert!(rotation_angle(&seq.poses[1]) < 1e-6);
+    // Target of pair 0 maps frame-0 points into frame 1: the inverse motion.
+    let target = seq.target(0);
+    assert!((translation(&target) + expected).norm() < 1e-3);
+    assert!((seq.path_length_m() - 1.0).abs() < 1e-6);
+}
+
+#[test]
+fn targets_chain_back_to_the_poses() {
+    let dir = tempfile::tempdir().unwrap();
+    let tree = VodTree::new(dir.path());
+    tree.clips(TWO_CLIPS);
+    let c_inv = inverse(&Calib::vod().camera_from_radar);
+    for k in 0..8u32 {
+        let kf = k as f64;
+        let odom_from_radar = pose_from_ypr(
+            Vector3::new(0.4 * kf, 0.05 * kf * kf, 0.01 * kf),
+            0.03 * kf,
+            0.002 * kf,
+            -0.001 * kf,
+        );
+        tree.frame(k, &ahead_points(), odom_from_radar * c_inv);
+    }
+    let seq = &load_sequences(dir.path()).unwrap().sequences[0];
+    let mut pose = Pose::identity();
+    for k in 0..seq.pair_count() {
+        pose *= inverse(&seq.target(k)); // pose_{k+1} = pose_k · inv(T_k)
+        assert!((pose - seq.poses[k + 1]).abs().max() < 1e-9, "pair {k}");
+    }
+}
+
+#[test]
+fn missing_frame_splits_the_sequence_and_is_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    let tree = VodTree::new(dir.path());
+    tree.clips(TWO_CLIPS);
+    tree.straight_run(0, 10, 0.3);
+    std::fs::remove_file(tree.vod.radar_path(4)).unwrap();
+    tree.straight_run(10, 5, 0.3);
+    let set = load_sequences(dir.path()).unwrap();
+    let names: Vec<(&str, usize)> = set
+        .sequences
+        .iter()
+        .map(|s| (s.name.as_str(), s.len()))
+        .collect();
+    assert_eq!(names, [("a.1", 4), ("a.2", 5), ("b", 5)]);
+    assert_eq!(set.cuts.len(), 1);
+    assert!(
+        matches!(&set.cuts[0].reason, SplitReason::MissingFrames { first, count: 1, .. } if first == "00004")
+    );
+    assert!(
+        set.cuts[0].to_string().contains("00004 is missing"),
+        "{}",
+        set.cuts[0]
+    );
+    // Each part starts at identity.
+    assert!(translation(&set.sequences[1].poses[0]).norm() < 1e-9);
+}
+
+#[test]
+fn pose_jump_splits_the_sequence() {
+    let dir = tempfile::tempdir().unwrap();
+    let tree = VodTree::new(dir.path());
+    tree.clips(TWO_CLIPS);
+    let c_inv = inverse(&Calib::vod().camera_from_radar);
+    for k in 0..10u32 {
+        let x = 0.3 * k as f64 + if k >= 6 { 5.0 } else { 0.0 };
+        tree.frame(
+            k,
+            &ahead_points(),
+            pose_from_ypr(Vector3::new(x, 0.0, 0.0), 0.0, 0.0, 0.0) * c_inv,
+        );
+    }
+    let set = load_sequences(dir.path()).unwrap();
+    assert_eq!(
+        set.sequences.iter().map(|s| s.len()).collect::<Vec<_>>(),
+        [6, 4]
+    );
+    let SplitReason::PoseJump {
+        from, to, step_m, ..
+    } = &set.cuts[0].reason
+    else {
+        panic!("{:?}", set.cuts)
+    };
+    assert_eq!((from.as_str(), to.as_str()), ("00005", "00006"));
+    assert!((step_m - 5.3).abs() < 1e-6);
+    assert!(set.cuts[0].to_string().contains("5.30 m"));
+}
+
+#[test]
+fn builtin_split_applies_without_clips_toml() {
+    let dir = tempfile::tempdir().unwrap();
+    let tree = VodTree::new(dir.path());
+    tree.straight_run(1803, 3, 0.3); // delft_4, a test clip
+    tree.straight_run(544, 3, 0.3); // delft_2, train
+    let set = load_sequences(dir.path()).unwrap();
+    let got: Vec<(&str, Split)> = set
+        .sequences
+        .iter()
+        .map(|s| (s.name.as_str(), s.split))
+        .collect();
+    assert_eq!(got, [("delft_2", Split::Train), ("delft_4", Split::Test)]);
+    assert_eq!(set.absent_clips.len(), 22);
+}
+
+#[test]
+fn poses_read_from_lidar_folder_when_radar_has_none() {
+    let dir = tempfile::tempdir().unwrap();
+    let tree = VodTree::new(dir.path());
+    tree.clips(TWO_CLIPS);
+    tree.straight_run(0, 3, 0.5);
+    let lidar = dir.path().join("lidar/training");
+    std::fs::create_dir_all(&lidar).unwrap();
+    std::fs::rename(dir.path().join("radar/training/pose"), lidar.join("pose")).unwrap();
+    let seq = &load_sequences(dir.path()).unwrap().sequences[0];
+    assert!((seq.path_length_m() - 1.0).abs() < 1e-9);
+}
+
+#[test]
+fn malformed_pose_file_names_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let tree = VodTree::new(dir.path());
+    tree.clips(TWO_CLIPS);
+    tree.straight_run(0, 3, 0.5);
+    std::fs::write(
+        tree.vod.pose_path(1),
+        r#"{"mapToCamera": [1,0,0,0, 0,1,0,0, 0,0,1,0, 0,0,0,1]}"#,
+    )
+    .unwrap();
+    let err = load_sequences(dir.path()).unwrap_err();
+    assert!(matches!(err, DataError::MissingOdomPose { .. }), "{err}");
+    assert!(err.to_string().contains("00001.json"), "{err}");
+}
+
+#[test]
+fn radar_file_of_wrong_size_names_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let tree = VodTree::new(dir.path());
+    tree.clips(TWO_CLIPS);
+    tree.straight_run(0, 3, 0.5);
+    std::fs::write(tree.vod.radar_path(2), [0u8; 29]).unwrap();
+    let seq = &load_sequences(dir.path()).unwrap().sequences[0];
+    let err = seq.read_frame(2).unwrap_err();
+    assert!(
+        err.to_string().contains("00002.bin") && err.to_string().contains("29 bytes"),
+        "{err}"
+    );
+}
+
+fn straight_poses(n: usize, step: f64) -> Vec<Pose> {
+    (0..n)
+        .map(|k| pose_from_ypr(Vector3::new(step * k as f64, 0.0, 0.0), 0.0, 0.0, 0.0))
+        .collect()
+}
+
+#[test]
+fn radar_sequence_folders_load_with_fields() {
+    let dir = tempfile::tempdir().unwrap();
+    let frames = vec![vec![[5.0f32, 0.0, 0.0], [6.0, 1.0, 0.5]]; 4];
+    write_folder(
+        &dir.path().join("s1"),
+        "s1",
+        &straight_poses(4, 0.25),
+        &frames,
+    );
+    write_folder(
+        &dir.path().join("s0"),
+        "s0",
+        &straight_poses(4, 0.5),
+        &frames,
+    );
+    let set = load_sequences(dir.path()).unwrap();
+    let names: Vec<&str> = set.sequences.iter().map(|s| s.name.as_str()).collect();
+    assert_eq!(names, ["s0", "s1"]);
+    assert!((set.sequences[1].path_length_m() - 0.75).abs() < 1e-9);
+    let cloud = set.sequences[0].read_frame(3).unwrap();
+    assert_eq!(cloud.len(), 2);
+    assert_eq!(cloud.xyz(1), [6.0, 1.0, 0.5]);
+    // A single folder opens as itself.
+    assert_eq!(
+        load_sequences(&dir.path().join("s1"))
+            .unwrap()
+            .sequences
+            .len(),
+        1
+    );
+}
+
+#[test]
+fn folder_with_missing_frame_is_split() {
+    let dir = tempfile::tempdir().unwrap();
+    let frames = vec![vec![[5.0f32, 0.0, 0.0]]; 6];
+    write_folder(dir.path(), "s", &straight_poses(6, 0.25), &frames);
+    std::fs::remove_file(dir.path().join("frames/000002.bin")).unwrap();
+    let set = load_sequences(dir.path()).unwrap();
+    assert_eq!(
+        set.sequences.iter().map(|s| s.len()).collect::<Vec<_>>(),
+        [2, 3]
+    );
+    assert!(set.cuts[0].to_string().contains("000002"));
+}
+
+#[test]
+fn poses_txt_line_without_12_numbers_names_line() {
+    let dir = tempfile::tempdir().unwrap();
+    write_folder(
+        dir.path(),
+        "s",
+        &straight_poses(3, 0.25),
+        &vec![vec![[5.0f32, 0.0, 0.0]]; 3],
+    );
+    let text = std::fs::read_to_string(dir.path().join("poses.txt")).unwrap();
+    let broken: Vec<String> = text
+        .lines()
+        .enumerate()
+        .map(|(i, l)| {
+            if i == 2 {
+                l.rsplit_once(' ').unwrap().0.to_owned()
+            } else {
+                l.to_owned()
+            }
+        })
+        .collect();
+    std::fs::write(dir.path().join("poses.txt"), broken.join("\n")).unwrap();
+    let err = load_sequences(dir.path()).unwrap_err();
+    assert!(
+        matches!(err, DataError::MalformedPoseLine { line: 3, .. }),
+        "{err}"
+    );
+    assert!(err.to_string().contains("poses.txt:3"), "{err}");
+}
+
+#[test]
+fn pose_count_must_match_sequence_toml() {
+    let dir = tempfile::tempdir().unwrap();
+    write_folder(
+        dir.path(),
+        "s",
+        &straight_poses(3, 0.25),
+        &vec![vec![[5.0f32, 0.0, 0.0]]; 3],
+    );
+    let toml = std::fs::read_to_string(dir.path().join("sequence.toml"))
+        .unwrap()
+        .replace("frames = 3", "frames = 4");
+    std::fs::write(dir.path().join("sequence.toml"), toml).unwrap();
+    let err = load_sequences(dir.path()).unwrap_err();
+    assert!(err.to_string().contains("3 poses for 4 frames"), "{err}");
+}
+
+#[test]
+fn unknown_field_in_sequence_toml_is_rejected() {
+    let dir = tempfile::tempdir().unwrap();
+    write_folder(
+        dir.path(),
+        "s",
+        &straight_poses(3, 0.25),
+        &vec![vec![[5.0f32, 0.0, 0.0]]; 3],
+    );
+    let toml = std::fs::read_to_string(dir.path().join("sequence.toml"))
+        .unwrap()
+        .replace("\"z\"]", "\"z\", \"doppler\"]");
+    std::fs::write(dir.path().join("sequence.toml"), toml).unwrap();
+    let err = load_sequences(dir.path()).unwrap_err();
+    assert!(
+        err.to_string().contains("sequence.toml") && err.to_string().contains("doppler"),
+        "{err}"
+    );
+}
+
+#[test]
+fn unknown_layout_is_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let err = load_sequences(dir.path()).unwrap_err();
+    assert!(matches!(err, DataError::UnknownLayout { .. }), "{err}");
+    let err = load_sequences(&dir.path().join("nope")).unwrap_err();
+    assert!(err.to_string().contains("no such file"), "{err}");
+}

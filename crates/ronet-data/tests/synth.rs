@@ -1,0 +1,185 @@
+//! The synthetic VoD generator: reproducible, readable by the VoD reader, physically consistent, and
+//! inside the realism targets of ARCHITECTURE §2.6.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use nalgebra::{DMatrix, DVector, Vector3};
+use ronet_data::geometry::{inverse, translation};
+use ronet_data::synth::{FRAME_RATE_HZ, ProfileName, SynthOptions, generate};
+use ronet_data::{Field, Split, load_sequences};
+
+fn options(profile: ProfileName, sequences: usize, frames: usize, seed: u64) -> SynthOptions {
+    SynthOptions {
+        profile,
+        custom: None,
+        sequences,
+        frames,
+        seed,
+    }
+}
+
+fn tree_bytes(root: &Path) -> BTreeMap<String, Vec<u8>> {
+    let mut out = BTreeMap::new();
+    let mut stack = vec![root.to_owned()];
+    while let Some(dir) = stack.pop() {
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                stack.push(path);
+            } else {
+                out.insert(
+                    path.strip_prefix(root).unwrap().display().to_string(),
+                    std::fs::read(&path).unwrap(),
+                );
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn same_seed_gives_byte_identical_trees() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b, c) = (
+        dir.path().join("a"),
+        dir.path().join("b"),
+        dir.path().join("c"),
+    );
+    generate(&a, &options(ProfileName::VodLike, 2, 40, 5), false).unwrap();
+    generate(&b, &options(ProfileName::VodLike, 2, 40, 5), false).unwrap();
+    generate(&c, &options(ProfileName::VodLike, 2, 40, 6), false).unwrap();
+    let (ta, tb, tc) = (tree_bytes(&a), tree_bytes(&b), tree_bytes(&c));
+    assert_eq!(
+        ta.len(),
+        2 * 40 * 3 + 2,
+        "velodyne + calib + pose per frame, clips.toml, synth.toml"
+    );
+    assert!(ta == tb, "same seed must give identical bytes");
+    assert_ne!(
+        ta.get("radar/training/velodyne/00000.bin"),
+        tc.get("radar/training/velodyne/00000.bin")
+    );
+}
+
+#[test]
+fn synthetic_tree_reads_back_as_vod_with_its_clips() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("synth");
+    generate(&out, &options(ProfileName::Easy, 5, 30, 1), false).unwrap();
+    let set = load_sequences(&out).unwrap();
+    assert!(set.cuts.is_empty(), "{:?}", set.cuts);
+    let got: Vec<(&str, Split, usize)> = set
+        .sequences
+        .iter()
+        .map(|s| (s.name.as_str(), s.split, s.len()))
+        .collect();
+    assert_eq!(got[0], ("synth_00", Split::Train, 30));
+    assert_eq!(got[4], ("synth_04", Split::Test, 30));
+    assert_eq!(set.by_split(Split::Test).count(), 1);
+    let cloud = set.sequences[2].read_frame(7).unwrap();
+    assert_eq!(cloud.fields(), Field::VOD);
+    assert!(cloud.len() > 50);
+    let poses = std::fs::read_to_string(out.join("radar/training/pose/00000.json")).unwrap();
+    assert_eq!(
+        poses.lines().count(),
+        3,
+        "odom, map and UTM objects, one per line"
+    );
+}
+
+#[test]
+fn doppler_agrees_with_the_ground_truth_motion() {
+    // v_r − v_r_compensated = −r̂ · v_radar for every point: solving for v_radar must give the motion
+    // of the ground-truth poses (finite difference over one frame).
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s");
+    generate(&out, &options(ProfileName::VodLike, 1, 60, 3), false).unwrap();
+    let seq = &load_sequences(&out).unwrap().sequences[0];
+    let (vr, vc) = (seq.fields.iter().position(|&f| f == Field::VR).unwrap(), 5);
+    let mut checked = 0;
+    for k in 10..50 {
+        let cloud = seq.read_frame(k).unwrap();
+        let n = cloud.len();
+        let mut a = DMatrix::zeros(n, 3);
+        let mut b = DVector::zeros(n);
+        for i in 0..n {
+            let p = Vector3::from(cloud.xyz(i).map(f64::from));
+            let unit = p / p.norm();
+            a.set_row(i, &(-unit).transpose());
+            b[i] = (cloud.point(i)[vr] - cloud.point(i)[vc]) as f64;
+        }
+        let x = a.svd(true, true).solve(&b, 1e-9).unwrap();
+        let v = Vector3::new(x[0], x[1], x[2]);
+        let step = inverse(&seq.poses[k]) * seq.poses[k + 1];
+        let v_gt = translation(&step) * FRAME_RATE_HZ;
+        assert!(
+            (v - v_gt).norm() < 0.2,
+            "frame {k}: doppler {v:?} vs poses {v_gt:?}"
+        );
+        checked += 1;
+    }
+    assert_eq!(checked, 40);
+}
+
+#[test]
+fn vod_like_statistics_are_inside_the_targets() {
+    let dir = tempfile::tempdir().unwrap();
+    let report = generate(
+        &dir.path().join("s"),
+        &options(ProfileName::VodLike, 5, 300, 0),
+        false,
+    )
+    .unwrap();
+    assert!(
+        report.stats.within_targets(),
+        "outside: {:?}\n{}",
+        report.stats.failures(),
+        report.stats.to_table()
+    );
+}
+
+#[test]
+fn every_profile_generates_usable_frames() {
+    for profile in [ProfileName::Easy, ProfileName::Hard] {
+        let dir = tempfile::tempdir().unwrap();
+        let report = generate(&dir.path().join("s"), &options(profile, 2, 60, 2), false).unwrap();
+        assert!(
+            report.stats.points_per_frame.p50 > 50.0,
+            "{profile:?}: {}",
+            report.stats.to_table()
+        );
+        assert!(
+            report.stats.step_m.max < 1.5,
+            "{profile:?}: implausible ego step"
+        );
+    }
+}
+
+#[test]
+fn refuses_to_overwrite_without_force_and_leaves_no_partial_tree() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s");
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("keep.txt"), "mine").unwrap();
+    let err = generate(&out, &options(ProfileName::Easy, 1, 5, 0), false).unwrap_err();
+    assert!(err.to_string().contains("--force"), "{err}");
+    assert_eq!(
+        std::fs::read_to_string(out.join("keep.txt")).unwrap(),
+        "mine"
+    );
+    generate(&out, &options(ProfileName::Easy, 1, 5, 0), true).unwrap();
+    assert!(!out.join("keep.txt").exists());
+    let names: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(names, ["s"], "no .partial folder left behind");
+    let err = generate(
+        &dir.path().join("t"),
+        &options(ProfileName::Easy, 0, 5, 0),
+        false,
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("at least 1 sequence"), "{err}");
+}
