@@ -167,7 +167,7 @@ impl Profile {
                 ..vod
             },
             ProfileName::Hard => Profile {
-                cruise_speed_max_mps: 12.0,
+                cruise_speed_max_mps: 14.0,
                 stops_per_min: 1.2,
                 junction_turn_prob: 0.5,
                 parked_car_prob: 0.6,
@@ -183,6 +183,26 @@ impl Profile {
                 degraded_fraction: 0.15,
                 ..vod
             },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shipped_profile_files_equal_the_presets() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/synth");
+        for name in [ProfileName::VodLike, ProfileName::Easy, ProfileName::Hard] {
+            let path = dir.join(format!("{}.toml", name.name()));
+            let file = Profile::read(&path).unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(
+                file,
+                Profile::preset(name),
+                "{} differs from the preset",
+                path.display()
+            );
         }
     }
 }
