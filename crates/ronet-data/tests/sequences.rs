@@ -247,28 +247,23 @@ fn folder_with_missing_frame_is_split() {
     assert!(set.cuts[0].to_string().contains("000002"));
 }
 
+/// A three-frame radar-sequence folder whose `file` is rewritten by `edit`.
+fn folder_with_edit(file: &str, edit: impl FnOnce(&str) -> String) -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    let frames = vec![vec![[5.0f32, 0.0, 0.0]]; 3];
+    write_folder(dir.path(), "s", &straight_poses(3, 0.25), &frames);
+    let path = dir.path().join(file);
+    let text = std::fs::read_to_string(&path).unwrap();
+    std::fs::write(&path, edit(&text)).unwrap();
+    dir
+}
+
 #[test]
 fn poses_txt_line_without_12_numbers_names_line() {
-    let dir = tempfile::tempdir().unwrap();
-    write_folder(
-        dir.path(),
-        "s",
-        &straight_poses(3, 0.25),
-        &vec![vec![[5.0f32, 0.0, 0.0]]; 3],
-    );
-    let text = std::fs::read_to_string(dir.path().join("poses.txt")).unwrap();
-    let broken: Vec<String> = text
-        .lines()
-        .enumerate()
-        .map(|(i, l)| {
-            if i == 2 {
-                l.rsplit_once(' ').unwrap().0.to_owned()
-            } else {
-                l.to_owned()
-            }
-        })
-        .collect();
-    std::fs::write(dir.path().join("poses.txt"), broken.join("\n")).unwrap();
+    // Line 3 loses its last number.
+    let dir = folder_with_edit("poses.txt", |t| {
+        t.trim_end().rsplit_once(' ').unwrap().0.to_owned()
+    });
     let err = load_sequences(dir.path()).unwrap_err();
     assert!(
         matches!(err, DataError::MalformedPoseLine { line: 3, .. }),
@@ -279,38 +274,21 @@ fn poses_txt_line_without_12_numbers_names_line() {
 
 #[test]
 fn pose_count_must_match_sequence_toml() {
-    let dir = tempfile::tempdir().unwrap();
-    write_folder(
-        dir.path(),
-        "s",
-        &straight_poses(3, 0.25),
-        &vec![vec![[5.0f32, 0.0, 0.0]]; 3],
-    );
-    let toml = std::fs::read_to_string(dir.path().join("sequence.toml"))
-        .unwrap()
-        .replace("frames = 3", "frames = 4");
-    std::fs::write(dir.path().join("sequence.toml"), toml).unwrap();
+    let dir = folder_with_edit("sequence.toml", |t| t.replace("frames = 3", "frames = 4"));
     let err = load_sequences(dir.path()).unwrap_err();
     assert!(err.to_string().contains("3 poses for 4 frames"), "{err}");
 }
 
 #[test]
 fn unknown_field_in_sequence_toml_is_rejected() {
-    let dir = tempfile::tempdir().unwrap();
-    write_folder(
-        dir.path(),
-        "s",
-        &straight_poses(3, 0.25),
-        &vec![vec![[5.0f32, 0.0, 0.0]]; 3],
-    );
-    let toml = std::fs::read_to_string(dir.path().join("sequence.toml"))
-        .unwrap()
-        .replace("\"z\"]", "\"z\", \"doppler\"]");
-    std::fs::write(dir.path().join("sequence.toml"), toml).unwrap();
+    let dir = folder_with_edit("sequence.toml", |t| {
+        t.replace("\"z\"]", "\"z\", \"doppler\"]")
+    });
     let err = load_sequences(dir.path()).unwrap_err();
+    let msg = err.to_string();
     assert!(
-        err.to_string().contains("sequence.toml") && err.to_string().contains("doppler"),
-        "{err}"
+        msg.contains("sequence.toml") && msg.contains("doppler"),
+        "{msg}"
     );
 }
 
