@@ -15,6 +15,12 @@ pub fn read_kitti_poses(path: &Path) -> Result<Vec<Pose>> {
 
 /// Parses KITTI pose text; `path` only names the source in errors.
 pub fn parse_kitti_poses(path: &Path, text: &str) -> Result<Vec<Pose>> {
+    Ok(parse_kitti_lines(path, text)?.into_iter().map(|(_, p)| p).collect())
+}
+
+/// Like [`parse_kitti_poses`], with the 1-based line number of each pose (for later checks that
+/// point at the line).
+pub fn parse_kitti_lines(path: &Path, text: &str) -> Result<Vec<(usize, Pose)>> {
     let mut poses = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let content = line.trim();
@@ -43,7 +49,7 @@ pub fn parse_kitti_poses(path: &Path, text: &str) -> Result<Vec<Pose>> {
             n => return Err(bad(format!("{n} numbers"))),
         };
         let array: [f64; 12] = values.try_into().expect("length checked above");
-        poses.push(pose_from_3x4(&array));
+        poses.push((i + 1, pose_from_3x4(&array)));
     }
     Ok(poses)
 }

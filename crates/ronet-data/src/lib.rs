@@ -9,7 +9,8 @@
 //! * [`neighbors`]: reference FPS / kNN / ball query, the oracle of the model's custom ops;
 //! * [`samples`]: pairs, clips, sequence flip and rigid offsets (§2.5);
 //! * [`synth`]: the synthetic VoD generator (§2.6);
-//! * [`inspect`]: per-frame and per-sequence statistics of a data root.
+//! * [`inspect`]: per-frame and per-sequence statistics of a data root;
+//! * [`output`]: atomic files and staged output folders.
 
 pub mod clips;
 pub mod cloud;
@@ -19,6 +20,7 @@ pub mod inspect;
 
 pub mod kitti_poses;
 pub mod neighbors;
+pub mod output;
 pub mod preprocess;
 pub mod radar_sequence;
 pub mod samples;

@@ -25,6 +25,7 @@ use crate::clips::{ClipSpec, ClipTable, Split};
 use crate::cloud::{Field, PointCloud};
 use crate::error::{DataError, Result};
 use crate::geometry::{Pose, inverse, pose_from_ypr};
+use crate::output::StagedDir;
 use crate::preprocess::PreprocessConfig;
 use crate::vod::{Calib, FramePoses, VodRoot};
 pub use profile::{Profile, ProfileName};
@@ -198,29 +199,15 @@ pub fn generate(out: &Path, options: &SynthOptions, replace: bool) -> Result<Syn
         .into_par_iter()
         .map(|i| simulate_sequence(&profile, options.frames, options.seed, i))
         .collect();
-    let partial = partial_dir(out);
-    if partial.exists() {
-        std::fs::remove_dir_all(&partial).map_err(|e| DataError::io(&partial, e))?;
-    }
-    let stats = write_tree(&partial, &table, &sequences, options)?;
-    if out.exists() {
-        std::fs::remove_dir_all(out).map_err(|e| DataError::io(out, e))?;
-    }
-    std::fs::rename(&partial, out).map_err(|e| DataError::io(out, e))?;
+    let staged = StagedDir::new(out)?;
+    let stats = write_tree(staged.path(), &table, &sequences, options)?;
+    staged.publish()?;
     Ok(SynthReport {
         out: out.to_owned(),
         frames: options.sequences * options.frames,
         seconds: started.elapsed().as_secs_f64(),
         stats,
     })
-}
-
-fn partial_dir(out: &Path) -> PathBuf {
-    let name = out
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "synth".into());
-    out.with_file_name(format!(".{name}.partial"))
 }
 
 fn write_file(path: &Path, bytes: &[u8]) -> Result<()> {
