@@ -15,7 +15,10 @@ pub fn read_kitti_poses(path: &Path) -> Result<Vec<Pose>> {
 
 /// Parses KITTI pose text; `path` only names the source in errors.
 pub fn parse_kitti_poses(path: &Path, text: &str) -> Result<Vec<Pose>> {
-    Ok(parse_kitti_lines(path, text)?.into_iter().map(|(_, p)| p).collect())
+    Ok(parse_kitti_lines(path, text)?
+        .into_iter()
+        .map(|(_, p)| p)
+        .collect())
 }
 
 /// Like [`parse_kitti_poses`], with the 1-based line number of each pose (for later checks that

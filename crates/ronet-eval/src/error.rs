@@ -1,0 +1,76 @@
+//! Typed errors of ronet-eval: each names the input that failed.
+
+use std::path::PathBuf;
+
+pub type Result<T, E = EvalError> = std::result::Result<T, E>;
+
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    #[error(transparent)]
+    Data(#[from] ronet_data::DataError),
+
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+
+    #[error(
+        "{path}:{line}: expected 8 numbers `t x y z qx qy qz qw` (TUM), got {message}: `{content}`"
+    )]
+    MalformedTumLine {
+        path: PathBuf,
+        line: usize,
+        message: String,
+        content: String,
+    },
+
+    #[error("{path}:{line}: not a rotation: {message}")]
+    NotARotation {
+        path: PathBuf,
+        line: usize,
+        message: String,
+    },
+
+    #[error("{path}: no poses")]
+    EmptyTrajectory { path: PathBuf },
+
+    #[error(
+        "sequence `{sequence}`: the estimate has {est} poses, the ground truth only {gt} \
+         (pass --allow-longer to ignore the extra poses)"
+    )]
+    EstimateLonger {
+        sequence: String,
+        est: usize,
+        gt: usize,
+    },
+
+    #[error("sequence `{name}` is in {present} but not in {absent}")]
+    UnpairedSequence {
+        name: String,
+        present: String,
+        absent: String,
+    },
+
+    #[error("{path}: no trajectory files (*.txt, *.kitti, *.tum, or folders with poses.txt)")]
+    NoTrajectories { path: PathBuf },
+
+    #[error("{path}: {message}")]
+    MalformedProtocol { path: PathBuf, message: String },
+
+    #[error("invalid protocol: {0}")]
+    InvalidProtocol(String),
+
+    #[error("plot {path}: {message}")]
+    Plot { path: PathBuf, message: String },
+}
+
+impl EvalError {
+    pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        Self::Io {
+            path: path.into(),
+            source,
+        }
+    }
+}

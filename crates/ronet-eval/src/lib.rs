@@ -1,0 +1,23 @@
+//! ronet-eval: evaluate radar odometry the way the CAO-RONet paper's tables do.
+//!
+//! * [`trajectory`]: KITTI and TUM trajectory files, chaining relative poses;
+//! * [`metric`]: the protocol (presets `vod` and `kitti`), segments, RTE/RAE, ATE;
+//! * [`align`]: Umeyama SE(3) alignment;
+//! * [`report`]: [`evaluate`] → [`Report`], tables, CSV, JSON;
+//! * [`plot`]: bird's-eye trajectories and error-vs-length plots (SVG and PNG);
+//! * [`output`]: the `--out` folder;
+//! * [`inputs`]: pairing per-sequence files by name.
+
+pub mod align;
+pub mod error;
+pub mod inputs;
+pub mod metric;
+pub mod output;
+pub mod plot;
+pub mod report;
+pub mod trajectory;
+
+pub use error::{EvalError, Result};
+pub use metric::{Alignment, Averaging, Preset, Protocol};
+pub use report::{EvalOptions, MethodReport, Report, SequenceInput, evaluate};
+pub use trajectory::{Trajectory, TrajectoryFormat};

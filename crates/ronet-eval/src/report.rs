@@ -1,0 +1,370 @@
+//! `evaluate`: sequences of ground-truth and estimated poses → a [`Report`] with the paper's columns,
+//! rendered as a terminal/Markdown table, CSV and JSON.
+
+use std::fmt::Write as _;
+
+use ronet_data::geometry::Pose;
+use serde::Serialize;
+
+use crate::error::{EvalError, Result};
+use crate::metric::{
+    Averaging, ErrorStats, Protocol, Segment, absolute_errors, cumulative_distance, pair_errors,
+    segments,
+};
+
+/// One sequence to evaluate: poses of frame k in frame 0 (any fixed frame) for both sides.
+#[derive(Debug, Clone, Copy)]
+pub struct SequenceInput<'a> {
+    pub name: &'a str,
+    pub gt: &'a [Pose],
+    pub est: &'a [Pose],
+}
+
+/// Mean errors of the segments of one length.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LengthResult {
+    pub length_m: f64,
+    pub segments: usize,
+    /// m/m
+    pub t_rel: Option<f64>,
+    /// deg/m
+    pub r_rel: Option<f64>,
+}
+
+/// The result of one sequence. `t_rel` in m/m and `r_rel` in deg/m (the paper's units); `None` when the
+/// sequence has no segment (it is then left out of the mean).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SequenceResult {
+    pub name: String,
+    pub frames_gt: usize,
+    pub frames_est: usize,
+    pub path_length_m: f64,
+    pub segments: usize,
+    pub t_rel: Option<f64>,
+    pub r_rel: Option<f64>,
+    pub t_rel_percent: Option<f64>,
+    pub r_rel_deg_per_100m: Option<f64>,
+    pub per_length: Vec<LengthResult>,
+    /// Per-pair relative translation error (m) and rotation error (deg).
+    pub rte_m: Option<ErrorStats>,
+    pub rae_deg: Option<ErrorStats>,
+    /// Absolute trajectory error (m) after the protocol's alignment.
+    pub ate_m: Option<ErrorStats>,
+    #[serde(skip)]
+    pub segment_list: Vec<Segment>,
+}
+
+/// The combined result over sequences.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MeanResult {
+    pub t_rel: Option<f64>,
+    pub r_rel: Option<f64>,
+    pub t_rel_percent: Option<f64>,
+    pub r_rel_deg_per_100m: Option<f64>,
+    /// Sequences that have segments (the ones averaged).
+    pub sequences: usize,
+    pub segments: usize,
+    pub averaging: Averaging,
+}
+
+/// Everything `evaluate` produces.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Report {
+    pub preset: String,
+    pub protocol: Protocol,
+    pub sequences: Vec<SequenceResult>,
+    pub mean: MeanResult,
+    /// Per length, pooled over all sequences.
+    pub per_length: Vec<LengthResult>,
+    /// What the evaluation had to adapt to (short estimates, sequences without segments).
+    pub notes: Vec<String>,
+}
+
+/// Options beyond the protocol.
+#[derive(Debug, Clone, Default)]
+pub struct EvalOptions {
+    /// Ignore estimate poses beyond the ground truth instead of failing.
+    pub allow_longer: bool,
+}
+
+fn mean(values: impl Iterator<Item = f64>) -> Option<f64> {
+    let (sum, n) = values.fold((0.0, 0usize), |(s, n), v| (s + v, n + 1));
+    (n > 0).then(|| sum / n as f64)
+}
+
+fn per_length(protocol: &Protocol, segs: &[&Segment]) -> Vec<LengthResult> {
+    protocol
+        .segment_lengths_m
+        .iter()
+        .map(|&len| {
+            let of_len: Vec<&&Segment> = segs.iter().filter(|s| s.length_m == len).collect();
+            LengthResult {
+                length_m: len,
+                segments: of_len.len(),
+                t_rel: mean(of_len.iter().map(|s| s.t_err)),
+                r_rel: mean(of_len.iter().map(|s| s.r_err.to_degrees())),
+            }
+        })
+        .collect()
+}
+
+/// Evaluates one sequence.
+pub fn evaluate_sequence(
+    input: &SequenceInput<'_>,
+    protocol: &Protocol,
+    options: &EvalOptions,
+    notes: &mut Vec<String>,
+) -> Result<SequenceResult> {
+    let SequenceInput { name, gt, est } = *input;
+    if est.len() > gt.len() {
+        if !options.allow_longer {
+            return Err(EvalError::EstimateLonger {
+                sequence: name.to_owned(),
+                est: est.len(),
+                gt: gt.len(),
+            });
+        }
+        notes.push(format!(
+            "{name}: estimate has {} poses, ground truth {}; extra poses ignored",
+            est.len(),
+            gt.len()
+        ));
+    } else if est.len() < gt.len() {
+        notes.push(format!(
+            "{name}: estimate has {} of {} poses; evaluated the overlap",
+            est.len(),
+            gt.len()
+        ));
+    }
+    let segment_list = segments(gt, est, protocol);
+    let (rte, rae) = pair_errors(gt, est);
+    let path_length_m = cumulative_distance(gt).last().copied().unwrap_or(0.0);
+    if segment_list.is_empty() {
+        let shortest = protocol
+            .segment_lengths_m
+            .iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min);
+        notes.push(format!(
+            "{name}: no segment fits (path {path_length_m:.1} m, shortest segment {shortest} m): 0 segments, left out of the mean"
+        ));
+    }
+    let t_rel = mean(segment_list.iter().map(|s| s.t_err));
+    let r_rel = mean(segment_list.iter().map(|s| s.r_err.to_degrees()));
+    let refs: Vec<&Segment> = segment_list.iter().collect();
+    Ok(SequenceResult {
+        name: name.to_owned(),
+        frames_gt: gt.len(),
+        frames_est: est.len(),
+        path_length_m,
+        segments: segment_list.len(),
+        t_rel,
+        r_rel,
+        t_rel_percent: t_rel.map(|t| 100.0 * t),
+        r_rel_deg_per_100m: r_rel.map(|r| 100.0 * r),
+        per_length: per_length(protocol, &refs),
+        rte_m: ErrorStats::of(&rte),
+        rae_deg: ErrorStats::of(&rae),
+        ate_m: ErrorStats::of(&absolute_errors(gt, est, protocol.ate_alignment)),
+        segment_list,
+    })
+}
+
+/// Evaluates sequences with the protocol: the library entry point behind `ronet-eval`.
+pub fn evaluate(
+    inputs: &[SequenceInput<'_>],
+    protocol: &Protocol,
+    options: &EvalOptions,
+) -> Result<Report> {
+    protocol.validate()?;
+    let mut notes = Vec::new();
+    let sequences = inputs
+        .iter()
+        .map(|input| evaluate_sequence(input, protocol, options, &mut notes))
+        .collect::<Result<Vec<_>>>()?;
+    let all: Vec<&Segment> = sequences.iter().flat_map(|s| &s.segment_list).collect();
+    let (t_rel, r_rel) = match protocol.averaging {
+        Averaging::SequenceMean => (
+            mean(sequences.iter().filter_map(|s| s.t_rel)),
+            mean(sequences.iter().filter_map(|s| s.r_rel)),
+        ),
+        Averaging::Pooled => (
+            mean(all.iter().map(|s| s.t_err)),
+            mean(all.iter().map(|s| s.r_err.to_degrees())),
+        ),
+    };
+    let mean = MeanResult {
+        t_rel,
+        r_rel,
+        t_rel_percent: t_rel.map(|t| 100.0 * t),
+        r_rel_deg_per_100m: r_rel.map(|r| 100.0 * r),
+        sequences: sequences.iter().filter(|s| s.segments > 0).count(),
+        segments: all.len(),
+        averaging: protocol.averaging,
+    };
+    Ok(Report {
+        preset: protocol.preset.clone(),
+        protocol: protocol.clone(),
+        per_length: per_length(protocol, &all),
+        sequences,
+        mean,
+        notes,
+    })
+}
+
+/// A report with the name it goes by in tables (a method, or the estimate's file name).
+#[derive(Debug, Clone)]
+pub struct MethodReport {
+    pub method: String,
+    pub report: Report,
+    /// Time per frame of the method, where it was measured.
+    pub ms_per_frame: Option<f64>,
+}
+
+fn cell(v: Option<f64>, digits: usize) -> String {
+    v.map_or_else(|| "n/a".to_owned(), |x| format!("{x:.digits$}"))
+}
+
+/// The paper's layout: one row per method, a (t_rel, r_rel) column pair per sequence, then the mean
+/// (t_rel in m/m, r_rel in deg/m), then ms/frame.
+pub fn markdown_table(rows: &[MethodReport]) -> String {
+    let Some(first) = rows.first() else {
+        return String::new();
+    };
+    let names: Vec<&str> = first
+        .report
+        .sequences
+        .iter()
+        .map(|s| s.name.as_str())
+        .collect();
+    let mut out = String::from("| method |");
+    for n in &names {
+        let _ = write!(out, " {n} t_rel | {n} r_rel |");
+    }
+    out.push_str(" mean t_rel | mean r_rel | ms/frame |\n|---|");
+    out.push_str(&"---|---|".repeat(names.len() + 1));
+    out.push_str("---|\n");
+    for row in rows {
+        let _ = write!(out, "| {} |", row.method);
+        for s in &row.report.sequences {
+            let _ = write!(out, " {} | {} |", cell(s.t_rel, 4), cell(s.r_rel, 4));
+        }
+        let m = &row.report.mean;
+        let _ = writeln!(
+            out,
+            " {} | {} | {} |",
+            cell(m.t_rel, 4),
+            cell(m.r_rel, 4),
+            cell(row.ms_per_frame, 2)
+        );
+    }
+    out
+}
+
+/// Per-sequence details of one report: segments, %, deg/100 m, RTE, RAE, ATE.
+pub fn details_table(report: &Report) -> String {
+    let mut out = String::from(
+        "| sequence | frames | path (m) | segments | t_rel (m/m) | r_rel (deg/m) | t_rel (%) | r_rel (deg/100 m) | RTE mean (m) | RAE mean (deg) | ATE RMSE (m) |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for s in &report.sequences {
+        let _ = writeln!(
+            out,
+            "| {} | {} | {:.1} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            s.name,
+            s.frames_gt,
+            s.path_length_m,
+            s.segments,
+            cell(s.t_rel, 4),
+            cell(s.r_rel, 4),
+            cell(s.t_rel_percent, 2),
+            cell(s.r_rel_deg_per_100m, 2),
+            cell(s.rte_m.map(|e| e.mean), 4),
+            cell(s.rae_deg.map(|e| e.mean), 4),
+            cell(s.ate_m.map(|e| e.rmse), 3),
+        );
+    }
+    let m = &report.mean;
+    let _ = writeln!(
+        out,
+        "| mean ({}) | | | {} | {} | {} | {} | {} | | | |",
+        match m.averaging {
+            Averaging::SequenceMean => "of sequences",
+            Averaging::Pooled => "pooled",
+        },
+        m.segments,
+        cell(m.t_rel, 4),
+        cell(m.r_rel, 4),
+        cell(m.t_rel_percent, 2),
+        cell(m.r_rel_deg_per_100m, 2),
+    );
+    out
+}
+
+/// One CSV row per method and sequence, plus a `mean` row per method.
+pub fn csv(rows: &[MethodReport]) -> String {
+    let mut out = String::from(
+        "method,sequence,frames,segments,t_rel_m_per_m,r_rel_deg_per_m,t_rel_percent,r_rel_deg_per_100m,rte_mean_m,rae_mean_deg,ate_rmse_m,ms_per_frame\n",
+    );
+    let f = |v: Option<f64>| v.map_or_else(String::new, |x| format!("{x}"));
+    for row in rows {
+        let ms = f(row.ms_per_frame);
+        for s in &row.report.sequences {
+            let _ = writeln!(
+                out,
+                "{},{},{},{},{},{},{},{},{},{},{},{ms}",
+                row.method,
+                s.name,
+                s.frames_gt,
+                s.segments,
+                f(s.t_rel),
+                f(s.r_rel),
+                f(s.t_rel_percent),
+                f(s.r_rel_deg_per_100m),
+                f(s.rte_m.map(|e| e.mean)),
+                f(s.rae_deg.map(|e| e.mean)),
+                f(s.ate_m.map(|e| e.rmse)),
+            );
+        }
+        let m = &row.report.mean;
+        let _ = writeln!(
+            out,
+            "{},mean,,{},{},{},{},{},,,,{ms}",
+            row.method,
+            m.segments,
+            f(m.t_rel),
+            f(m.r_rel),
+            f(m.t_rel_percent),
+            f(m.r_rel_deg_per_100m)
+        );
+    }
+    out
+}
+
+/// The JSON document of `--json` for a single report:
+/// `{"preset", "protocol", "sequences": [...], "mean": {...}, "per_length", "notes"}`.
+pub fn report_json(report: &Report) -> serde_json::Value {
+    serde_json::to_value(report).expect("a report serialises")
+}
+
+/// The JSON document for several methods: `{"preset", "methods": [{"method", "sequences", "mean",
+/// "ms_per_frame"}]}`.
+pub fn methods_json(rows: &[MethodReport]) -> serde_json::Value {
+    let methods: Vec<serde_json::Value> = rows
+        .iter()
+        .map(|r| {
+            serde_json::json!({
+                "method": r.method,
+                "sequences": r.report.sequences,
+                "mean": r.report.mean,
+                "ms_per_frame": r.ms_per_frame,
+                "notes": r.report.notes,
+            })
+        })
+        .collect();
+    let preset = rows
+        .first()
+        .map(|r| r.report.preset.clone())
+        .unwrap_or_default();
+    let protocol = rows.first().map(|r| r.report.protocol.clone());
+    serde_json::json!({ "preset": preset, "protocol": protocol, "methods": methods })
+}

@@ -1,0 +1,277 @@
+//! Trajectories on disk: KITTI (12 numbers of the row-major 3x4 per line, optional leading index) and
+//! TUM (`t x y z qx qy qz qw`), both written at full precision; and chaining relative poses.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use nalgebra::{Matrix3, Quaternion, Rotation3, UnitQuaternion, Vector3};
+use ronet_data::geometry::{Pose, inverse, rotation, translation};
+use ronet_data::kitti_poses::{format_kitti_poses, parse_kitti_lines};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{EvalError, Result};
+
+/// Largest accepted deviation of a rotation block from orthonormal (`max |RᵀR − I|`, `|det − 1|`).
+/// Six printed decimals give about 1e-6; a block off by more than this is not a rotation.
+pub const ROTATION_TOLERANCE: f64 = 1e-3;
+
+/// A file format for trajectories.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum TrajectoryFormat {
+    Kitti,
+    Tum,
+}
+
+/// Poses of frames 0..n (pose of frame k in some fixed frame), with timestamps where the file had them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trajectory {
+    pub poses: Vec<Pose>,
+    pub timestamps: Option<Vec<f64>>,
+}
+
+impl Trajectory {
+    pub fn from_poses(poses: Vec<Pose>) -> Trajectory {
+        Trajectory {
+            poses,
+            timestamps: None,
+        }
+    }
+
+    /// `pose_0 = I`, `pose_{k+1} = pose_k · inv(T_k)` for targets `T_k = radar_{k+1}_from_radar_k`
+    /// (ARCHITECTURE §2.5).
+    pub fn from_relative(targets: &[Pose]) -> Trajectory {
+        let mut poses = Vec::with_capacity(targets.len() + 1);
+        poses.push(Pose::identity());
+        for t in targets {
+            let last = *poses.last().expect("starts with the identity");
+            poses.push(last * inverse(t));
+        }
+        Trajectory::from_poses(poses)
+    }
+
+    pub fn len(&self) -> usize {
+        self.poses.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.poses.is_empty()
+    }
+
+    /// Reads a trajectory, detecting the format from the first data line (12/13 numbers: KITTI,
+    /// 8: TUM) unless `format` is given. Every rotation is checked.
+    pub fn read(path: &Path, format: Option<TrajectoryFormat>) -> Result<Trajectory> {
+        let text = std::fs::read_to_string(path).map_err(|e| EvalError::io(path, e))?;
+        let format = format.unwrap_or_else(|| detect_format(&text));
+        let traj = match format {
+            TrajectoryFormat::Kitti => {
+                let lines = parse_kitti_lines(path, &text)?;
+                for (line, pose) in &lines {
+                    check_rotation(path, *line, &rotation(pose))?;
+                }
+                Trajectory::from_poses(lines.into_iter().map(|(_, p)| p).collect())
+            }
+            TrajectoryFormat::Tum => parse_tum(path, &text)?,
+        };
+        if traj.is_empty() {
+            return Err(EvalError::EmptyTrajectory {
+                path: path.to_owned(),
+            });
+        }
+        Ok(traj)
+    }
+
+    /// KITTI text at full precision.
+    pub fn to_kitti(&self) -> String {
+        format_kitti_poses(&self.poses)
+    }
+
+    /// TUM text at full precision; frames without timestamps get `k / frame_rate_hz`.
+    pub fn to_tum(&self, frame_rate_hz: f64) -> String {
+        let mut out = String::with_capacity(self.poses.len() * 120);
+        for (k, pose) in self.poses.iter().enumerate() {
+            let t = self
+                .timestamps
+                .as_ref()
+                .map_or(k as f64 / frame_rate_hz, |ts| ts[k]);
+            let p = translation(pose);
+            let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix(&rotation(pose)));
+            let v = [t, p.x, p.y, p.z, q.i, q.j, q.k, q.w];
+            let words: Vec<String> = v.iter().map(|x| format!("{x:e}")).collect();
+            let _ = writeln!(out, "{}", words.join(" "));
+        }
+        out
+    }
+}
+
+fn detect_format(text: &str) -> TrajectoryFormat {
+    let first = text
+        .lines()
+        .map(str::trim)
+        .find(|l| !l.is_empty() && !l.starts_with('#'));
+    match first.map(|l| l.split_whitespace().count()) {
+        Some(8) => TrajectoryFormat::Tum,
+        _ => TrajectoryFormat::Kitti,
+    }
+}
+
+/// Fails unless `r` is orthonormal with determinant +1 within [`ROTATION_TOLERANCE`].
+pub fn check_rotation(path: &Path, line: usize, r: &Matrix3<f64>) -> Result<()> {
+    let off = (r.transpose() * r - Matrix3::identity()).abs().max();
+    let det = r.determinant();
+    if off > ROTATION_TOLERANCE || (det - 1.0).abs() > ROTATION_TOLERANCE {
+        return Err(EvalError::NotARotation {
+            path: path.to_owned(),
+            line,
+            message: format!(
+                "max |RᵀR − I| = {off:.2e}, det = {det:.6} (tolerance {ROTATION_TOLERANCE:e})"
+            ),
+        });
+    }
+    Ok(())
+}
+
+fn parse_tum(path: &Path, text: &str) -> Result<Trajectory> {
+    let mut poses = Vec::new();
+    let mut times = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let content = line.trim();
+        if content.is_empty() || content.starts_with('#') {
+            continue;
+        }
+        let bad = |message: String| EvalError::MalformedTumLine {
+            path: path.to_owned(),
+            line: i + 1,
+            message,
+            content: content.chars().take(200).collect(),
+        };
+        let mut v = Vec::with_capacity(8);
+        for word in content.split_whitespace() {
+            let x: f64 = word
+                .parse()
+                .map_err(|_| bad(format!("`{word}`, which is not a number")))?;
+            if !x.is_finite() {
+                return Err(bad(format!("a non-finite value `{word}`")));
+            }
+            v.push(x);
+        }
+        if v.len() != 8 {
+            return Err(bad(format!("{} numbers", v.len())));
+        }
+        let q = Quaternion::new(v[7], v[4], v[5], v[6]);
+        if (q.norm() - 1.0).abs() > ROTATION_TOLERANCE {
+            let message = format!("quaternion norm {:.6}, not 1", q.norm());
+            return Err(EvalError::NotARotation {
+                path: path.to_owned(),
+                line: i + 1,
+                message,
+            });
+        }
+        let r = UnitQuaternion::from_quaternion(q).to_rotation_matrix();
+        let mut pose = Pose::identity();
+        pose.fixed_view_mut::<3, 3>(0, 0).copy_from(r.matrix());
+        pose.fixed_view_mut::<3, 1>(0, 3)
+            .copy_from(&Vector3::new(v[1], v[2], v[3]));
+        poses.push(pose);
+        times.push(v[0]);
+    }
+    Ok(Trajectory {
+        poses,
+        timestamps: Some(times),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ronet_data::geometry::pose_from_ypr;
+
+    fn sample() -> Vec<Pose> {
+        (0..5)
+            .map(|k| {
+                pose_from_ypr(
+                    Vector3::new(k as f64 * 0.3, 0.1, -0.02),
+                    0.2 * k as f64,
+                    0.01,
+                    -0.03,
+                )
+            })
+            .collect()
+    }
+
+    fn write(dir: &tempfile::TempDir, name: &str, text: &str) -> std::path::PathBuf {
+        let p = dir.path().join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    }
+
+    #[test]
+    fn kitti_and_tum_round_trip() {
+        let dir = tempfile::tempdir().unwrap();
+        let traj = Trajectory::from_poses(sample());
+        let k = Trajectory::read(&write(&dir, "a.txt", &traj.to_kitti()), None).unwrap();
+        assert_eq!(k, traj);
+        let t = Trajectory::read(&write(&dir, "a.tum", &traj.to_tum(10.0)), None).unwrap();
+        assert_eq!(t.timestamps.as_ref().unwrap()[3], 0.3);
+        for (a, b) in t.poses.iter().zip(&traj.poses) {
+            assert!((a - b).abs().max() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn chaining_relative_poses_inverts_the_targets() {
+        let poses = sample();
+        let targets: Vec<Pose> = poses.windows(2).map(|w| inverse(&w[1]) * w[0]).collect();
+        let chained = Trajectory::from_relative(&targets);
+        let first_inv = inverse(&poses[0]);
+        for (c, p) in chained.poses.iter().zip(&poses) {
+            assert!((c - first_inv * p).abs().max() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn rejects_rotation_blocks_that_are_not_rotations() {
+        let dir = tempfile::tempdir().unwrap();
+        let text = "1 0 0 0 0 1 0 0 0 0 1 0\n1.1 0 0 0 0 1 0 0 0 0 1 0\n";
+        let err = Trajectory::read(&write(&dir, "e.txt", text), None).unwrap_err();
+        assert!(
+            matches!(err, EvalError::NotARotation { line: 2, .. }),
+            "{err}"
+        );
+        assert!(err.to_string().contains("e.txt:2"), "{err}");
+        let mirror = "-1 0 0 0 0 1 0 0 0 0 1 0\n";
+        assert!(
+            Trajectory::read(&write(&dir, "m.txt", mirror), None).is_err(),
+            "det -1 is a reflection"
+        );
+        let tum = "0 0 0 0 0 0 0 2\n";
+        let err = Trajectory::read(&write(&dir, "q.tum", tum), None).unwrap_err();
+        assert!(err.to_string().contains("quaternion norm"), "{err}");
+    }
+
+    #[test]
+    fn rejects_malformed_lines_with_number_and_content() {
+        let dir = tempfile::tempdir().unwrap();
+        let err = Trajectory::read(
+            &write(&dir, "a.txt", "1 0 0 0 0 1 0 0 0 0 1 0\n1 0 0 0 0 1 0\n"),
+            None,
+        )
+        .unwrap_err();
+        let msg = err.to_string();
+        assert!(
+            msg.contains("a.txt:2") && msg.contains("`1 0 0 0 0 1 0`"),
+            "{msg}"
+        );
+        let err = Trajectory::read(
+            &write(&dir, "b.tum", "0 0 0 0 0 0 0 1\n0.1 0 0 inf 0 0 0 1\n"),
+            None,
+        )
+        .unwrap_err();
+        assert!(
+            err.to_string().contains("b.tum:2") && err.to_string().contains("non-finite"),
+            "{err}"
+        );
+        let err = Trajectory::read(&write(&dir, "c.txt", "\n# nothing\n"), None).unwrap_err();
+        assert!(matches!(err, EvalError::EmptyTrajectory { .. }), "{err}");
+    }
+}
