@@ -53,6 +53,13 @@ pub enum EvalError {
         absent: String,
     },
 
+    #[error("sequence `{name}` has two trajectories: {first} and {second}")]
+    DuplicateSequence {
+        name: String,
+        first: PathBuf,
+        second: PathBuf,
+    },
+
     #[error("{path}: no trajectory files (*.txt, *.kitti, *.tum, or folders with poses.txt)")]
     NoTrajectories { path: PathBuf },
 

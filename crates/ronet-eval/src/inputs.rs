@@ -98,6 +98,15 @@ pub fn read_collection(
             path: path.to_owned(),
         });
     }
+    for (i, a) in out.iter().enumerate() {
+        if let Some(b) = out[i + 1..].iter().find(|b| b.name == a.name) {
+            return Err(EvalError::DuplicateSequence {
+                name: a.name.clone(),
+                first: a.path.clone(),
+                second: b.path.clone(),
+            });
+        }
+    }
     Ok(out)
 }
 

@@ -93,18 +93,19 @@ pub fn write_outputs(
     for seq in tracks {
         for (method, poses) in &seq.estimates {
             let traj = Trajectory::from_poses(poses.clone());
-            let base = format!(
-                "trajectories/{}/{}",
-                file_safe(method),
-                file_safe(&seq.name)
-            );
-            std::fs::create_dir_all(dir.join(format!("trajectories/{}", file_safe(method))))
-                .map_err(|e| EvalError::io(dir.join("trajectories"), e))?;
-            put(&format!("{base}.txt"), traj.to_kitti().as_bytes())?;
-            put(
-                &format!("{base}.tum"),
-                traj.to_tum(TUM_FRAME_RATE_HZ).as_bytes(),
-            )?;
+            let texts = [
+                ("kitti", "txt", traj.to_kitti()),
+                ("tum", "tum", traj.to_tum(TUM_FRAME_RATE_HZ)),
+            ];
+            for (format, ext, text) in texts {
+                let folder = format!("trajectories/{format}/{}", file_safe(method));
+                std::fs::create_dir_all(dir.join(&folder))
+                    .map_err(|e| EvalError::io(dir.join(&folder), e))?;
+                put(
+                    &format!("{folder}/{}.{ext}", file_safe(&seq.name)),
+                    text.as_bytes(),
+                )?;
+            }
         }
     }
     std::fs::create_dir_all(dir.join("plots")).map_err(|e| EvalError::io(dir.join("plots"), e))?;

@@ -1,0 +1,269 @@
+//! `ronet-eval --est/--gt` end to end: JSON, the --out folder, and errors as one line with exit 1.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use nalgebra::Vector3;
+use ronet_data::geometry::{Pose, pose_from_ypr};
+use ronet_eval::Trajectory;
+
+fn shared(name: &str) -> Option<PathBuf> {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/data")
+        .join(name);
+    if p.is_dir() {
+        Some(p)
+    } else {
+        eprintln!(
+            "skipping: {} not found (real data lives in ../shared/data)",
+            p.display()
+        );
+        None
+    }
+}
+
+fn eval(args: &[&std::ffi::OsStr]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_ronet-eval"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn json(out: &Output) -> serde_json::Value {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+fn write_traj(path: &Path, poses: &[Pose]) {
+    std::fs::write(path, Trajectory::from_poses(poses.to_vec()).to_kitti()).unwrap();
+}
+
+fn curve(n: usize, yaw_per_frame: f64) -> Vec<Pose> {
+    let mut poses = vec![Pose::identity()];
+    let step = pose_from_ypr(Vector3::new(0.4, 0.0, 0.0), yaw_per_frame, 0.0, 0.0);
+    for _ in 1..n {
+        let last = *poses.last().unwrap();
+        poses.push(last * step);
+    }
+    poses
+}
+
+#[test]
+fn real_ground_truth_against_itself_is_exactly_zero() {
+    let Some(root) = shared("vod-real-xyz") else {
+        return;
+    };
+    let v = json(&eval(&[
+        "--est".as_ref(),
+        root.as_os_str(),
+        "--gt".as_ref(),
+        root.as_os_str(),
+        "--json".as_ref(),
+    ]));
+    assert_eq!(v["preset"], "vod");
+    assert_eq!(v["mean"]["t_rel"], 0.0);
+    assert_eq!(v["mean"]["r_rel"], 0.0);
+    let names: Vec<&str> = v["sequences"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        ["delft_12", "delft_19", "delft_23", "delft_24", "delft_26"]
+    );
+    for s in v["sequences"].as_array().unwrap() {
+        assert!(s["segments"].as_u64().unwrap() > 0, "{s}");
+        assert_eq!(s["t_rel"], 0.0);
+    }
+}
+
+#[test]
+fn out_folder_holds_reports_protocol_trajectories_and_plots() {
+    let dir = tempfile::tempdir().unwrap();
+    let (gt_dir, est_dir, out) = (
+        dir.path().join("gt"),
+        dir.path().join("est"),
+        dir.path().join("out"),
+    );
+    std::fs::create_dir_all(&gt_dir).unwrap();
+    std::fs::create_dir_all(&est_dir).unwrap();
+    for (name, yaw) in [("seq_2", 0.002), ("seq_10", -0.003)] {
+        write_traj(&gt_dir.join(format!("{name}.txt")), &curve(400, yaw));
+        write_traj(&est_dir.join(format!("{name}.txt")), &curve(400, yaw * 1.2));
+    }
+    let out_s = eval(&[
+        "--est".as_ref(),
+        est_dir.as_os_str(),
+        "--gt".as_ref(),
+        gt_dir.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--json".as_ref(),
+    ]);
+    let stdout = json(&out_s);
+    let names: Vec<&str> = stdout["sequences"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["seq_2", "seq_10"], "natural order");
+    assert!(stdout["mean"]["r_rel"].as_f64().unwrap() > 0.0);
+    let file: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    assert_eq!(file, stdout);
+    for f in [
+        "results.md",
+        "results.csv",
+        "protocol.toml",
+        "trajectories/kitti/est/seq_2.txt",
+        "trajectories/tum/est/seq_10.tum",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    for stem in ["trajectory_seq_2", "trajectory_seq_10", "error_vs_length"] {
+        let png = std::fs::read(out.join(format!("plots/{stem}.png"))).unwrap();
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "{stem}.png is a PNG");
+        let svg = std::fs::read_to_string(out.join(format!("plots/{stem}.svg"))).unwrap();
+        assert!(
+            svg.contains("<svg") && svg.contains("ground truth") || stem == "error_vs_length",
+            "{stem}.svg"
+        );
+    }
+    let csv = std::fs::read_to_string(out.join("results.csv")).unwrap();
+    assert_eq!(
+        csv.lines().count(),
+        1 + 2 + 1,
+        "header, two sequences, mean"
+    );
+    let md = std::fs::read_to_string(out.join("results.md")).unwrap();
+    assert!(
+        md.contains("| est |") && md.contains("seq_10 t_rel"),
+        "{md}"
+    );
+    // The written protocol reproduces the run; the written trajectory reproduces the input.
+    let again = json(&eval(&[
+        "--est".as_ref(),
+        out.join("trajectories/kitti/est").as_os_str(),
+        "--gt".as_ref(),
+        gt_dir.as_os_str(),
+        "--protocol".as_ref(),
+        out.join("protocol.toml").as_os_str(),
+        "--json".as_ref(),
+    ]));
+    assert_eq!(again["mean"], stdout["mean"]);
+    let leftovers: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .filter(|n| n.to_string_lossy().starts_with('.'))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+}
+
+#[test]
+fn kitti_preset_is_selectable() {
+    let dir = tempfile::tempdir().unwrap();
+    let gt = dir.path().join("gt.txt");
+    write_traj(&gt, &curve(3000, 0.001));
+    let v = json(&eval(&[
+        "--est".as_ref(),
+        gt.as_os_str(),
+        "--gt".as_ref(),
+        gt.as_os_str(),
+        "--preset".as_ref(),
+        "kitti".as_ref(),
+        "--json".as_ref(),
+    ]));
+    assert_eq!(v["preset"], "kitti");
+    assert_eq!(v["protocol"]["averaging"], "pooled");
+    assert_eq!(v["per_length"][7]["length_m"], 800.0);
+}
+
+fn fails_with(args: &[&std::ffi::OsStr], needle: &str) {
+    let out = eval(args);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
+    assert!(err.contains(needle), "{err}");
+}
+
+#[test]
+fn errors_are_one_line_and_name_the_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let (gt_dir, est_dir) = (dir.path().join("gt"), dir.path().join("est"));
+    std::fs::create_dir_all(&gt_dir).unwrap();
+    std::fs::create_dir_all(&est_dir).unwrap();
+    write_traj(&gt_dir.join("a.txt"), &curve(50, 0.0));
+    write_traj(&gt_dir.join("b.txt"), &curve(50, 0.0));
+    write_traj(&est_dir.join("a.txt"), &curve(50, 0.0));
+    fails_with(
+        &[
+            "--est".as_ref(),
+            est_dir.as_os_str(),
+            "--gt".as_ref(),
+            gt_dir.as_os_str(),
+        ],
+        "sequence `b` is in the ground truth but not in the estimates",
+    );
+    write_traj(&est_dir.join("b.txt"), &curve(60, 0.0));
+    fails_with(
+        &[
+            "--est".as_ref(),
+            est_dir.as_os_str(),
+            "--gt".as_ref(),
+            gt_dir.as_os_str(),
+        ],
+        "--allow-longer",
+    );
+    let ok = eval(&[
+        "--est".as_ref(),
+        est_dir.as_os_str(),
+        "--gt".as_ref(),
+        gt_dir.as_os_str(),
+        "--allow-longer".as_ref(),
+    ]);
+    assert!(ok.status.success());
+    std::fs::write(
+        est_dir.join("b.txt"),
+        "1 0 0 0 0 1 0 0 0 0 1 0\n1 0 0 0 0 1 0 0 0 0 1\n",
+    )
+    .unwrap();
+    fails_with(
+        &[
+            "--est".as_ref(),
+            est_dir.as_os_str(),
+            "--gt".as_ref(),
+            gt_dir.as_os_str(),
+        ],
+        "b.txt:2",
+    );
+    fails_with(
+        &["--gt".as_ref(), gt_dir.as_os_str()],
+        "pass --est EST and --gt GT",
+    );
+    std::fs::write(
+        est_dir.join("b.txt"),
+        Trajectory::from_poses(curve(50, 0.0)).to_kitti(),
+    )
+    .unwrap();
+    std::fs::write(
+        est_dir.join("b.tum"),
+        Trajectory::from_poses(curve(50, 0.0)).to_tum(10.0),
+    )
+    .unwrap();
+    fails_with(
+        &[
+            "--est".as_ref(),
+            est_dir.as_os_str(),
+            "--gt".as_ref(),
+            gt_dir.as_os_str(),
+        ],
+        "sequence `b` has two trajectories",
+    );
+}
