@@ -26,10 +26,18 @@ fn bench(c: &mut Criterion) {
     let est = trajectory(2000, 0.0002, 1.01);
     let protocol = Protocol::preset(Preset::Vod);
     println!("segments: {}", segments(&gt, &est, &protocol).len());
-    c.bench_function("vod segments t_rel/r_rel, 2000 frames", |b| b.iter(|| segments(black_box(&gt), black_box(&est), &protocol)));
-    let inputs = [SequenceInput { name: "s", gt: &gt, est: &est }];
+    c.bench_function("vod segments t_rel/r_rel, 2000 frames", |b| {
+        b.iter(|| segments(black_box(&gt), black_box(&est), &protocol))
+    });
+    let inputs = [SequenceInput {
+        name: "s",
+        gt: &gt,
+        est: &est,
+    }];
     c.bench_function("evaluate (segments + RTE/RAE + ATE), 2000 frames", |b| {
-        b.iter(|| evaluate(black_box(&inputs), &protocol, &EvalOptions::default()).expect("evaluates"))
+        b.iter(|| {
+            evaluate(black_box(&inputs), &protocol, &EvalOptions::default()).expect("evaluates")
+        })
     });
 }
 

@@ -69,6 +69,23 @@ pub enum EvalError {
     #[error("invalid protocol: {0}")]
     InvalidProtocol(String),
 
+    #[error(
+        "method {method} needs radial velocities (v_r), but sequence `{sequence}` only has [{fields}]"
+    )]
+    MissingVelocity {
+        method: String,
+        sequence: String,
+        fields: String,
+    },
+
+    #[error(
+        "unknown method `{0}` (known: icp-po2po, icp-po2pl, gicp, ndt, kiss, doppler, doppler-icp)"
+    )]
+    UnknownMethod(String),
+
+    #[error("{0}")]
+    NoSequences(String),
+
     #[error("plot {path}: {message}")]
     Plot { path: PathBuf, message: String },
 }

@@ -3,12 +3,14 @@
 //! * [`trajectory`]: KITTI and TUM trajectory files, chaining relative poses;
 //! * [`metric`]: the protocol (presets `vod` and `kitti`), segments, RTE/RAE, ATE;
 //! * [`align`]: Umeyama SE(3) alignment;
+//! * [`baselines`]: the classical radar odometry methods and their runner;
 //! * [`report`]: [`evaluate`] → [`Report`], tables, CSV, JSON;
 //! * [`plot`]: bird's-eye trajectories and error-vs-length plots (SVG and PNG);
 //! * [`output`]: the `--out` folder;
 //! * [`inputs`]: pairing per-sequence files by name.
 
 pub mod align;
+pub mod baselines;
 pub mod error;
 pub mod inputs;
 pub mod metric;

@@ -1,0 +1,110 @@
+//! A radar frame as the classical methods see it: points (and radial velocities where the data has
+//! them) with a k-d tree, and per-point local geometry (normals, covariances) from neighbours.
+
+use std::num::NonZero;
+
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use nalgebra::{Matrix3, SymmetricEigen, Vector3};
+
+/// Points of one frame with a k-d tree over them.
+pub struct Cloud {
+    pub points: Vec<Vector3<f64>>,
+    tree: Option<ImmutableKdTree<f64, 3>>,
+}
+
+impl std::fmt::Debug for Cloud {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Cloud({} points)", self.points.len())
+    }
+}
+
+impl Cloud {
+    pub fn new(points: Vec<Vector3<f64>>) -> Cloud {
+        let raw: Vec<[f64; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
+        let tree = (!raw.is_empty()).then(|| ImmutableKdTree::new_from_slice(&raw));
+        Cloud { points, tree }
+    }
+
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    /// The nearest point: (index, squared distance).
+    pub fn nearest(&self, q: &Vector3<f64>) -> Option<(usize, f64)> {
+        let tree = self.tree.as_ref()?;
+        let n = tree.nearest_one::<SquaredEuclidean>(&[q.x, q.y, q.z]);
+        Some((n.item as usize, n.distance))
+    }
+
+    /// The `k` nearest points, nearest first.
+    pub fn knn(&self, q: &Vector3<f64>, k: usize) -> Vec<(usize, f64)> {
+        let (Some(tree), Some(k)) = (self.tree.as_ref(), NonZero::new(k.min(self.len()))) else {
+            return Vec::new();
+        };
+        tree.nearest_n::<SquaredEuclidean>(&[q.x, q.y, q.z], k)
+            .into_iter()
+            .map(|n| (n.item as usize, n.distance))
+            .collect()
+    }
+
+    /// Mean and covariance of each point's `k` nearest neighbours (itself included).
+    pub fn local_covariances(&self, k: usize) -> Vec<(Vector3<f64>, Matrix3<f64>)> {
+        self.points
+            .iter()
+            .map(|p| mean_covariance(self.knn(p, k).iter().map(|&(i, _)| &self.points[i])))
+            .collect()
+    }
+}
+
+/// Mean and (population) covariance of points.
+pub fn mean_covariance<'a>(
+    points: impl Iterator<Item = &'a Vector3<f64>> + Clone,
+) -> (Vector3<f64>, Matrix3<f64>) {
+    let n = points.clone().count().max(1) as f64;
+    let mean = points.clone().sum::<Vector3<f64>>() / n;
+    let cov = points
+        .map(|p| (p - mean) * (p - mean).transpose())
+        .sum::<Matrix3<f64>>()
+        / n;
+    (mean, cov)
+}
+
+/// Eigen-decomposition with eigenvalues ascending.
+pub fn sorted_eigen(c: &Matrix3<f64>) -> (Vector3<f64>, Matrix3<f64>) {
+    let e = SymmetricEigen::new(*c);
+    let mut idx = [0, 1, 2];
+    idx.sort_by(|&a, &b| e.eigenvalues[a].total_cmp(&e.eigenvalues[b]));
+    let values = Vector3::new(
+        e.eigenvalues[idx[0]],
+        e.eigenvalues[idx[1]],
+        e.eigenvalues[idx[2]],
+    );
+    let vectors = Matrix3::from_columns(&[
+        e.eigenvectors.column(idx[0]),
+        e.eigenvectors.column(idx[1]),
+        e.eigenvectors.column(idx[2]),
+    ]);
+    (values, vectors)
+}
+
+/// A covariance with its eigenvalues floored at `min_ratio` of the largest (and at `min_abs`), so
+/// that its inverse exists; `plane_to_plane` replaces them by (ε, 1, 1) as GICP does.
+pub fn regularise(
+    c: &Matrix3<f64>,
+    min_ratio: f64,
+    min_abs: f64,
+    plane_to_plane: bool,
+) -> Matrix3<f64> {
+    let (values, vectors) = sorted_eigen(c);
+    let v = if plane_to_plane {
+        Vector3::new(min_ratio, 1.0, 1.0)
+    } else {
+        let floor = (values[2] * min_ratio).max(min_abs);
+        values.map(|x| x.max(floor))
+    };
+    vectors * Matrix3::from_diagonal(&v) * vectors.transpose()
+}

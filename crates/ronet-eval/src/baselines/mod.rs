@@ -1,0 +1,330 @@
+//! Classical radar odometry baselines on the same frames, preprocessing and metric as the network
+//! (ARCHITECTURE §5.3): ICP point-to-point and point-to-plane, GICP, NDT (the paper's Table I rows),
+//! a KISS-ICP-style scan-to-map pipeline, Doppler ego-velocity, and Doppler-aided ICP.
+//!
+//! Frame-to-frame methods start from a constant-velocity guess (the previous step). A frame that
+//! cannot be registered (too few points or correspondences, an empty frame) keeps the
+//! constant-velocity guess for that step; every such fallback is counted and reported, never NaN.
+
+pub mod cloud;
+pub mod doppler;
+pub mod gicp;
+pub mod icp;
+pub mod kiss;
+pub mod ndt;
+pub mod run;
+pub mod solver;
+
+use nalgebra::Vector3;
+use ronet_data::geometry::Pose;
+use serde::{Deserialize, Serialize};
+
+use cloud::Cloud;
+use doppler::{DopplerConfig, DopplerIcpConfig, doppler_icp_step, doppler_step, ego_velocity};
+use gicp::{GicpConfig, gicp};
+use icp::{Po2plConfig, Po2poConfig, icp_point_to_plane, icp_point_to_point};
+use kiss::{Kiss, KissConfig};
+use ndt::{NdtConfig, ndt};
+
+/// Why one registration failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BaselineError {
+    #[error("too few points (source {source_points}, target {target_points}; need {needed})")]
+    TooFewPoints {
+        source_points: usize,
+        target_points: usize,
+        needed: usize,
+    },
+    #[error("too few correspondences ({found}; need {needed})")]
+    TooFewCorrespondences { found: usize, needed: usize },
+    #[error("the solution is not finite")]
+    NotFinite,
+}
+
+/// `T · p` for a point.
+pub fn transform(t: &Pose, p: &Vector3<f64>) -> Vector3<f64> {
+    t.fixed_view::<3, 3>(0, 0) * p + t.fixed_view::<3, 1>(0, 3)
+}
+
+/// The classical methods.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    IcpPo2po,
+    IcpPo2pl,
+    Gicp,
+    Ndt,
+    Kiss,
+    Doppler,
+    DopplerIcp,
+}
+
+impl Method {
+    pub const ALL: [Method; 7] = [
+        Method::IcpPo2po,
+        Method::IcpPo2pl,
+        Method::Gicp,
+        Method::Ndt,
+        Method::Kiss,
+        Method::Doppler,
+        Method::DopplerIcp,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::IcpPo2po => "icp-po2po",
+            Method::IcpPo2pl => "icp-po2pl",
+            Method::Gicp => "gicp",
+            Method::Ndt => "ndt",
+            Method::Kiss => "kiss",
+            Method::Doppler => "doppler",
+            Method::DopplerIcp => "doppler-icp",
+        }
+    }
+
+    pub fn parse(name: &str) -> Option<Method> {
+        Method::ALL.into_iter().find(|m| m.name() == name)
+    }
+
+    /// True for the methods that need radial velocities.
+    pub fn needs_velocity(self) -> bool {
+        matches!(self, Method::Doppler | Method::DopplerIcp)
+    }
+}
+
+/// What the methods see of each frame: the crop of the network's preprocessing, then at most
+/// `max_points` points by farthest point sampling (no padding: duplicates would double-weight points).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct InputConfig {
+    pub max_points: usize,
+}
+
+impl Default for InputConfig {
+    fn default() -> Self {
+        Self { max_points: 256 }
+    }
+}
+
+/// Every method's parameters: the `[baselines]` TOML section, one table per method.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct BaselineConfig {
+    pub input: InputConfig,
+    pub icp_po2po: Po2poConfig,
+    pub icp_po2pl: Po2plConfig,
+    pub gicp: GicpConfig,
+    pub ndt: NdtConfig,
+    pub kiss: KissConfig,
+    pub doppler: DopplerConfig,
+    pub doppler_icp: DopplerIcpConfig,
+}
+
+impl BaselineConfig {
+    pub fn read(path: &std::path::Path) -> crate::Result<BaselineConfig> {
+        let text = std::fs::read_to_string(path).map_err(|e| crate::EvalError::Io {
+            path: path.to_owned(),
+            source: e,
+        })?;
+        toml::from_str(&text).map_err(|e| crate::EvalError::MalformedProtocol {
+            path: path.to_owned(),
+            message: e.to_string(),
+        })
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("baseline config serialises")
+    }
+}
+
+/// One frame for the methods.
+#[derive(Debug)]
+pub struct RadarFrame {
+    pub cloud: Cloud,
+    /// Raw radial velocity per point, where the data has it.
+    pub radial_velocity: Option<Vec<f64>>,
+}
+
+/// One step of an odometer: the motion from the previous frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Step {
+    pub target_from_source: Pose,
+    /// Set when the step could not be registered and is the constant-velocity guess.
+    pub fallback: Option<BaselineError>,
+}
+
+impl Step {
+    fn registered(t: Pose) -> Step {
+        Step {
+            target_from_source: t,
+            fallback: None,
+        }
+    }
+
+    fn guessed(guess: Pose, why: BaselineError) -> Step {
+        Step {
+            target_from_source: guess,
+            fallback: Some(why),
+        }
+    }
+}
+
+/// A running odometer: frames in, `target_from_source` of each step out.
+pub trait Odometer {
+    /// Consumes the next frame; returns the step from the previous frame (None for the first frame).
+    fn push(&mut self, frame: RadarFrame) -> Option<Step>;
+}
+
+/// A registration function: (source, its velocity, target, its velocity, guess) → target_from_source.
+type RegisterFn<'a> = dyn Fn(
+        &RadarFrame,
+        Option<&Vector3<f64>>,
+        &RadarFrame,
+        Option<&Vector3<f64>>,
+        &Pose,
+    ) -> Result<Pose, BaselineError>
+    + 'a;
+
+/// Frame-to-frame registration with a constant-velocity initial guess (and, for the Doppler
+/// methods, each frame's ego velocity).
+struct FrameToFrame<'a> {
+    register: Box<RegisterFn<'a>>,
+    velocity_config: Option<doppler::VelocityConfig>,
+    previous: Option<RadarFrame>,
+    previous_velocity: Option<Vector3<f64>>,
+    last_step: Pose,
+    frames: u64,
+}
+
+impl<'a> FrameToFrame<'a> {
+    fn new(
+        register: Box<RegisterFn<'a>>,
+        velocity_config: Option<doppler::VelocityConfig>,
+    ) -> Self {
+        FrameToFrame {
+            register,
+            velocity_config,
+            previous: None,
+            previous_velocity: None,
+            last_step: Pose::identity(),
+            frames: 0,
+        }
+    }
+}
+
+impl Odometer for FrameToFrame<'_> {
+    fn push(&mut self, frame: RadarFrame) -> Option<Step> {
+        let velocity = match (&self.velocity_config, &frame.radial_velocity) {
+            (Some(cfg), Some(v_r)) => {
+                Some(ego_velocity(&frame.cloud.points, v_r, cfg, self.frames))
+            }
+            _ => None,
+        };
+        self.frames += 1;
+        let velocity_ok = velocity.as_ref().and_then(|v| v.as_ref().ok()).copied();
+        let previous_velocity = std::mem::replace(&mut self.previous_velocity, velocity_ok);
+        let previous = self.previous.replace(frame)?;
+        let current = self.previous.as_ref().expect("just stored");
+        let guess = self.last_step;
+        let result = match velocity {
+            Some(Err(e)) => Err(e),
+            _ => (self.register)(
+                &previous,
+                previous_velocity.as_ref(),
+                current,
+                velocity_ok.as_ref(),
+                &guess,
+            ),
+        };
+        Some(match result {
+            Ok(t) if t.iter().all(|v| v.is_finite()) => {
+                self.last_step = t;
+                Step::registered(t)
+            }
+            Ok(_) => Step::guessed(guess, BaselineError::NotFinite),
+            Err(e) => Step::guessed(guess, e),
+        })
+    }
+}
+
+struct KissOdometer(Kiss);
+
+impl Odometer for KissOdometer {
+    fn push(&mut self, frame: RadarFrame) -> Option<Step> {
+        let n = frame.cloud.len();
+        let result = if n < 3 {
+            Err(BaselineError::TooFewPoints {
+                source_points: n,
+                target_points: n,
+                needed: 3,
+            })
+        } else {
+            self.0.push(&frame.cloud)
+        };
+        match result {
+            Ok(step) => step.map(Step::registered),
+            Err(e) => self
+                .0
+                .push_prediction(&frame.cloud)
+                .map(|guess| Step::guessed(guess, e)),
+        }
+    }
+}
+
+/// A fresh odometer for one sequence.
+pub fn odometer<'a>(method: Method, cfg: &'a BaselineConfig) -> Box<dyn Odometer + 'a> {
+    fn geometric<'a>(
+        f: impl Fn(&Cloud, &Cloud, &Pose) -> Result<Pose, BaselineError> + 'a,
+    ) -> FrameToFrame<'a> {
+        let step: Box<RegisterFn<'a>> = Box::new(move |s, _, t, _, g| {
+            if s.cloud.len() < 3 || t.cloud.len() < 3 {
+                return Err(BaselineError::TooFewPoints {
+                    source_points: s.cloud.len(),
+                    target_points: t.cloud.len(),
+                    needed: 3,
+                });
+            }
+            f(&s.cloud, &t.cloud, g)
+        });
+        FrameToFrame::new(step, None)
+    }
+    match method {
+        Method::IcpPo2po => Box::new(geometric(move |s, t, g| {
+            icp_point_to_point(s, t, g, &cfg.icp_po2po)
+        })),
+        Method::IcpPo2pl => Box::new(geometric(move |s, t, g| {
+            icp_point_to_plane(s, t, g, &cfg.icp_po2pl)
+        })),
+        Method::Gicp => Box::new(geometric(move |s, t, g| gicp(s, t, g, &cfg.gicp))),
+        Method::Ndt => Box::new(geometric(move |s, t, g| ndt(s, t, g, &cfg.ndt))),
+        Method::Kiss => Box::new(KissOdometer(Kiss::new(cfg.kiss.clone()))),
+        Method::Doppler | Method::DopplerIcp => {
+            let velocity = if method == Method::Doppler {
+                cfg.doppler.velocity.clone()
+            } else {
+                cfg.doppler_icp.velocity.clone()
+            };
+            let step: Box<RegisterFn<'a>> = Box::new(move |s, vs, t, vt, g| {
+                if s.cloud.len() < 3 || t.cloud.len() < 3 {
+                    return Err(BaselineError::TooFewPoints {
+                        source_points: s.cloud.len(),
+                        target_points: t.cloud.len(),
+                        needed: 3,
+                    });
+                }
+                let (Some(vs), Some(vt)) = (vs, vt) else {
+                    return Err(BaselineError::TooFewCorrespondences {
+                        found: 0,
+                        needed: 3,
+                    });
+                };
+                if method == Method::Doppler {
+                    doppler_step(&s.cloud, &t.cloud, vs, vt, g, &cfg.doppler)
+                } else {
+                    doppler_icp_step(&s.cloud, &t.cloud, vs, vt, g, &cfg.doppler_icp)
+                }
+            });
+            Box::new(FrameToFrame::new(step, Some(velocity)))
+        }
+    }
+}

@@ -1,0 +1,276 @@
+//! Each classical method on synthetic pairs with a known transform (clean and with 20 % outliers)
+//! and on degenerate input.
+
+use nalgebra::Vector3;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use ronet_data::geometry::{Pose, inverse, pose_from_ypr, rotation_angle, translation};
+use ronet_eval::baselines::cloud::Cloud;
+use ronet_eval::baselines::doppler::{
+    DopplerIcpConfig, VelocityConfig, doppler_icp_step, ego_velocity,
+};
+use ronet_eval::baselines::gicp::{GicpConfig, gicp};
+use ronet_eval::baselines::icp::{
+    Po2plConfig, Po2poConfig, icp_point_to_plane, icp_point_to_point,
+};
+use ronet_eval::baselines::kiss::{Kiss, KissConfig};
+use ronet_eval::baselines::ndt::{NdtConfig, ndt};
+use ronet_eval::baselines::{
+    BaselineConfig, BaselineError, Method, RadarFrame, odometer, transform,
+};
+
+/// A street-like scene: two façades, a kerb line, poles and a car, ~260 points, in radar coordinates.
+fn scene(rng: &mut ChaCha8Rng) -> Vec<Vector3<f64>> {
+    let mut pts = Vec::new();
+    for i in 0..80 {
+        let x = 4.0 + i as f64 * 0.6;
+        pts.push(Vector3::new(
+            x,
+            9.0 + 0.05 * (i % 3) as f64,
+            rng.random_range(-0.5..4.0),
+        ));
+        pts.push(Vector3::new(x + 0.3, -11.0, rng.random_range(-0.5..5.0)));
+        if i % 2 == 0 {
+            pts.push(Vector3::new(x, -3.8, -0.45));
+        }
+    }
+    for k in 0..8 {
+        for h in 0..4 {
+            pts.push(Vector3::new(
+                8.0 + 7.0 * k as f64,
+                4.5 * if k % 2 == 0 { 1.0 } else { -1.0 },
+                -0.5 + h as f64,
+            ));
+        }
+    }
+    for i in 0..12 {
+        pts.push(Vector3::new(
+            20.0 + 0.4 * i as f64,
+            2.9,
+            0.2 + 0.1 * (i % 4) as f64,
+        ));
+    }
+    pts
+}
+
+struct Pair {
+    source: Vec<Vector3<f64>>,
+    target: Vec<Vector3<f64>>,
+    truth: Pose, // target_from_source
+}
+
+fn pair(outlier_fraction: f64, noise_m: f64, seed: u64) -> Pair {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let world = scene(&mut rng);
+    // The radar moves 0.6 m forward and yaws 1.5°: target_from_source = inv(motion).
+    let motion = pose_from_ypr(Vector3::new(0.6, 0.05, 0.0), 1.5f64.to_radians(), 0.0, 0.0);
+    let truth = inverse(&motion);
+    let jitter = |rng: &mut ChaCha8Rng| {
+        Vector3::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+        ) * noise_m
+    };
+    let source: Vec<Vector3<f64>> = world.iter().map(|p| p + jitter(&mut rng)).collect();
+    let mut target: Vec<Vector3<f64>> = world
+        .iter()
+        .map(|p| transform(&truth, p) + jitter(&mut rng))
+        .collect();
+    let outliers = (outlier_fraction * target.len() as f64) as usize;
+    for i in 0..outliers {
+        // Replace points by clutter anywhere in the field of view.
+        target[(i * 7) % world.len()] = Vector3::new(
+            rng.random_range(3.0..60.0),
+            rng.random_range(-20.0..20.0),
+            rng.random_range(-2.0..3.0),
+        );
+    }
+    Pair {
+        source,
+        target,
+        truth,
+    }
+}
+
+fn error(estimate: &Pose, truth: &Pose) -> (f64, f64) {
+    let e = inverse(estimate) * truth;
+    (translation(&e).norm(), rotation_angle(&e).to_degrees())
+}
+
+type Register = fn(&Cloud, &Cloud, &Pose) -> Result<Pose, BaselineError>;
+
+fn methods() -> Vec<(&'static str, Register)> {
+    vec![
+        ("icp-po2po", |s, t, g| {
+            icp_point_to_point(s, t, g, &Po2poConfig::default())
+        }),
+        ("icp-po2pl", |s, t, g| {
+            icp_point_to_plane(s, t, g, &Po2plConfig::default())
+        }),
+        ("gicp", |s, t, g| gicp(s, t, g, &GicpConfig::default())),
+        ("ndt", |s, t, g| ndt(s, t, g, &NdtConfig::default())),
+    ]
+}
+
+#[test]
+fn every_method_recovers_a_known_transform() {
+    let p = pair(0.0, 0.0, 1);
+    let (s, t) = (Cloud::new(p.source.clone()), Cloud::new(p.target.clone()));
+    for (name, register) in methods() {
+        let est = register(&s, &t, &Pose::identity()).unwrap();
+        let (dt, dr) = error(&est, &p.truth);
+        // Stated tolerances: 2 cm and 0.1° on noise-free data from an identity guess.
+        assert!(dt < 0.02 && dr < 0.1, "{name}: {dt:.4} m, {dr:.4} deg");
+    }
+}
+
+#[test]
+fn methods_tolerate_noise_and_20_percent_outliers() {
+    let p = pair(0.2, 0.05, 2);
+    let (s, t) = (Cloud::new(p.source.clone()), Cloud::new(p.target.clone()));
+    for (name, register) in methods() {
+        let est = register(&s, &t, &Pose::identity()).unwrap();
+        let (dt, dr) = error(&est, &p.truth);
+        // Stated tolerances with 5 cm noise and 20 % clutter: 10 cm and 0.5°.
+        assert!(dt < 0.10 && dr < 0.5, "{name}: {dt:.4} m, {dr:.4} deg");
+    }
+}
+
+#[test]
+fn kiss_tracks_a_constant_motion_with_outliers() {
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let world = scene(&mut rng);
+    let motion = pose_from_ypr(Vector3::new(0.4, 0.0, 0.0), 0.5f64.to_radians(), 0.0, 0.0);
+    let mut kiss = Kiss::new(KissConfig::default());
+    let mut pose = Pose::identity();
+    for k in 0..15 {
+        let radar_from_world = inverse(&pose);
+        let mut frame: Vec<Vector3<f64>> = world
+            .iter()
+            .map(|p| transform(&radar_from_world, p))
+            .collect();
+        for i in 0..frame.len() / 5 {
+            frame[(i * 5 + k) % world.len()] = Vector3::new(
+                rng.random_range(3.0..60.0),
+                rng.random_range(-20.0..20.0),
+                0.0,
+            );
+        }
+        let step = kiss.push(&Cloud::new(frame)).unwrap();
+        if let Some(t) = step {
+            let (dt, dr) = error(&t, &inverse(&motion));
+            assert!(dt < 0.05 && dr < 0.2, "frame {k}: {dt:.4} m, {dr:.4} deg");
+        }
+        pose *= motion;
+    }
+}
+
+#[test]
+fn ego_velocity_ignores_moving_points() {
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    let v = Vector3::new(6.0, 0.3, 0.0);
+    let points: Vec<Vector3<f64>> = scene(&mut rng);
+    let v_r: Vec<f64> = points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let u = p / p.norm();
+            let moving = if i % 5 == 0 {
+                rng.random_range(-8.0..8.0)
+            } else {
+                0.0
+            }; // 20 % movers
+            -u.dot(&v) + moving + rng.random_range(-0.03..0.03)
+        })
+        .collect();
+    let est = ego_velocity(&points, &v_r, &VelocityConfig::default(), 0).unwrap();
+    assert!((est - v).norm() < 0.05, "{est:?}");
+    let still = ego_velocity(
+        &points,
+        &vec![0.01; points.len()],
+        &VelocityConfig::default(),
+        0,
+    )
+    .unwrap();
+    assert_eq!(still, Vector3::zeros(), "zero-velocity test");
+}
+
+#[test]
+fn doppler_icp_recovers_the_transform() {
+    let p = pair(0.2, 0.05, 5);
+    let (s, t) = (Cloud::new(p.source.clone()), Cloud::new(p.target.clone()));
+    // Velocities that integrate (at 13 Hz) to the true motion.
+    let motion = inverse(&p.truth);
+    let v = translation(&motion) * 13.0;
+    let est = doppler_icp_step(
+        &s,
+        &t,
+        &v,
+        &v,
+        &Pose::identity(),
+        &DopplerIcpConfig::default(),
+    )
+    .unwrap();
+    let (dt, dr) = error(&est, &p.truth);
+    assert!(dt < 0.05 && dr < 0.5, "{dt:.4} m, {dr:.4} deg");
+}
+
+fn frame(points: Vec<Vector3<f64>>) -> RadarFrame {
+    let n = points.len();
+    RadarFrame {
+        cloud: Cloud::new(points),
+        radial_velocity: Some(vec![-1.0; n]),
+    }
+}
+
+#[test]
+fn degenerate_input_gives_an_error_or_the_constant_velocity_guess_never_nan() {
+    let cfg = BaselineConfig::default();
+    let good = || frame(pair(0.0, 0.0, 1).source);
+    let line: Vec<Vector3<f64>> = (0..50)
+        .map(|i| Vector3::new(5.0 + i as f64 * 0.5, 0.0, 0.0))
+        .collect();
+    let cases: Vec<(&str, Vec<Vector3<f64>>)> = vec![
+        ("empty", vec![]),
+        (
+            "two points",
+            vec![Vector3::new(5.0, 0.0, 0.0), Vector3::new(6.0, 1.0, 0.0)],
+        ),
+        ("collinear", line),
+    ];
+    for method in Method::ALL {
+        for (what, points) in &cases {
+            let mut odo = odometer(method, &cfg);
+            assert!(odo.push(good()).is_none(), "the first frame has no step");
+            let step = odo.push(frame(points.clone())).expect("a step");
+            assert!(
+                step.target_from_source.iter().all(|v| v.is_finite()),
+                "{}: {what}: NaN pose",
+                method.name()
+            );
+            if *what != "collinear" {
+                assert!(
+                    step.fallback.is_some(),
+                    "{}: {what} should fall back",
+                    method.name()
+                );
+            }
+            // And it keeps going afterwards.
+            let next = odo.push(good()).expect("a step");
+            assert!(
+                next.target_from_source.iter().all(|v| v.is_finite()),
+                "{}: after {what}",
+                method.name()
+            );
+        }
+    }
+    // The registration functions themselves refuse too few points with a clear error.
+    let two = Cloud::new(vec![
+        Vector3::new(5.0, 0.0, 0.0),
+        Vector3::new(6.0, 1.0, 0.0),
+    ]);
+    let err =
+        icp_point_to_point(&two, &two, &Pose::identity(), &Po2poConfig::default()).unwrap_err();
+    assert!(err.to_string().contains("too few"), "{err}");
+}
