@@ -56,14 +56,12 @@ pub struct Profile {
     pub cyclists_per_100m: f64,
     pub pedestrians_per_100m: f64,
     // Sensor.
+    /// Azimuth cells (rays) over the field of view: the angular resolution of occlusion.
     pub rays: usize,
     /// Multiplies every material's scatterers per metre (the overall point density).
     pub scatterer_density_scale: f64,
     pub max_range_m: f64,
     pub azimuth_fov_deg: f64,
-    /// Elevation of the beam's centre and its spread (where on a surface a return comes from).
-    pub beam_elevation_deg: f64,
-    pub beam_elevation_std_deg: f64,
     /// Detection threshold: RCS needed at 5 m (dBsm), rising `range_loss_db_per_decade`·log10(r/5)
     /// (40 for point targets; less for beam-filling surfaces such as façades).
     pub rcs_threshold_at_5m_dbsm: f64,
@@ -105,7 +103,7 @@ impl Profile {
 
     pub fn preset(name: ProfileName) -> Profile {
         let vod = Profile {
-            cruise_speed_min_mps: 1.5,
+            cruise_speed_min_mps: 2.0,
             cruise_speed_max_mps: 13.0,
             accel_mps2: 1.5,
             decel_mps2: 2.0,
@@ -117,8 +115,8 @@ impl Profile {
             straight_radius_m: [60.0, 250.0],
             curve_radius_m: [12.0, 50.0],
             junction_turn_prob: 0.35,
-            facade_offset_m: [8.0, 22.0],
-            facade_gap_prob: 0.2,
+            facade_offset_m: [7.0, 16.0],
+            facade_gap_prob: 0.1,
             parked_car_prob: 0.25,
             pole_spacing_m: [12.0, 35.0],
             tree_spacing_m: [12.0, 35.0],
@@ -127,20 +125,18 @@ impl Profile {
             cyclists_per_100m: 1.0,
             pedestrians_per_100m: 1.5,
             rays: 1000,
-            scatterer_density_scale: 3.8,
+            scatterer_density_scale: 1.6,
             max_range_m: 100.0,
             azimuth_fov_deg: 60.0,
-            beam_elevation_deg: -1.0,
-            beam_elevation_std_deg: 2.0,
             rcs_threshold_at_5m_dbsm: -51.0,
             range_loss_db_per_decade: 30.0,
-            detection_softness_db: 3.0,
+            detection_softness_db: 1.5,
             edge_gain_loss_db: 35.0,
             range_noise_m: 0.08,
-            azimuth_noise_deg: 0.6,
-            elevation_noise_deg: 2.0,
+            azimuth_noise_deg: 0.2,
+            elevation_noise_deg: 1.0,
             velocity_noise_mps: 0.04,
-            rcs_fluctuation_db: 4.0,
+            rcs_fluctuation_db: 1.5,
             facade_ghost_prob: 0.25,
             ground_ghost_prob: 0.08,
             ground_return_prob: 0.1,
@@ -159,8 +155,8 @@ impl Profile {
                 cyclists_per_100m: 0.0,
                 pedestrians_per_100m: 0.0,
                 range_noise_m: 0.03,
-                azimuth_noise_deg: 0.2,
-                elevation_noise_deg: 0.8,
+                azimuth_noise_deg: 0.1,
+                elevation_noise_deg: 0.5,
                 facade_ghost_prob: 0.0,
                 ground_ghost_prob: 0.0,
                 clutter_per_frame: 2.0,

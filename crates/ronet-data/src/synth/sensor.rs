@@ -37,6 +37,17 @@ struct Return {
     road_user: bool,
 }
 
+/// A scatterer in an azimuth cell, placed at this frame's time.
+#[derive(Debug, Clone, Copy)]
+struct Candidate {
+    /// Index into the visible objects.
+    object: usize,
+    pos: Vector2<f64>,
+    range: f64,
+    z: f64,
+    rcs_dbsm: f64,
+}
+
 /// The radar at one frame.
 #[derive(Debug)]
 pub struct Scan<'a> {
@@ -75,25 +86,37 @@ impl Scan<'_> {
     }
 
     /// Simulates the scan against `objects` (the world placed at this frame's time).
-    pub fn run(&self, world: &World, objects: &[Placed], rng: &mut ChaCha8Rng) -> Vec<Detection> {
+    pub fn run(
+        &self,
+        world: &World,
+        objects: &[Placed<'_>],
+        rng: &mut ChaCha8Rng,
+    ) -> Vec<Detection> {
         let p = self.profile;
-        let origin = self.origin();
-        let o2 = origin.xy();
+        let o2 = self.origin().xy();
         let heading = self.heading();
         let forward = Vector2::new(heading.cos(), heading.sin());
-        let visible: Vec<&Placed> = objects
+        let visible: Vec<&Placed<'_>> = objects
             .iter()
             .filter(|o| {
                 let d = o.centre - o2;
                 d.norm() - o.radius < p.max_range_m && d.dot(&forward) > -o.radius
             })
             .collect();
-        let fov = p.azimuth_fov_deg.to_radians();
-        let rays = if self.degraded { p.rays / 2 } else { p.rays };
-        let mut returns = Vec::with_capacity(rays / 2);
+        let cells = self.scatterers_by_cell(&visible);
+        let mut returns = Vec::new();
         let mut hits: Vec<(f64, usize)> = Vec::new();
-        for i in 0..rays {
-            let az = -fov + (i as f64 + rng.random::<f64>()) * 2.0 * fov / rays as f64;
+        for (i, candidates) in cells.iter().enumerate() {
+            // A degraded stretch loses half the cells; a road-surface return may appear in any cell.
+            if self.degraded && rng.random::<bool>() {
+                continue;
+            }
+            let ground = (rng.random::<f64>() < p.ground_return_prob)
+                .then(|| rng.random_range(3.0..p.ground_return_max_range_m));
+            if candidates.is_empty() && ground.is_none() {
+                continue;
+            }
+            let az = -p.azimuth_fov_deg.to_radians() + (i as f64 + 0.5) * self.ray_width_rad();
             let dir = Vector2::new((heading + az).cos(), (heading + az).sin());
             hits.clear();
             hits.extend(visible.iter().enumerate().filter_map(|(k, o)| {
@@ -103,7 +126,15 @@ impl Scan<'_> {
                     .map(|t| (t, k))
             }));
             hits.sort_by(|a, b| a.0.total_cmp(&b.0));
-            self.trace_ray(&visible, &hits, dir, az, rng, &mut returns);
+            self.trace_cell(
+                &visible,
+                &hits,
+                candidates,
+                ground,
+                (dir, az),
+                rng,
+                &mut returns,
+            );
         }
         let mut ghosts = Vec::new();
         for r in &returns {
@@ -117,86 +148,103 @@ impl Scan<'_> {
             .collect()
     }
 
-    /// Walks one ray's hits nearest first: each illuminated, unoccluded surface may return a point;
-    /// opaque surfaces shadow the elevations they cover for everything behind them.
-    fn trace_ray(
+    /// Every scatterer of the visible objects, filed under the azimuth cell (ray) it falls in.
+    fn scatterers_by_cell(&self, visible: &[&Placed<'_>]) -> Vec<Vec<Candidate>> {
+        let p = self.profile;
+        let fov = p.azimuth_fov_deg.to_radians();
+        let width = self.ray_width_rad();
+        let (o2, heading) = (self.origin().xy(), self.heading());
+        let mut cells: Vec<Vec<Candidate>> = vec![Vec::new(); p.rays];
+        for (k, o) in visible.iter().enumerate() {
+            for s in o.scatterers {
+                let pos = o.shape.point_at(s.u);
+                let d = pos - o2;
+                let range = d.norm();
+                if !(MIN_RANGE_M..p.max_range_m).contains(&range) {
+                    continue;
+                }
+                let az = (d.y.atan2(d.x) - heading + std::f64::consts::PI)
+                    .rem_euclid(std::f64::consts::TAU)
+                    - std::f64::consts::PI;
+                if az.abs() >= fov {
+                    continue;
+                }
+                let cell = (((az + fov) / width) as usize).min(p.rays - 1);
+                cells[cell].push(Candidate {
+                    object: k,
+                    pos,
+                    range,
+                    z: s.z,
+                    rcs_dbsm: s.rcs_dbsm,
+                });
+            }
+        }
+        cells
+    }
+
+    /// One azimuth cell: the ray's hits give the opaque occluders (each shadows the elevations it
+    /// covers behind it); every scatterer of the cell that is lit by the beam and not shadowed may be
+    /// detected, with a probability from its RCS, range, azimuth and incidence.
+    #[allow(clippy::too_many_arguments)]
+    fn trace_cell(
         &self,
-        objects: &[&Placed],
+        objects: &[&Placed<'_>],
         hits: &[(f64, usize)],
-        dir: Vector2<f64>,
-        az: f64,
+        candidates: &[Candidate],
+        ground: Option<f64>,
+        (dir, az): (Vector2<f64>, f64),
         rng: &mut ChaCha8Rng,
         out: &mut Vec<Return>,
     ) {
         let p = self.profile;
         let h = self.origin().z;
         let beam = ELEVATION_BEAM_HALF_DEG.to_radians();
-        let mut shadows: Vec<(f64, f64)> = Vec::new();
-        // A scatterer on the road surface (asphalt roughness, markings, drains) somewhere along the ray,
-        // visible unless a nearer opaque object covers its depression angle.
-        let ground = (rng.random::<f64>() < p.ground_return_prob)
-            .then(|| rng.random_range(3.0..p.ground_return_max_range_m));
-        let mut ground_blocked = false;
-        for &(t, k) in hits.iter().take(5) {
-            let o = objects[k];
-            let lo = ((o.z_min - h) / t).atan().max(-beam);
-            let hi = ((o.z_max - h) / t).atan().min(beam);
-            // The part of [lo, hi] not shadowed (shadows clip from below or above).
-            let (mut lo_v, mut hi_v) = (lo, hi);
-            for &(s_lo, s_hi) in &shadows {
-                if s_lo <= lo_v && s_hi > lo_v {
-                    lo_v = s_hi;
-                }
-                if s_hi >= hi_v && s_lo < hi_v {
-                    hi_v = s_lo;
-                }
+        // (range, lowest, highest elevation) of the opaque surfaces on this ray.
+        let occluders: Vec<(f64, f64, f64)> = hits
+            .iter()
+            .take(6)
+            .filter(|&&(_, k)| rng.random::<f64>() >= objects[k].material.transmission())
+            .map(|&(t, k)| {
+                (
+                    t,
+                    ((objects[k].z_min - h) / t).atan(),
+                    ((objects[k].z_max - h) / t).atan(),
+                )
+            })
+            .collect();
+        let shadowed = |range: f64, el: f64| {
+            occluders
+                .iter()
+                .any(|&(t, lo, hi)| t < range - 0.3 && lo <= el && el <= hi)
+        };
+        for c in candidates {
+            let el = ((c.z - h) / c.range).atan();
+            if el.abs() > beam || shadowed(c.range, el) {
+                continue;
             }
-            if lo_v < hi_v {
-                let el = (p.beam_elevation_deg.to_radians()
-                    + normal(rng, p.beam_elevation_std_deg.to_radians()))
-                .clamp(lo_v, hi_v);
-                let cos_incidence = incidence_cos(&o.shape, dir);
-                // Surface swept by this ray, and the chance that it holds a scatterer.
-                let swept_m = t * self.ray_width_rad() / cos_incidence.max(0.2);
-                let p_scatterer =
-                    (swept_m * o.material.scatterers_per_m() * p.scatterer_density_scale).min(1.0);
-                // Walls seen at grazing angles mostly reflect away from the radar.
-                let strength = cos_incidence.max(0.12).sqrt();
-                let (mean, spread) = o.material.rcs_dbsm();
-                let rcs = mean + normal(rng, spread) + normal(rng, p.rcs_fluctuation_db);
-                let gain = p_scatterer * strength;
-                if rng.random::<f64>() < self.detection_probability(rcs, t, az, gain) {
-                    let o2 = self.origin().xy() + t * dir;
-                    let point = Vector3::new(o2.x, o2.y, h + t * el.tan());
-                    let velocity = Vector3::new(o.velocity.x, o.velocity.y, 0.0);
-                    let is_static = o.velocity.norm() == 0.0;
-                    out.push(Return {
-                        point,
-                        velocity,
-                        rcs,
-                        is_static,
-                        road_user: o.material.is_road_user(),
-                    });
-                }
-            }
-            if rng.random::<f64>() >= o.material.transmission() {
-                shadows.push((lo, hi));
-                if let Some(r_g) = ground {
-                    let el_g = (-h / r_g).atan();
-                    ground_blocked |= t < r_g && lo <= el_g && el_g <= hi;
-                }
-                if lo <= -beam && hi >= beam {
-                    break;
-                }
+            let o = objects[c.object];
+            // Walls seen at grazing angles mostly reflect away from the radar.
+            let strength = incidence_cos(&o.shape, dir).max(0.12).sqrt();
+            let rcs = c.rcs_dbsm + normal(rng, p.rcs_fluctuation_db);
+            if rng.random::<f64>() < self.detection_probability(rcs, c.range, az, strength) {
+                let is_static = o.velocity.norm() == 0.0;
+                out.push(Return {
+                    point: Vector3::new(c.pos.x, c.pos.y, c.z),
+                    velocity: Vector3::new(o.velocity.x, o.velocity.y, 0.0),
+                    rcs,
+                    is_static,
+                    road_user: o.material.is_road_user(),
+                });
             }
         }
-        if let Some(r_g) = ground.filter(|_| !ground_blocked) {
+        // A scatterer on the road surface (asphalt roughness, markings, drains), visible unless a
+        // nearer opaque object covers its depression angle.
+        if let Some(r_g) = ground.filter(|&r| !shadowed(r, (-h / r).atan())) {
             let rcs = p.ground_rcs_dbsm + normal(rng, 5.0);
             if rng.random::<f64>() < self.detection_probability(rcs, r_g, az, 1.0) {
                 let g = self.origin().xy() + r_g * dir;
-                let point = Vector3::new(g.x, g.y, 0.0);
                 out.push(Return {
-                    point,
+                    point: Vector3::new(g.x, g.y, 0.0),
                     velocity: Vector3::zeros(),
                     rcs,
                     is_static: true,

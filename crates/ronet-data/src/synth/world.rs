@@ -7,6 +7,9 @@ use rand_chacha::ChaCha8Rng;
 
 use super::profile::Profile;
 
+/// Scatterers on façades sit in the lowest metres (ground floors: doors, windows, bikes, bins).
+const FACADE_SCATTER_HEIGHT_M: f64 = 4.0;
+
 /// Arc-length spacing of the route polyline.
 const ROUTE_STEP_M: f64 = 0.5;
 
@@ -155,11 +158,16 @@ impl Material {
         }
     }
 
-    /// Probability that a ray passes through (vegetation is partly transparent to radar).
+    /// Probability that a ray passes through.
     pub fn transmission(self) -> f64 {
         match self {
             Material::Foliage => 0.55,
             Material::Bush => 0.35,
+            // The radar sees past road users: a bicycle is mostly air, a pedestrian is narrow against
+            // the beam, and returns come from under and around cars (multipath below the chassis).
+            Material::Cyclist => 0.6,
+            Material::Pedestrian => 0.5,
+            Material::Car => 0.25,
             _ => 0.0,
         }
     }
@@ -198,6 +206,48 @@ impl Shape {
             Shape::Segment { a, b } => (0.5 * (a + b), 0.5 * (b - a).norm()),
             Shape::Circle { centre, radius } => (centre, radius),
             Shape::Rect { centre, half, .. } => (centre, half.norm()),
+        }
+    }
+
+    /// Length of the outline that carries scatterers (the segment, the circumference, the perimeter).
+    pub fn perimeter(&self) -> f64 {
+        match *self {
+            Shape::Segment { a, b } => (b - a).norm(),
+            Shape::Circle { radius, .. } => std::f64::consts::TAU * radius,
+            Shape::Rect { half, .. } => 4.0 * (half.x + half.y),
+        }
+    }
+
+    /// The outline point at arc length `u` (from `a` for segments, from angle 0 for circles, from the
+    /// front-left corner counter-clockwise for rectangles, in the shape's current pose).
+    pub fn point_at(&self, u: f64) -> Vector2<f64> {
+        match *self {
+            Shape::Segment { a, b } => a + (b - a).normalize() * u,
+            Shape::Circle { centre, radius } => {
+                centre + radius * Vector2::new((u / radius).cos(), (u / radius).sin())
+            }
+            Shape::Rect { centre, half, yaw } => {
+                let corners = [
+                    (half.x, half.y),
+                    (-half.x, half.y),
+                    (-half.x, -half.y),
+                    (half.x, -half.y),
+                ];
+                let mut rest = u.rem_euclid(self.perimeter());
+                let mut local = Vector2::new(half.x, half.y);
+                for i in 0..4 {
+                    let (a, b) = (corners[i], corners[(i + 1) % 4]);
+                    let (a, b) = (Vector2::new(a.0, a.1), Vector2::new(b.0, b.1));
+                    let len = (b - a).norm();
+                    if rest <= len {
+                        local = a + (b - a) * (rest / len);
+                        break;
+                    }
+                    rest -= len;
+                }
+                let (c, s) = (yaw.cos(), yaw.sin());
+                centre + Vector2::new(c * local.x - s * local.y, s * local.x + c * local.y)
+            }
         }
     }
 
@@ -264,18 +314,31 @@ pub enum Motion {
 }
 
 /// One object of the world.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct Object {
     pub shape: Shape,
     pub z_min: f64,
     pub z_max: f64,
     pub material: Material,
     pub motion: Motion,
+    /// Fixed scattering centres on the outline (sorted by `u`), moving with the object.
+    pub scatterers: Vec<Scatterer>,
+}
+
+/// A fixed scattering centre: where along the object's outline (metres, see [`Shape::point_at`]),
+/// how high above the ground, and how bright. Radar returns come from such persistent centres, which
+/// is what makes consecutive scans registrable.
+#[derive(Debug, Clone, Copy)]
+pub struct Scatterer {
+    pub u: f64,
+    pub z: f64,
+    pub rcs_dbsm: f64,
 }
 
 /// An object where it is at one instant, with its velocity (odom frame, m/s).
 #[derive(Debug, Clone, Copy)]
-pub struct Placed {
+pub struct Placed<'a> {
+    pub scatterers: &'a [Scatterer],
     pub shape: Shape,
     pub centre: Vector2<f64>,
     pub radius: f64,
@@ -321,7 +384,41 @@ impl World {
             world.add_roadside(profile, side, rng);
         }
         world.add_traffic(profile, duration_s, rng);
+        world.add_scatterers(profile, rng);
         world
+    }
+
+    /// Scatters fixed centres over every object's outline: a Poisson number from the material's
+    /// density, uniform along the outline, heights biased low, RCS per centre.
+    fn add_scatterers(&mut self, profile: &Profile, rng: &mut ChaCha8Rng) {
+        for o in &mut self.objects {
+            let length = o.shape.perimeter();
+            let mean = length * o.material.scatterers_per_m() * profile.scatterer_density_scale;
+            let n = if mean > 0.0 {
+                rand_distr::Poisson::new(mean)
+                    .map(|d| rng.sample(d) as usize)
+                    .unwrap_or(0)
+            } else {
+                0
+            };
+            let (rcs_mean, rcs_spread) = o.material.rcs_dbsm();
+            let top = o.z_max.min(o.z_min + FACADE_SCATTER_HEIGHT_M);
+            let mut centres: Vec<Scatterer> = (0..n)
+                .map(|_| {
+                    // Low parts scatter most (bumpers, wheels, ground floors, trunks' bases).
+                    let v: f64 = rng.random();
+                    let shape = v * v;
+                    Scatterer {
+                        u: rng.random_range(0.0..length.max(1e-9)),
+                        z: o.z_min + (top - o.z_min) * shape,
+                        rcs_dbsm: rcs_mean
+                            + rng.sample::<f64, _>(rand_distr::StandardNormal) * rcs_spread,
+                    }
+                })
+                .collect();
+            centres.sort_by(|a, b| a.u.total_cmp(&b.u));
+            o.scatterers = centres;
+        }
     }
 
     fn push_static(&mut self, shape: Shape, z: [f64; 2], material: Material) {
@@ -331,6 +428,7 @@ impl World {
             z_max: z[1],
             material,
             motion: Motion::Static,
+            scatterers: Vec::new(),
         });
     }
 
@@ -513,6 +611,7 @@ impl World {
                 z_max: 1.6,
                 material: Material::Car,
                 motion,
+                scatterers: Vec::new(),
             });
         }
         for _ in 0..count(profile.cyclists_per_100m, rng) {
@@ -529,6 +628,7 @@ impl World {
                 z_max: 1.8,
                 material: Material::Cyclist,
                 motion,
+                scatterers: Vec::new(),
             });
         }
         for _ in 0..count(profile.pedestrians_per_100m, rng) {
@@ -562,19 +662,20 @@ impl World {
                 z_max: rng.random_range(1.5..1.9),
                 material: Material::Pedestrian,
                 motion,
+                scatterers: Vec::new(),
             });
         }
     }
 
     /// Every object present at time `t`, placed, with velocity.
-    pub fn at_time(&self, t: f64) -> Vec<Placed> {
+    pub fn at_time(&self, t: f64) -> Vec<Placed<'_>> {
         self.objects
             .iter()
             .filter_map(|o| self.place(o, t))
             .collect()
     }
 
-    fn place(&self, o: &Object, t: f64) -> Option<Placed> {
+    fn place<'a>(&self, o: &'a Object, t: f64) -> Option<Placed<'a>> {
         let (shape, velocity) = match o.motion {
             Motion::Static => (o.shape, Vector2::zeros()),
             Motion::AlongRoute {
@@ -614,6 +715,7 @@ impl World {
         };
         let (centre, radius) = shape.bounds();
         Some(Placed {
+            scatterers: &o.scatterers,
             shape,
             centre,
             radius,

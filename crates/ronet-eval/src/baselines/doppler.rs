@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use super::cloud::Cloud;
 use super::icp::{Po2poConfig, gauss_newton, icp_point_to_point};
-use super::solver::{point_jacobian, skew};
+use super::solver::skew;
 use super::{BaselineError, transform};
 
 /// Ego-velocity estimation parameters.
@@ -212,11 +212,7 @@ pub fn doppler_icp_step(
                 continue;
             }
             let w = it.kernel.weight(d2, it.kernel_scale_m);
-            ne.add3(
-                &point_jacobian(&pt),
-                &(pt - target.points[j]),
-                &(Matrix3::identity() * w),
-            );
+            ne.add_point(&pt, &(pt - target.points[j]), w);
             found += 1;
         }
         // The translation of T moves as t' = t + ω × t + v under the increment.

@@ -56,10 +56,10 @@ pub struct IterationConfig {
 impl Default for IterationConfig {
     fn default() -> Self {
         Self {
-            max_iterations: 40,
+            max_iterations: 20,
             max_correspondence_m: 1.5,
-            convergence_translation_m: 1e-4,
-            convergence_rotation_deg: 1e-3,
+            convergence_translation_m: 5e-4,
+            convergence_rotation_deg: 5e-3,
             min_correspondences: 6,
             kernel: Kernel::Huber,
             kernel_scale_m: 0.3,
@@ -128,11 +128,7 @@ pub fn icp_point_to_point(
             }
             let r = pt - target.points[j];
             let w = it.kernel.weight(d2, it.kernel_scale_m);
-            ne.add3(
-                &point_jacobian(&pt),
-                &r,
-                &(nalgebra::Matrix3::identity() * w),
-            );
+            ne.add_point(&pt, &r, w);
             found += 1;
         }
         found

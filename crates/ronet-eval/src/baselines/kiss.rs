@@ -11,7 +11,6 @@ use serde::{Deserialize, Serialize};
 
 use super::cloud::Cloud;
 use super::icp::{IterationConfig, Kernel, gauss_newton};
-use super::solver::point_jacobian;
 use super::{BaselineError, transform};
 
 /// KISS parameters.
@@ -182,15 +181,12 @@ impl Kiss {
                     continue;
                 }
                 let w = it.kernel.weight(d2, it.kernel_scale_m);
-                ne.add3(
-                    &point_jacobian(&pt),
-                    &(pt - map.points[j]),
-                    &(nalgebra::Matrix3::identity() * w),
-                );
+                ne.add_point(&pt, &(pt - map.points[j]), w);
                 found += 1;
             }
             found
         })?;
+        super::check_step(&(inverse(&estimate) * last))?;
         self.threshold.update(
             &(inverse(&prediction) * estimate),
             cfg.max_range_m,

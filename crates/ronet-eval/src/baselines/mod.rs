@@ -39,6 +39,39 @@ pub enum BaselineError {
     TooFewCorrespondences { found: usize, needed: usize },
     #[error("the solution is not finite")]
     NotFinite,
+    #[error(
+        "implausible step of {step_m:.2} m / {step_deg:.1} deg (limit {limit_m} m / {limit_deg} deg)"
+    )]
+    ImplausibleStep {
+        step_m: f64,
+        step_deg: f64,
+        limit_m: f64,
+        limit_deg: f64,
+    },
+}
+
+/// The largest motion accepted between consecutive radar frames (~40 m/s at 13 Hz, or a spin): a
+/// larger registration result is a divergence and falls back to the constant-velocity guess, so one
+/// bad frame cannot fling the trajectory away through the velocity model.
+pub const MAX_STEP_M: f64 = 3.0;
+pub const MAX_STEP_DEG: f64 = 15.0;
+
+/// Rejects steps beyond [`MAX_STEP_M`] / [`MAX_STEP_DEG`].
+pub fn check_step(t: &Pose) -> Result<(), BaselineError> {
+    let step_m = ronet_data::geometry::translation(t).norm();
+    let step_deg = ronet_data::geometry::rotation_angle(t).to_degrees();
+    if !(step_m.is_finite() && step_deg.is_finite()) {
+        return Err(BaselineError::NotFinite);
+    }
+    if step_m > MAX_STEP_M || step_deg > MAX_STEP_DEG {
+        return Err(BaselineError::ImplausibleStep {
+            step_m,
+            step_deg,
+            limit_m: MAX_STEP_M,
+            limit_deg: MAX_STEP_DEG,
+        });
+    }
+    Ok(())
 }
 
 /// `T · p` for a point.
@@ -236,12 +269,11 @@ impl Odometer for FrameToFrame<'_> {
                 &guess,
             ),
         };
-        Some(match result {
-            Ok(t) if t.iter().all(|v| v.is_finite()) => {
+        Some(match result.and_then(|t| check_step(&t).map(|()| t)) {
+            Ok(t) => {
                 self.last_step = t;
                 Step::registered(t)
             }
-            Ok(_) => Step::guessed(guess, BaselineError::NotFinite),
             Err(e) => Step::guessed(guess, e),
         })
     }

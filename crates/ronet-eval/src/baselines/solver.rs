@@ -3,6 +3,8 @@
 //! A residual of a transformed point `p' = T p` moves as `∂p'/∂δ = [−[p']×, I]`; every registration
 //! method accumulates its residuals into one [`NormalEquations`] and takes a damped step.
 
+use std::ops::AddAssign;
+
 use nalgebra::{Matrix3, Matrix6, Rotation3, SMatrix, Vector3, Vector6};
 use ronet_data::geometry::Pose;
 
@@ -62,6 +64,25 @@ impl NormalEquations {
         self.residuals += 1;
     }
 
+    /// A point residual `r = p' − q` of the transformed point `p'` with scalar weight `w`: the same as
+    /// `add3(&point_jacobian(p'), r, w·I)`, in closed form (`JᵀJ = [[|p|²I − ppᵀ, [p]×], [−[p]×, I]]`).
+    pub fn add_point(&mut self, p: &Vector3<f64>, r: &Vector3<f64>, w: f64) {
+        let px = skew(p);
+        let ww = Matrix3::identity() * p.norm_squared() - p * p.transpose();
+        self.h.fixed_view_mut::<3, 3>(0, 0).add_assign(ww * w);
+        self.h.fixed_view_mut::<3, 3>(0, 3).add_assign(px * w);
+        self.h.fixed_view_mut::<3, 3>(3, 0).add_assign(px * (-w));
+        self.h
+            .fixed_view_mut::<3, 3>(3, 3)
+            .add_assign(Matrix3::identity() * w);
+        self.g
+            .fixed_view_mut::<3, 1>(0, 0)
+            .add_assign(p.cross(r) * w);
+        self.g.fixed_view_mut::<3, 1>(3, 0).add_assign(r * w);
+        self.cost += w * r.norm_squared();
+        self.residuals += 1;
+    }
+
     /// A scalar residual `r` with row Jacobian `j` and weight `w`.
     pub fn add1(&mut self, j: &Vector6<f64>, r: f64, w: f64) {
         self.h += w * j * j.transpose();
@@ -87,6 +108,15 @@ impl NormalEquations {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn closed_form_point_residual_matches_the_generic_one() {
+        let (p, r) = (Vector3::new(3.0, -1.0, 0.5), Vector3::new(0.1, 0.2, -0.3));
+        let (mut a, mut b) = (NormalEquations::default(), NormalEquations::default());
+        a.add_point(&p, &r, 0.7);
+        b.add3(&point_jacobian(&p), &r, &(Matrix3::identity() * 0.7));
+        assert!((a.h - b.h).abs().max() < 1e-12 && (a.g - b.g).abs().max() < 1e-12);
+    }
 
     #[test]
     fn point_jacobian_matches_finite_differences() {
