@@ -360,3 +360,26 @@ pub fn odometer<'a>(method: Method, cfg: &'a BaselineConfig) -> Box<dyn Odometer
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shipped_baselines_toml_equals_the_defaults() {
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/baselines.toml");
+        let text = std::fs::read_to_string(&path).unwrap();
+        let parsed: BaselineConfig = toml::from_str(&text).unwrap();
+        assert_eq!(
+            parsed,
+            BaselineConfig::default(),
+            "{} differs from the defaults",
+            path.display()
+        );
+        assert_eq!(
+            toml::from_str::<BaselineConfig>(&BaselineConfig::default().to_toml()).unwrap(),
+            BaselineConfig::default()
+        );
+    }
+}
