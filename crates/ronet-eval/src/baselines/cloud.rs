@@ -40,6 +40,22 @@ impl Cloud {
         Some((n.item as usize, n.distance))
     }
 
+    /// Nearest-neighbour pairs of `source` points moved by `t`: `(moved point, index here, squared
+    /// distance)` for every pair closer than `max_d2` — the correspondence step shared by every ICP.
+    pub fn matches<'a>(
+        &'a self,
+        source: &'a [Vector3<f64>],
+        t: &'a ronet_data::Pose,
+        max_d2: f64,
+    ) -> impl Iterator<Item = (Vector3<f64>, usize, f64)> + 'a {
+        source.iter().filter_map(move |p| {
+            let pt = t.fixed_view::<3, 3>(0, 0) * p + t.fixed_view::<3, 1>(0, 3);
+            self.nearest(&pt)
+                .filter(|&(_, d2)| d2 <= max_d2)
+                .map(|(j, d2)| (pt, j, d2))
+        })
+    }
+
     /// The `k` nearest points, nearest first.
     pub fn knn(&self, q: &Vector3<f64>, k: usize) -> Vec<(usize, f64)> {
         let (Some(tree), Some(k)) = (self.tree.as_ref(), NonZero::new(k.min(self.len()))) else {

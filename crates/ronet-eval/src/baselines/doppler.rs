@@ -9,10 +9,10 @@ use rand_chacha::ChaCha8Rng;
 use ronet_data::geometry::{Pose, inverse, rotation, translation};
 use serde::{Deserialize, Serialize};
 
+use super::BaselineError;
 use super::cloud::Cloud;
 use super::icp::{Po2poConfig, gauss_newton, icp_point_to_point};
 use super::solver::skew;
-use super::{BaselineError, transform};
 
 /// Ego-velocity estimation parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -203,14 +203,7 @@ pub fn doppler_icp_step(
     let max_d2 = it.max_correspondence_m.powi(2);
     gauss_newton(&prior, it, |t, ne| {
         let mut found = 0;
-        for p in &source.points {
-            let pt = transform(t, p);
-            let Some((j, d2)) = target.nearest(&pt) else {
-                continue;
-            };
-            if d2 > max_d2 {
-                continue;
-            }
+        for (pt, j, d2) in target.matches(&source.points, t, max_d2) {
             let w = it.kernel.weight(d2, it.kernel_scale_m);
             ne.add_point(&pt, &(pt - target.points[j]), w);
             found += 1;

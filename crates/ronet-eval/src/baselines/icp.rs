@@ -5,9 +5,9 @@ use nalgebra::Vector3;
 use ronet_data::geometry::Pose;
 use serde::{Deserialize, Serialize};
 
+use super::BaselineError;
 use super::cloud::{Cloud, sorted_eigen};
 use super::solver::{NormalEquations, exp_se3, point_jacobian};
-use super::{BaselineError, transform};
 
 /// Robust kernel on the residual norm.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -118,14 +118,7 @@ pub fn icp_point_to_point(
     let max_d2 = it.max_correspondence_m.powi(2);
     gauss_newton(guess, it, |t, ne| {
         let mut found = 0;
-        for p in &source.points {
-            let pt = transform(t, p);
-            let Some((j, d2)) = target.nearest(&pt) else {
-                continue;
-            };
-            if d2 > max_d2 {
-                continue;
-            }
+        for (pt, j, d2) in target.matches(&source.points, t, max_d2) {
             let r = pt - target.points[j];
             let w = it.kernel.weight(d2, it.kernel_scale_m);
             ne.add_point(&pt, &r, w);
@@ -185,14 +178,7 @@ pub fn icp_point_to_plane(
     let max_d2 = it.max_correspondence_m.powi(2);
     gauss_newton(guess, it, |t, ne| {
         let mut found = 0;
-        for p in &source.points {
-            let pt = transform(t, p);
-            let Some((j, d2)) = target.nearest(&pt) else {
-                continue;
-            };
-            if d2 > max_d2 {
-                continue;
-            }
+        for (pt, j, d2) in target.matches(&source.points, t, max_d2) {
             let r = pt - target.points[j];
             let jac = point_jacobian(&pt);
             match normals[j] {

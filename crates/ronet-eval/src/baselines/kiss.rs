@@ -172,14 +172,7 @@ impl Kiss {
         let max_d2 = it.max_correspondence_m.powi(2);
         let estimate = gauss_newton(&prediction, &it, |t, ne| {
             let mut found = 0;
-            for p in &frame.points {
-                let pt = transform(t, p);
-                let Some((j, d2)) = map.nearest(&pt) else {
-                    continue;
-                };
-                if d2 > max_d2 {
-                    continue;
-                }
+            for (pt, j, d2) in map.matches(&frame.points, t, max_d2) {
                 let w = it.kernel.weight(d2, it.kernel_scale_m);
                 ne.add_point(&pt, &(pt - map.points[j]), w);
                 found += 1;
