@@ -142,9 +142,9 @@ impl Material {
         }
     }
 
-    /// Discrete scatterers per metre of surface (as seen across the ray): a ray sweeping `w` metres of
-    /// surface finds one with probability `w × density`. Thin objects carry dense scatterers so a
-    /// pole still gives a point or two; smooth panels (kerbs, car doors) few.
+    /// Mean number of fixed scattering centres per metre of outline (times the profile's
+    /// `scatterer_density_scale`). Thin objects carry dense centres so a pole still gives a point or
+    /// two; smooth panels (kerbs, car doors) few.
     pub fn scatterers_per_m(self) -> f64 {
         match self {
             Material::Facade => 2.0,
