@@ -75,9 +75,13 @@ pub fn pose_from_ypr(translation: Vector3<f64>, yaw: f64, pitch: f64, roll: f64)
 
 /// Applies a pose to a point.
 pub fn transform_point(p: &Pose, x: [f32; 3]) -> [f32; 3] {
-    let v = p.fixed_view::<3, 3>(0, 0) * Vector3::new(x[0] as f64, x[1] as f64, x[2] as f64)
-        + translation(p);
+    let v = transform_vector(p, &Vector3::new(x[0] as f64, x[1] as f64, x[2] as f64));
     [v.x as f32, v.y as f32, v.z as f32]
+}
+
+/// Applies a pose to an f64 point: `R x + t`.
+pub fn transform_vector(p: &Pose, x: &Vector3<f64>) -> Vector3<f64> {
+    p.fixed_view::<3, 3>(0, 0) * x + p.fixed_view::<3, 1>(0, 3)
 }
 
 #[cfg(test)]

@@ -36,16 +36,7 @@ pub fn parse_kitti_lines(path: &Path, text: &str) -> Result<Vec<(usize, Pose)>> 
             message,
             content: content.chars().take(200).collect(),
         };
-        let mut numbers = Vec::with_capacity(13);
-        for word in content.split_whitespace() {
-            let v: f64 = word
-                .parse()
-                .map_err(|_| bad(format!("`{word}`, which is not a number")))?;
-            if !v.is_finite() {
-                return Err(bad(format!("a non-finite value `{word}`")));
-            }
-            numbers.push(v);
-        }
+        let numbers = parse_finite_numbers(content).map_err(bad)?;
         let values: &[f64] = match numbers.len() {
             12 => &numbers,
             13 => &numbers[1..],
@@ -55,6 +46,18 @@ pub fn parse_kitti_lines(path: &Path, text: &str) -> Result<Vec<(usize, Pose)>> 
         poses.push((i + 1, pose_from_3x4(&array)));
     }
     Ok(poses)
+}
+
+/// The whitespace-separated numbers of a line; the message names the first word that is not a
+/// finite number (shared by the KITTI, TUM and calib readers).
+pub fn parse_finite_numbers(text: &str) -> std::result::Result<Vec<f64>, String> {
+    text.split_whitespace()
+        .map(|word| match word.parse::<f64>() {
+            Ok(v) if v.is_finite() => Ok(v),
+            Ok(_) => Err(format!("a non-finite value `{word}`")),
+            Err(_) => Err(format!("`{word}`, which is not a number")),
+        })
+        .collect()
 }
 
 /// KITTI text at full precision (shortest representation that round-trips an f64).

@@ -14,6 +14,7 @@ use nalgebra::{Matrix3x4, Vector4};
 use crate::cloud::{Field, PointCloud};
 use crate::error::{DataError, Result};
 use crate::geometry::{Pose, pose_from_3x4, pose_from_4x4};
+use crate::kitti_poses::parse_finite_numbers;
 
 /// Camera image size of VoD (pixels); the FoV crop keeps `0 < u <= WIDTH`, `0 < v <= HEIGHT`.
 pub const IMAGE_WIDTH: f64 = 1936.0;
@@ -151,20 +152,11 @@ fn fmt_num(v: f64) -> String {
 }
 
 fn parse_numbers<const N: usize>(text: &str) -> std::result::Result<[f64; N], String> {
-    let words: Vec<&str> = text.split_whitespace().collect();
-    if words.len() != N {
-        return Err(format!("got {} values", words.len()));
-    }
-    let mut out = [0.0; N];
-    for (slot, w) in out.iter_mut().zip(&words) {
-        *slot = w
-            .parse::<f64>()
-            .map_err(|_| format!("`{w}` is not a number"))?;
-        if !slot.is_finite() {
-            return Err(format!("`{w}` is not finite"));
-        }
-    }
-    Ok(out)
+    let numbers = parse_finite_numbers(text).map_err(|m| format!("got {m}"))?;
+    numbers
+        .as_slice()
+        .try_into()
+        .map_err(|_| format!("got {} values", numbers.len()))
 }
 
 /// The three poses of a VoD pose file. Despite the names in the file, each maps *camera* coordinates

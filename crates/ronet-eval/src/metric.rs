@@ -8,7 +8,7 @@
 //! equivalent atan2 form, see [`relative_error`]).
 
 use nalgebra::Vector3;
-use ronet_data::geometry::{Pose, inverse, rotation, translation};
+use ronet_data::geometry::{Pose, inverse, rotation, transform_vector, translation};
 use serde::{Deserialize, Serialize};
 
 use crate::align::umeyama_se3;
@@ -244,14 +244,10 @@ pub fn absolute_errors(gt: &[Pose], est: &[Pose], alignment: Alignment) -> Vec<f
     pe.iter()
         .zip(&pg)
         .map(|(e, g)| {
-            let a = transform_point_f64(&gt_from_est, e);
+            let a = transform_vector(&gt_from_est, e);
             (a - g).norm()
         })
         .collect()
-}
-
-fn transform_point_f64(p: &Pose, x: &Vector3<f64>) -> Vector3<f64> {
-    p.fixed_view::<3, 3>(0, 0) * x + translation(p)
 }
 
 #[cfg(test)]

@@ -6,7 +6,7 @@ use std::path::Path;
 
 use nalgebra::{Matrix3, Quaternion, Rotation3, UnitQuaternion, Vector3};
 use ronet_data::geometry::{Pose, inverse, rotation, translation};
-use ronet_data::kitti_poses::{format_kitti_poses, parse_kitti_lines};
+use ronet_data::kitti_poses::{format_kitti_poses, parse_finite_numbers, parse_kitti_lines};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{EvalError, Result};
@@ -145,16 +145,7 @@ fn parse_tum(path: &Path, text: &str) -> Result<Trajectory> {
             message,
             content: content.chars().take(200).collect(),
         };
-        let mut v = Vec::with_capacity(8);
-        for word in content.split_whitespace() {
-            let x: f64 = word
-                .parse()
-                .map_err(|_| bad(format!("`{word}`, which is not a number")))?;
-            if !x.is_finite() {
-                return Err(bad(format!("a non-finite value `{word}`")));
-            }
-            v.push(x);
-        }
+        let v = parse_finite_numbers(content).map_err(bad)?;
         if v.len() != 8 {
             return Err(bad(format!("{} numbers", v.len())));
         }

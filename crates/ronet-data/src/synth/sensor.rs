@@ -48,6 +48,17 @@ struct Candidate {
     rcs_dbsm: f64,
 }
 
+/// One azimuth cell of a scan: its scatterers, the hits of its central ray (range, object, nearest
+/// first), the range of a road-surface return if one is drawn, and the ray's direction and azimuth.
+#[derive(Debug, Clone, Copy)]
+struct Cell<'c> {
+    candidates: &'c [Candidate],
+    hits: &'c [(f64, usize)],
+    ground: Option<f64>,
+    dir: Vector2<f64>,
+    az: f64,
+}
+
 /// The radar at one frame.
 #[derive(Debug)]
 pub struct Scan<'a> {
@@ -126,15 +137,14 @@ impl Scan<'_> {
                     .map(|t| (t, k))
             }));
             hits.sort_by(|a, b| a.0.total_cmp(&b.0));
-            self.trace_cell(
-                &visible,
-                &hits,
+            let cell = Cell {
                 candidates,
+                hits: &hits,
                 ground,
-                (dir, az),
-                rng,
-                &mut returns,
-            );
+                dir,
+                az,
+            };
+            self.trace_cell(&visible, &cell, rng, &mut returns);
         }
         let mut ghosts = Vec::new();
         for r in &returns {
@@ -185,17 +195,20 @@ impl Scan<'_> {
     /// One azimuth cell: the ray's hits give the opaque occluders (each shadows the elevations it
     /// covers behind it); every scatterer of the cell that is lit by the beam and not shadowed may be
     /// detected, with a probability from its RCS, range, azimuth and incidence.
-    #[allow(clippy::too_many_arguments)]
     fn trace_cell(
         &self,
         objects: &[&Placed<'_>],
-        hits: &[(f64, usize)],
-        candidates: &[Candidate],
-        ground: Option<f64>,
-        (dir, az): (Vector2<f64>, f64),
+        cell: &Cell<'_>,
         rng: &mut ChaCha8Rng,
         out: &mut Vec<Return>,
     ) {
+        let Cell {
+            candidates,
+            hits,
+            ground,
+            dir,
+            az,
+        } = *cell;
         let p = self.profile;
         let h = self.origin().z;
         let beam = ELEVATION_BEAM_HALF_DEG.to_radians();

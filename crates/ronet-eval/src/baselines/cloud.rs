@@ -49,7 +49,7 @@ impl Cloud {
         max_d2: f64,
     ) -> impl Iterator<Item = (Vector3<f64>, usize, f64)> + 'a {
         source.iter().filter_map(move |p| {
-            let pt = t.fixed_view::<3, 3>(0, 0) * p + t.fixed_view::<3, 1>(0, 3);
+            let pt = ronet_data::geometry::transform_vector(t, p);
             self.nearest(&pt)
                 .filter(|&(_, d2)| d2 <= max_d2)
                 .map(|(j, d2)| (pt, j, d2))

@@ -74,10 +74,7 @@ pub fn check_step(t: &Pose) -> Result<(), BaselineError> {
     Ok(())
 }
 
-/// `T · p` for a point.
-pub fn transform(t: &Pose, p: &Vector3<f64>) -> Vector3<f64> {
-    t.fixed_view::<3, 3>(0, 0) * p + t.fixed_view::<3, 1>(0, 3)
-}
+pub use ronet_data::geometry::transform_vector as transform;
 
 /// The classical methods.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -208,11 +205,12 @@ pub trait Odometer {
     fn push(&mut self, frame: RadarFrame) -> Option<Step>;
 }
 
-/// A registration function: (source, its velocity, target, its velocity, guess) → target_from_source.
+/// A registration function: (source, its velocity, target, its velocity, guess) → target_from_source;
+/// called only with at least 3 points on each side.
 type RegisterFn<'a> = dyn Fn(
-        &RadarFrame,
+        &Cloud,
         Option<&Vector3<f64>>,
-        &RadarFrame,
+        &Cloud,
         Option<&Vector3<f64>>,
         &Pose,
     ) -> Result<Pose, BaselineError>
@@ -259,15 +257,23 @@ impl Odometer for FrameToFrame<'_> {
         let previous = self.previous.replace(frame)?;
         let current = self.previous.as_ref().expect("just stored");
         let guess = self.last_step;
-        let result = match velocity {
-            Some(Err(e)) => Err(e),
-            _ => (self.register)(
-                &previous,
+        let (source, target) = (&previous.cloud, &current.cloud);
+        let result = if source.len() < 3 || target.len() < 3 {
+            Err(BaselineError::TooFewPoints {
+                source_points: source.len(),
+                target_points: target.len(),
+                needed: 3,
+            })
+        } else if let Some(Err(e)) = velocity {
+            Err(e)
+        } else {
+            (self.register)(
+                source,
                 previous_velocity.as_ref(),
-                current,
+                target,
                 velocity_ok.as_ref(),
                 &guess,
-            ),
+            )
         };
         Some(match result.and_then(|t| check_step(&t).map(|()| t)) {
             Ok(t) => {
@@ -308,16 +314,7 @@ pub fn odometer<'a>(method: Method, cfg: &'a BaselineConfig) -> Box<dyn Odometer
     fn geometric<'a>(
         f: impl Fn(&Cloud, &Cloud, &Pose) -> Result<Pose, BaselineError> + 'a,
     ) -> FrameToFrame<'a> {
-        let step: Box<RegisterFn<'a>> = Box::new(move |s, _, t, _, g| {
-            if s.cloud.len() < 3 || t.cloud.len() < 3 {
-                return Err(BaselineError::TooFewPoints {
-                    source_points: s.cloud.len(),
-                    target_points: t.cloud.len(),
-                    needed: 3,
-                });
-            }
-            f(&s.cloud, &t.cloud, g)
-        });
+        let step: Box<RegisterFn<'a>> = Box::new(move |s, _, t, _, g| f(s, t, g));
         FrameToFrame::new(step, None)
     }
     match method {
@@ -337,13 +334,6 @@ pub fn odometer<'a>(method: Method, cfg: &'a BaselineConfig) -> Box<dyn Odometer
                 cfg.doppler_icp.velocity.clone()
             };
             let step: Box<RegisterFn<'a>> = Box::new(move |s, vs, t, vt, g| {
-                if s.cloud.len() < 3 || t.cloud.len() < 3 {
-                    return Err(BaselineError::TooFewPoints {
-                        source_points: s.cloud.len(),
-                        target_points: t.cloud.len(),
-                        needed: 3,
-                    });
-                }
                 let (Some(vs), Some(vt)) = (vs, vt) else {
                     return Err(BaselineError::TooFewCorrespondences {
                         found: 0,
@@ -351,9 +341,9 @@ pub fn odometer<'a>(method: Method, cfg: &'a BaselineConfig) -> Box<dyn Odometer
                     });
                 };
                 if method == Method::Doppler {
-                    doppler_step(&s.cloud, &t.cloud, vs, vt, g, &cfg.doppler)
+                    doppler_step(s, t, vs, vt, g, &cfg.doppler)
                 } else {
-                    doppler_icp_step(&s.cloud, &t.cloud, vs, vt, g, &cfg.doppler_icp)
+                    doppler_icp_step(s, t, vs, vt, g, &cfg.doppler_icp)
                 }
             });
             Box::new(FrameToFrame::new(step, Some(velocity)))
