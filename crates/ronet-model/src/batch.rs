@@ -1,0 +1,92 @@
+//! Network inputs: frame pairs from `ronet_data` samples as device tensors.
+
+use burn::prelude::*;
+use ronet_data::preprocess::SampledFrame;
+use ronet_data::samples::PairSample;
+
+use crate::config::ModelConfig;
+use crate::error::{ModelError, Result};
+
+/// A batch of B frame pairs.
+#[derive(Debug, Clone)]
+pub struct PairBatch {
+    /// Frame k positions `[B, N, 3]` and features `[B, N, F]`.
+    pub source_xyz: Tensor<3>,
+    pub source_features: Tensor<3>,
+    /// Frame k+1.
+    pub target_xyz: Tensor<3>,
+    pub target_features: Tensor<3>,
+}
+
+/// Positions and features of frames, flattened for one tensor.
+#[derive(Debug, Default)]
+struct FrameStack {
+    xyz: Vec<f32>,
+    features: Vec<f32>,
+    frames: usize,
+}
+
+impl FrameStack {
+    fn push(&mut self, frame: &SampledFrame, config: &ModelConfig) -> Result<()> {
+        let expected = config.num_points;
+        if frame.positions.len() != expected {
+            return Err(ModelError::WrongPointCount { got: frame.positions.len(), expected });
+        }
+        let f = config.features.len();
+        if frame.features.len() != expected * f {
+            return Err(ModelError::WrongFeatureCount {
+                got: frame.features.len() / expected,
+                expected: f,
+            });
+        }
+        self.xyz.extend(frame.positions.iter().flatten());
+        self.features.extend(&frame.features);
+        self.frames += 1;
+        Ok(())
+    }
+
+    fn into_tensors(self, config: &ModelConfig, device: &Device) -> (Tensor<3>, Tensor<3>) {
+        let (n, f) = (config.num_points, config.features.len());
+        let xyz = Tensor::from_data(TensorData::new(self.xyz, [self.frames, n, 3]), device);
+        let features = if f == 0 {
+            Tensor::zeros([self.frames, n, 0], device)
+        } else {
+            Tensor::from_data(TensorData::new(self.features, [self.frames, n, f]), device)
+        };
+        (xyz, features)
+    }
+}
+
+impl PairBatch {
+    /// Pairs `(source, target)` of preprocessed frames.
+    pub fn from_frames<'a>(
+        pairs: impl IntoIterator<Item = (&'a SampledFrame, &'a SampledFrame)>,
+        config: &ModelConfig,
+        device: &Device,
+    ) -> Result<PairBatch> {
+        let (mut sources, mut targets) = (FrameStack::default(), FrameStack::default());
+        for (source, target) in pairs {
+            sources.push(source, config)?;
+            targets.push(target, config)?;
+        }
+        let (source_xyz, source_features) = sources.into_tensors(config, device);
+        let (target_xyz, target_features) = targets.into_tensors(config, device);
+        Ok(PairBatch { source_xyz, source_features, target_xyz, target_features })
+    }
+
+    pub fn from_samples<'a>(
+        samples: impl IntoIterator<Item = &'a PairSample>,
+        config: &ModelConfig,
+        device: &Device,
+    ) -> Result<PairBatch> {
+        Self::from_frames(samples.into_iter().map(|s| (&s.source, &s.target)), config, device)
+    }
+
+    pub fn len(&self) -> usize {
+        self.source_xyz.dims()[0]
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}

@@ -1,0 +1,448 @@
+//! The model configuration: every size of ARCHITECTURE §3 and every ablation switch, with the
+//! `paper`, `small` and `tiny` presets. A checkpoint stores the resolved config as TOML beside its
+//! weights, so inference rebuilds the exact network.
+
+use ronet_data::cloud::Field;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{ModelError, Result};
+
+/// The complete network configuration (serialised as `model.toml`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelConfig {
+    /// Which preset this config started from (`paper`, `small`, `tiny`, or a custom name).
+    pub preset: String,
+    /// Points per frame after preprocessing (N).
+    pub num_points: usize,
+    /// Per-point input features, in order (default `[v_r, rcs]`); empty = geometry only.
+    pub features: Vec<Field>,
+    pub backbone: SetAbstractionConfig,
+    pub completion: LocalCompletionConfig,
+    /// Large-scale points W sampled from Q for hierarchical matching; `0` = hierarchy off (B1/B3).
+    pub large_scale_points: usize,
+    pub registration: RegistrationConfig,
+    pub aggregation: AggregationConfig,
+    pub propagation: PropagationConfig,
+    pub clip_window: ClipWindowConfig,
+    pub head: PoseHeadConfig,
+}
+
+/// Multi-scale set abstraction (PointNet++ MSG without down-sampling), ARCHITECTURE §3.1 and §3.7.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SetAbstractionConfig {
+    /// `(radius in m, neighbours K)` per scale.
+    pub scales: Vec<Scale>,
+    /// Widths of the per-neighbour MLP (linear + BatchNorm + ReLU), input excluded.
+    pub group_mlp: Vec<usize>,
+    /// Widths of the per-point MLP after the max over K.
+    pub point_mlp: Vec<usize>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scale {
+    pub radius_m: f32,
+    pub k: usize,
+}
+
+impl SetAbstractionConfig {
+    /// Channels per point of the output (scales concatenated).
+    pub fn out_channels(&self) -> usize {
+        let last = self.point_mlp.last().or(self.group_mlp.last()).copied().unwrap_or(0);
+        self.scales.len() * last
+    }
+}
+
+/// LCM, local completion (ARCHITECTURE §3.2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LocalCompletionConfig {
+    /// `false` = LCM off (ablation A1/A6): Q is the N raw points.
+    pub enabled: bool,
+    /// Anchors M (FPS from the N points).
+    pub anchors: usize,
+    pub radius_m: f32,
+    pub k: usize,
+    /// Paper: `Δf = MLP(f − f̄)`; `false` = the authors' code, `Δf = f̄ − f` (no MLP).
+    pub feature_mlp: bool,
+}
+
+/// CAM resilience registration (ARCHITECTURE §3.5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RegistrationConfig {
+    /// Neighbours in the target set.
+    pub k: usize,
+    /// Widths of the matching MLP `h` (LeakyReLU 0.1); its last width is the embedding size.
+    pub mlp: Vec<usize>,
+    /// Hidden width of the two weight nets.
+    pub weight_hidden: usize,
+    /// Feature-similarity weighting `w^f` (Tab. B "Feature"); `false` = distance matching only.
+    pub feature_matching: bool,
+}
+
+impl RegistrationConfig {
+    pub fn out_channels(&self) -> usize {
+        *self.mlp.last().expect("registration.mlp is validated non-empty")
+    }
+}
+
+/// CAM correlation aggregation (ARCHITECTURE §3.6).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AggregationConfig {
+    /// `false` = aggregation off (Tab. B4): the registration embeddings go on unchanged.
+    pub enabled: bool,
+    /// Self-neighbours K (the sequence is 3K long).
+    pub k: usize,
+    pub mamba: MambaSizes,
+    /// ε of the inverse-distance weights `1 / (d + ε)`, in metres.
+    pub weight_eps_m: f32,
+}
+
+/// Mamba sizes; `d_model` comes from where the block sits.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MambaSizes {
+    pub d_state: usize,
+    pub d_conv: usize,
+    pub expand: usize,
+}
+
+/// Propagation set abstraction over the frame-1 points (code, not in the paper; ARCHITECTURE §3.7).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PropagationConfig {
+    /// `false` = the state is pooled from G directly (the paper's description).
+    pub enabled: bool,
+    pub set_abstraction: SetAbstractionConfig,
+}
+
+/// How COM relates the current state to the window.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ClipWindowMode {
+    /// No optimisation: `ĝ_t = g_t` (ablation A1–A3).
+    Off,
+    /// Forward-in-time SSM only (Tab. C2).
+    Unidirectional,
+    /// Forward + reversed SSM with shared weights (the paper, Tab. C4).
+    Bidirectional,
+    /// The current state attends to the window (Tab. C1).
+    CrossAttention,
+}
+
+/// Which states the window holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WindowKind {
+    /// Reset every L frames from the sequence start (the paper).
+    Clip,
+    /// The last L states, reset only at a new sequence (Tab. C3).
+    Sliding,
+}
+
+/// COM, the clip-window optimiser (ARCHITECTURE §3.9).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClipWindowConfig {
+    pub mode: ClipWindowMode,
+    pub window: WindowKind,
+    /// Window length L (also the training clip length).
+    pub length: usize,
+    /// Blocks I.
+    pub blocks: usize,
+    pub mamba: MambaSizes,
+    /// Feed-forward width as a multiple of the state size.
+    pub ffn_ratio: usize,
+    /// Heads of the cross-attention variant.
+    pub attention_heads: usize,
+}
+
+/// Pose heads (ARCHITECTURE §3.10).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoseHeadConfig {
+    /// Hidden widths shared by the quaternion and the translation head.
+    pub hidden: Vec<usize>,
+}
+
+impl ModelConfig {
+    /// The preset of this name.
+    pub fn preset(name: &str) -> Result<ModelConfig> {
+        match name {
+            "paper" => Ok(Self::paper()),
+            "small" => Ok(Self::small()),
+            "tiny" => Ok(Self::tiny()),
+            _ => Err(ModelError::UnknownPreset(name.to_string())),
+        }
+    }
+
+    /// ARCHITECTURE §3 sizes (~15.5 M parameters, ~71 GFLOP per pair).
+    pub fn paper() -> ModelConfig {
+        let scales = vec![
+            Scale { radius_m: 2.0, k: 4 },
+            Scale { radius_m: 4.0, k: 8 },
+            Scale { radius_m: 8.0, k: 16 },
+            Scale { radius_m: 16.0, k: 32 },
+        ];
+        ModelConfig {
+            preset: "paper".into(),
+            num_points: 256,
+            features: vec![Field::VR, Field::Rcs],
+            backbone: SetAbstractionConfig {
+                scales: scales.clone(),
+                group_mlp: vec![32, 32, 64],
+                point_mlp: vec![64, 64, 64],
+            },
+            completion: LocalCompletionConfig {
+                enabled: true,
+                anchors: 64,
+                radius_m: 4.0,
+                k: 8,
+                feature_mlp: true,
+            },
+            large_scale_points: 64,
+            registration: RegistrationConfig {
+                k: 8,
+                mlp: vec![512, 512, 512],
+                weight_hidden: 8,
+                feature_matching: true,
+            },
+            aggregation: AggregationConfig {
+                enabled: true,
+                k: 8,
+                mamba: MambaSizes { d_state: 16, d_conv: 4, expand: 2 },
+                weight_eps_m: 0.1,
+            },
+            propagation: PropagationConfig {
+                enabled: true,
+                set_abstraction: SetAbstractionConfig {
+                    scales,
+                    group_mlp: vec![512, 256, 64],
+                    point_mlp: vec![64, 64, 64],
+                },
+            },
+            clip_window: ClipWindowConfig {
+                mode: ClipWindowMode::Bidirectional,
+                window: WindowKind::Clip,
+                length: 5,
+                blocks: 5,
+                mamba: MambaSizes { d_state: 64, d_conv: 2, expand: 2 },
+                ffn_ratio: 4,
+                attention_heads: 4,
+            },
+            head: PoseHeadConfig { hidden: vec![256, 128] },
+        }
+    }
+
+    /// Quarter widths (~1.4 M parameters, ~2.9 nominal GFLOP per pair): trains on a 2-core CPU.
+    pub fn small() -> ModelConfig {
+        let mut c = Self::paper();
+        c.preset = "small".into();
+        c.backbone.group_mlp = vec![16, 16, 32];
+        c.backbone.point_mlp = vec![32, 32];
+        c.registration.mlp = vec![128, 128, 128];
+        c.aggregation.mamba.expand = 1;
+        c.propagation.set_abstraction.group_mlp = vec![64, 32];
+        c.propagation.set_abstraction.point_mlp = vec![32, 32];
+        c.clip_window.blocks = 2;
+        c.clip_window.mamba.d_state = 16;
+        c.head.hidden = vec![128, 64];
+        c
+    }
+
+    /// ~66 k parameters, 48 points: for tests.
+    pub fn tiny() -> ModelConfig {
+        let scales = vec![Scale { radius_m: 4.0, k: 4 }, Scale { radius_m: 16.0, k: 8 }];
+        ModelConfig {
+            preset: "tiny".into(),
+            num_points: 48,
+            features: vec![Field::VR, Field::Rcs],
+            backbone: SetAbstractionConfig {
+                scales: scales.clone(),
+                group_mlp: vec![8, 16],
+                point_mlp: vec![16],
+            },
+            completion: LocalCompletionConfig {
+                enabled: true,
+                anchors: 8,
+                radius_m: 4.0,
+                k: 4,
+                feature_mlp: true,
+            },
+            large_scale_points: 8,
+            registration: RegistrationConfig {
+                k: 4,
+                mlp: vec![32, 32],
+                weight_hidden: 4,
+                feature_matching: true,
+            },
+            aggregation: AggregationConfig {
+                enabled: true,
+                k: 4,
+                mamba: MambaSizes { d_state: 4, d_conv: 4, expand: 2 },
+                weight_eps_m: 0.1,
+            },
+            propagation: PropagationConfig {
+                enabled: true,
+                set_abstraction: SetAbstractionConfig {
+                    scales,
+                    group_mlp: vec![32, 16],
+                    point_mlp: vec![16],
+                },
+            },
+            clip_window: ClipWindowConfig {
+                mode: ClipWindowMode::Bidirectional,
+                window: WindowKind::Clip,
+                length: 5,
+                blocks: 1,
+                mamba: MambaSizes { d_state: 4, d_conv: 2, expand: 2 },
+                ffn_ratio: 2,
+                attention_heads: 2,
+            },
+            head: PoseHeadConfig { hidden: vec![32] },
+        }
+    }
+
+    /// Backbone channels per point, C.
+    pub fn local_channels(&self) -> usize {
+        self.backbone.out_channels()
+    }
+
+    /// Per-point channels after the frame context is appended, 2C.
+    pub fn frame_channels(&self) -> usize {
+        2 * self.local_channels()
+    }
+
+    /// Points of Q: N raw plus M completion points when LCM is on.
+    pub fn dense_points(&self) -> usize {
+        self.num_points + if self.completion.enabled { self.completion.anchors } else { 0 }
+    }
+
+    /// Points carried into propagation and pooling: Q, plus W with the hierarchy on.
+    pub fn matched_points(&self) -> usize {
+        self.dense_points() + self.large_scale_points
+    }
+
+    /// Size of the state g_t (the propagation output, or the registration embedding without it).
+    pub fn state_channels(&self) -> usize {
+        if self.propagation.enabled {
+            self.propagation.set_abstraction.out_channels()
+        } else {
+            self.registration.out_channels()
+        }
+    }
+
+    /// Checks every size that would otherwise fail deep inside a forward pass.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |what: String| Err(ModelError::InvalidConfig(what));
+        if self.num_points < 2 {
+            return bad(format!("num_points is {}, need at least 2", self.num_points));
+        }
+        let sa = [("backbone", &self.backbone), ("propagation", &self.propagation.set_abstraction)];
+        for (name, sa) in sa {
+            if sa.scales.is_empty() || sa.group_mlp.is_empty() {
+                return bad(format!("{name}: needs at least one scale and one group_mlp width"));
+            }
+            if sa.scales.iter().any(|s| s.k == 0 || !(s.radius_m > 0.0)) {
+                return bad(format!("{name}: every scale needs k >= 1 and radius_m > 0"));
+            }
+        }
+        let completion = &self.completion;
+        if completion.enabled && (completion.anchors == 0 || completion.anchors > self.num_points) {
+            return bad(format!(
+                "completion.anchors is {}, need 1..={} (num_points)",
+                completion.anchors, self.num_points
+            ));
+        }
+        if self.large_scale_points > self.dense_points() {
+            return bad(format!(
+                "large_scale_points is {}, more than the {} points of Q",
+                self.large_scale_points,
+                self.dense_points()
+            ));
+        }
+        if self.registration.mlp.is_empty() || self.registration.k == 0 {
+            return bad("registration needs k >= 1 and at least one mlp width".into());
+        }
+        let smallest = if self.large_scale_points > 0 {
+            self.large_scale_points
+        } else {
+            self.dense_points()
+        };
+        if self.aggregation.enabled && self.aggregation.k + 1 > smallest {
+            return bad(format!(
+                "aggregation.k is {}, but the smallest matched set has {smallest} points",
+                self.aggregation.k
+            ));
+        }
+        let window = &self.clip_window;
+        if window.length == 0 {
+            return bad("clip_window.length must be at least 1".into());
+        }
+        if window.mode == ClipWindowMode::CrossAttention
+            && self.state_channels() % window.attention_heads.max(1) != 0
+        {
+            return bad(format!(
+                "clip_window.attention_heads ({}) must divide the state size {}",
+                window.attention_heads,
+                self.state_channels()
+            ));
+        }
+        Ok(())
+    }
+
+    /// Parses a `model.toml` text; `origin` names the file in errors.
+    pub fn from_toml(text: &str, origin: &str) -> Result<ModelConfig> {
+        let config: ModelConfig = toml::from_str(text).map_err(|e| ModelError::ConfigParse {
+            path: origin.into(),
+            message: e.to_string(),
+        })?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a model config always serialises")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_validate_and_round_trip_through_toml() {
+        for name in ["paper", "small", "tiny"] {
+            let config = ModelConfig::preset(name).unwrap();
+            config.validate().unwrap();
+            let back = ModelConfig::from_toml(&config.to_toml(), "test").unwrap();
+            assert_eq!(back, config, "{name}");
+        }
+    }
+
+    #[test]
+    fn paper_sizes_follow_the_architecture() {
+        let c = ModelConfig::paper();
+        assert_eq!(c.local_channels(), 256);
+        assert_eq!(c.frame_channels(), 512);
+        assert_eq!(c.dense_points(), 320);
+        assert_eq!(c.matched_points(), 384);
+        assert_eq!(c.state_channels(), 256);
+    }
+
+    #[test]
+    fn rejects_unknown_keys_and_bad_sizes() {
+        let mut text = ModelConfig::tiny().to_toml();
+        text.push_str("\nbogus = 1\n");
+        let err = ModelConfig::from_toml(&text, "m.toml").unwrap_err().to_string();
+        assert!(err.contains("m.toml") && err.contains("bogus"), "{err}");
+        let mut c = ModelConfig::tiny();
+        c.large_scale_points = 1000;
+        assert!(c.validate().unwrap_err().to_string().contains("large_scale_points"));
+        assert!(ModelConfig::preset("huge").is_err());
+    }
+}

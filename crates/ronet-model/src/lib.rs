@@ -1,0 +1,34 @@
+//! ronet-model: CAO-RONet (Zhuang et al., ICRA 2025) on Burn 0.22.
+//!
+//! * [`ops`]: FPS, ball query, kNN and Mamba's selective scan as a backend extension (Flex, NdArray,
+//!   Autodiff; the scan with a hand-written backward), with the plain-Rust reference as oracle;
+//! * [`modules`]: set abstraction, local completion, registration, aggregation, Mamba, propagation,
+//!   clip-window optimiser, pose heads — one per file;
+//! * [`network`]: the whole network ([`CaoRonet`]), per pair and per clip;
+//! * [`config`]: sizes, ablation switches and the `paper` / `small` / `tiny` presets;
+//! * [`loss`]: the paper's loss with learnable weights, quaternion conventions;
+//! * [`checkpoint`]: `model.bpk` + `model.toml`, atomic, with clear errors;
+//! * [`odometer`]: streaming and per-sequence inference with the clip window;
+//! * [`summary`]: parameters and FLOPs per module.
+//!
+//! Model code has no backend type parameter: the backend is the runtime [`Device`](burn::prelude::Device)
+//! (`Device::flex()`, `Device::ndarray()`, `.autodiff()` for training).
+
+pub mod batch;
+pub mod checkpoint;
+pub mod config;
+pub mod error;
+pub mod loss;
+pub mod modules;
+pub mod network;
+pub mod odometer;
+#[allow(deprecated)] // the NdArray backend type is deprecated upstream; we still support it
+pub mod ops;
+pub mod summary;
+
+pub use batch::PairBatch;
+pub use config::ModelConfig;
+pub use error::{ModelError, Result};
+pub use network::{CaoRonet, PoseOutput};
+pub use odometer::Odometer;
+pub use summary::Summary;

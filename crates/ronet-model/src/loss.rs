@@ -1,0 +1,144 @@
+//! The training loss (paper Eq. 12; ARCHITECTURE §4) and pose ↔ (quaternion, translation)
+//! conversions.
+//!
+//! `L = L_t·exp(−w_t) + w_t + L_q·exp(−w_q) + w_q` with learnable `w_t = 0`, `w_q = −2.5` at init;
+//! `L_q = ‖q − q_gt‖₂` (q_gt with w ≥ 0, q normalised), `L_t = ‖t − t_gt‖₂` (paper) or the code's
+//! per-component L1; both as `sqrt(x² + 1e-10)` (the code's smooth form), averaged over the batch.
+
+use burn::module::Param;
+use burn::prelude::*;
+use nalgebra::{Matrix3, Matrix4, Quaternion, Rotation3, UnitQuaternion, Vector3};
+use ronet_data::geometry::Pose;
+use serde::{Deserialize, Serialize};
+
+use crate::network::PoseOutput;
+
+const SMOOTH: f64 = 1e-10;
+
+/// Norm of the translation error.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum TranslationNorm {
+    /// `‖t − t_gt‖₂` (the paper).
+    #[default]
+    L2,
+    /// Mean over the three axes of `|t − t_gt|` (the authors' code).
+    L1,
+}
+
+/// The two learnable loss weights (they live in the network so optimiser and checkpoints see them).
+#[derive(Module, Debug)]
+pub struct LossWeights {
+    pub w_t: Param<Tensor<1>>,
+    pub w_q: Param<Tensor<1>>,
+}
+
+impl LossWeights {
+    pub fn new(device: &Device) -> LossWeights {
+        LossWeights {
+            w_t: Param::from_tensor(Tensor::from_floats([0.0], device)),
+            w_q: Param::from_tensor(Tensor::from_floats([-2.5], device)),
+        }
+    }
+}
+
+/// Targets for a batch: unit quaternions with w ≥ 0 `[B, 4]` and translations `[B, 3]`.
+#[derive(Debug, Clone)]
+pub struct PoseTargets {
+    pub rotation: Tensor<2>,
+    pub translation: Tensor<2>,
+}
+
+impl PoseTargets {
+    pub fn from_poses(poses: &[Pose], device: &Device) -> PoseTargets {
+        let (mut q, mut t) = (Vec::new(), Vec::new());
+        for pose in poses {
+            let (quat, trans) = quaternion_translation(pose);
+            q.extend(quat.map(|v| v as f32));
+            t.extend(trans.map(|v| v as f32));
+        }
+        let b = poses.len();
+        PoseTargets {
+            rotation: Tensor::from_data(TensorData::new(q, [b, 4]), device),
+            translation: Tensor::from_data(TensorData::new(t, [b, 3]), device),
+        }
+    }
+}
+
+/// Loss and its parts (all `[1]`).
+#[derive(Debug, Clone)]
+pub struct LossParts {
+    pub total: Tensor<1>,
+    pub translation: Tensor<1>,
+    pub rotation: Tensor<1>,
+}
+
+impl LossWeights {
+    pub fn loss(&self, output: &PoseOutput, target: &PoseTargets, norm: TranslationNorm) -> LossParts {
+        let dt = output.translation.clone() - target.translation.clone();
+        let translation = match norm {
+            TranslationNorm::L2 => (dt.powi_scalar(2).sum_dim(1) + SMOOTH).sqrt().mean(),
+            TranslationNorm::L1 => (dt.powi_scalar(2) + SMOOTH).sqrt().mean(),
+        };
+        let dq = output.rotation.clone() - target.rotation.clone();
+        let rotation = (dq.powi_scalar(2).sum_dim(1) + SMOOTH).sqrt().mean();
+        let (w_t, w_q) = (self.w_t.val(), self.w_q.val());
+        let total = translation.clone() * w_t.clone().neg().exp()
+            + w_t
+            + rotation.clone() * w_q.clone().neg().exp()
+            + w_q;
+        LossParts { total, translation, rotation }
+    }
+}
+
+/// `(q = [w, x, y, z]` with `w ≥ 0`, `t)` of a rigid transform.
+pub fn quaternion_translation(pose: &Pose) -> ([f64; 4], [f64; 3]) {
+    let r: Matrix3<f64> = pose.fixed_view::<3, 3>(0, 0).into_owned();
+    let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
+    let mut coords = [q.w, q.i, q.j, q.k];
+    if coords[0] < 0.0 {
+        coords = coords.map(|v| -v);
+    }
+    (coords, [pose[(0, 3)], pose[(1, 3)], pose[(2, 3)]])
+}
+
+/// The rigid transform of a (not necessarily unit) quaternion `[w, x, y, z]` and a translation.
+pub fn pose_from_quaternion(q: [f64; 4], t: [f64; 3]) -> Pose {
+    let unit = UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3]));
+    let mut pose = Matrix4::identity();
+    pose.fixed_view_mut::<3, 3>(0, 0).copy_from(unit.to_rotation_matrix().matrix());
+    pose.fixed_view_mut::<3, 1>(0, 3).copy_from(&Vector3::from(t));
+    pose
+}
+
+/// Host poses of a [`PoseOutput`].
+pub fn output_poses(output: &PoseOutput) -> Vec<Pose> {
+    let read = |t: Tensor<2>| -> Vec<f64> {
+        t.into_data().convert::<f64>().try_into_vec::<f64>().expect("f64 pose data")
+    };
+    let (q, t) = (read(output.rotation.clone()), read(output.translation.clone()));
+    q.chunks_exact(4)
+        .zip(t.chunks_exact(3))
+        .map(|(q, t)| pose_from_quaternion([q[0], q[1], q[2], q[3]], [t[0], t[1], t[2]]))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ronet_data::geometry::pose_from_ypr;
+
+    #[test]
+    fn quaternion_round_trip_keeps_w_non_negative() {
+        for (yaw, pitch, roll) in [(0.0, 0.0, 0.0), (3.0, 0.1, -0.2), (-3.1, 0.0, 0.05)] {
+            let pose = pose_from_ypr(Vector3::new(1.0, -2.0, 0.5), yaw, pitch, roll);
+            let (q, t) = quaternion_translation(&pose);
+            assert!(q[0] >= 0.0);
+            let back = pose_from_quaternion(q, t);
+            assert!((back - pose).abs().max() < 1e-12);
+        }
+        // Identity: (1, 0, 0, 0).
+        let (q, _) = quaternion_translation(&Matrix4::identity());
+        assert_eq!(q, [1.0, 0.0, 0.0, 0.0]);
+    }
+}

@@ -1,0 +1,82 @@
+//! CAM correlation aggregation (paper §III-C, Eq. 7–8; ARCHITECTURE §3.6), per scale.
+//!
+//! The K nearest neighbours of each point within its own set (never the point itself) are ordered
+//! by x, by y and by z; the three orders make a 3K-long sequence of embeddings run through one
+//! Mamba block (`LN_f(e + Mamba(LN(e)))`, pre-LN, residual, final LN, as the code's `MixerModel`);
+//! the outputs are averaged with normalised inverse-distance weights `w_ij ∝ 1/(‖x_i − x_ij‖ + ε)`
+//! and `ê_i = MLP([e_i; Σ_j w_ij ê_ij])`. (The code includes the point itself three times with
+//! 1/d² weights, so its aggregation collapses to a self read-out; we follow the paper's intent.)
+//!
+//! `LN` and `in_proj` act on each token alone, and every token is one of the set's embeddings, so
+//! they run once per point and are gathered into the sequences (the same function, ~3K× cheaper).
+
+use burn::nn::{LayerNorm, LayerNormConfig};
+use burn::prelude::*;
+
+use super::layers::PointMlp;
+use super::mamba::{Mamba, MambaConfig};
+use crate::config::AggregationConfig;
+use crate::ops::{gather_groups, knn_excluding_self};
+
+#[derive(Module, Debug)]
+pub struct Aggregation {
+    norm: LayerNorm,
+    mamba: Mamba,
+    norm_out: LayerNorm,
+    mlp: PointMlp,
+    k: usize,
+    weight_eps_m: f32,
+}
+
+impl AggregationConfig {
+    /// `channels` = D_e, the registration embedding width.
+    pub fn init(&self, channels: usize, device: &Device) -> Aggregation {
+        Aggregation {
+            norm: LayerNormConfig::new(channels).init(device),
+            mamba: MambaConfig::new(channels, self.mamba).init(device),
+            norm_out: LayerNormConfig::new(channels).init(device),
+            mlp: PointMlp::new(2 * channels, &[channels], device),
+            k: self.k,
+            weight_eps_m: self.weight_eps_m,
+        }
+    }
+}
+
+impl Aggregation {
+    /// # Shapes
+    /// - `xyz`: `[B, P, 3]`, `e`: `[B, P, D]` → `[B, P, D]`
+    pub fn forward(&self, xyz: Tensor<3>, e: Tensor<3>) -> Tensor<3> {
+        let [batch, points, d] = e.dims();
+        let seq_idx = self.sequence_indices(xyz.clone()); // [B, P, 3K]
+        let len = seq_idx.dims()[2];
+        let projected = self.mamba.in_proj.forward(self.norm.forward(e.clone())); // [B, P, 2E]
+        let two_e = projected.dims()[2];
+        let tokens = gather_groups(projected, seq_idx.clone()).reshape([batch * points, len, two_e]);
+        let residual = gather_groups(e.clone(), seq_idx.clone()).reshape([batch * points, len, d]);
+        let encoded = self.norm_out.forward(residual + self.mamba.forward_projected(tokens));
+        let encoded = encoded.reshape([batch, points, len, d]);
+
+        let neighbour_xyz = gather_groups(xyz.clone(), seq_idx); // [B, P, 3K, 3]
+        let dist = (neighbour_xyz - xyz.unsqueeze_dim::<4>(2)).powi_scalar(2).sum_dim(3).sqrt();
+        let inv = (dist + self.weight_eps_m as f64).recip(); // [B, P, 3K, 1]
+        let weights = inv.clone() / inv.sum_dim(2);
+        let aggregated = (encoded * weights).sum_dim(2).reshape([batch, points, d]);
+        self.mlp.forward(Tensor::cat(vec![e, aggregated], 2))
+    }
+
+    /// Self-kNN ordered by x, then by y, then by z, concatenated: `[B, P, 3K]` point indices.
+    fn sequence_indices(&self, xyz: Tensor<3>) -> Tensor<3, Int> {
+        let xyz = xyz.detach();
+        let idx = knn_excluding_self(xyz.clone(), self.k); // [B, P, K]
+        let neighbours = gather_groups(xyz, idx.clone()); // [B, P, K, 3]
+        let [batch, points, k, _] = neighbours.dims();
+        let orders = (0..3)
+            .map(|axis| {
+                let key = neighbours.clone().narrow(3, axis, 1).reshape([batch, points, k]);
+                let (_, order) = key.sort_with_indices(2);
+                idx.clone().gather(2, order)
+            })
+            .collect();
+        Tensor::cat(orders, 2)
+    }
+}

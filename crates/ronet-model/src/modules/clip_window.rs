@@ -1,0 +1,134 @@
+//! COM, the clip-window optimiser (paper §III-D, Eq. 9–11; ARCHITECTURE §3.9) — the state-space
+//! refinement of the current ego-motion state from the window's earlier states. (Named
+//! "clip-window optimiser" after the paper; it has nothing to do with the training optimiser.)
+//!
+//! The window holds the raw states `g` in chronological order, current last. Each of the I blocks
+//! (bidirectional, the paper): `Ĝ = G + SSM(LN(G)) + flip(SSM(LN(flip(G))))`, `G ← Ĝ + FFN(LN(Ĝ))`,
+//! SSM = Mamba with the same weights in both directions (code). Variants: uni-directional (no flipped
+//! branch, Tab. C2), cross-attention (the current state attends to the window, Tab. C1), and off.
+//! A window of one element runs through the same blocks (the code skips COM there).
+
+use burn::nn::attention::{MhaInput, MultiHeadAttention, MultiHeadAttentionConfig};
+use burn::nn::{Gelu, LayerNorm, LayerNormConfig, Linear, LinearConfig};
+use burn::prelude::*;
+
+use super::mamba::{Mamba, MambaConfig};
+use crate::config::{ClipWindowConfig, ClipWindowMode};
+
+#[derive(Module, Debug)]
+pub struct FeedForward {
+    norm: LayerNorm,
+    up: Linear,
+    gelu: Gelu,
+    down: Linear,
+}
+
+impl FeedForward {
+    fn new(d: usize, ratio: usize, device: &Device) -> FeedForward {
+        FeedForward {
+            norm: LayerNormConfig::new(d).init(device),
+            up: LinearConfig::new(d, d * ratio).init(device),
+            gelu: Gelu::new(),
+            down: LinearConfig::new(d * ratio, d).init(device),
+        }
+    }
+
+    /// `x + FFN(LN(x))`.
+    fn residual<const D: usize>(&self, x: Tensor<D>) -> Tensor<D> {
+        x.clone() + self.down.forward(self.gelu.forward(self.up.forward(self.norm.forward(x))))
+    }
+}
+
+/// One SSM block over the window.
+#[derive(Module, Debug)]
+pub struct SsmBlock {
+    norm: LayerNorm,
+    ssm: Mamba,
+    ffn: FeedForward,
+    bidirectional: bool,
+}
+
+/// One cross-attention block: the current state queries the window.
+#[derive(Module, Debug)]
+pub struct AttentionBlock {
+    norm_query: LayerNorm,
+    norm_window: LayerNorm,
+    attention: MultiHeadAttention,
+    ffn: FeedForward,
+}
+
+#[derive(Module, Debug)]
+pub struct ClipWindowOptimiser {
+    ssm_blocks: Vec<SsmBlock>,
+    attention_blocks: Vec<AttentionBlock>,
+}
+
+impl ClipWindowConfig {
+    /// `d` = state size D_s.
+    pub fn init(&self, d: usize, device: &Device) -> ClipWindowOptimiser {
+        let ssm_block = |bidirectional| SsmBlock {
+            norm: LayerNormConfig::new(d).init(device),
+            ssm: MambaConfig::new(d, self.mamba).init(device),
+            ffn: FeedForward::new(d, self.ffn_ratio, device),
+            bidirectional,
+        };
+        let attention_block = || AttentionBlock {
+            norm_query: LayerNormConfig::new(d).init(device),
+            norm_window: LayerNormConfig::new(d).init(device),
+            attention: MultiHeadAttentionConfig::new(d, self.attention_heads)
+                .with_dropout(0.0)
+                .init(device),
+            ffn: FeedForward::new(d, self.ffn_ratio, device),
+        };
+        let (mut ssm_blocks, mut attention_blocks) = (Vec::new(), Vec::new());
+        for _ in 0..self.blocks {
+            match self.mode {
+                ClipWindowMode::Off => {}
+                ClipWindowMode::Unidirectional => ssm_blocks.push(ssm_block(false)),
+                ClipWindowMode::Bidirectional => ssm_blocks.push(ssm_block(true)),
+                ClipWindowMode::CrossAttention => attention_blocks.push(attention_block()),
+            }
+        }
+        ClipWindowOptimiser { ssm_blocks, attention_blocks }
+    }
+}
+
+impl ClipWindowOptimiser {
+    /// The refined current state ĝ_t.
+    ///
+    /// # Shapes
+    /// - `window`: `[B, T, D]`, chronological, current state last (T ≥ 1) → `[B, D]`
+    pub fn forward(&self, window: Tensor<3>) -> Tensor<2> {
+        let [batch, t, d] = window.dims();
+        assert!(t >= 1, "clip window is empty");
+        let mut states = window;
+        for block in &self.ssm_blocks {
+            states = block.forward(states);
+        }
+        let mut current = states.clone().narrow(1, t - 1, 1); // [B, 1, D]
+        for block in &self.attention_blocks {
+            current = block.forward(current, states.clone());
+        }
+        current.reshape([batch, d])
+    }
+}
+
+impl SsmBlock {
+    fn forward(&self, g: Tensor<3>) -> Tensor<3> {
+        let mut refined = g.clone() + self.ssm.forward(self.norm.forward(g.clone()));
+        if self.bidirectional {
+            let flipped = g.flip([1]);
+            refined = refined + self.ssm.forward(self.norm.forward(flipped)).flip([1]);
+        }
+        self.ffn.residual(refined)
+    }
+}
+
+impl AttentionBlock {
+    fn forward(&self, current: Tensor<3>, window: Tensor<3>) -> Tensor<3> {
+        let query = self.norm_query.forward(current.clone());
+        let window = self.norm_window.forward(window);
+        let attended = self.attention.forward(MhaInput::new(query, window.clone(), window)).context;
+        self.ffn.residual(current + attended)
+    }
+}

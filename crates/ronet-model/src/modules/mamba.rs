@@ -1,0 +1,147 @@
+//! Mamba-1 block (Gu & Dao 2023; `mamba_ssm` 1.1.1 `Mamba`), used by CAM aggregation (d_model 512,
+//! d_state 16, d_conv 4) and COM (d_model 256, d_state 64, d_conv 2), ARCHITECTURE §3 "Mamba block":
+//!
+//! `[x, z] = in_proj(u)`; `x = SiLU(causal depthwise conv1d(x))`; `[δ, B, C] = x_proj(x)`;
+//! `Δ = softplus(dt_proj(δ))`; `A = −exp(A_log)`; scan `h_t = exp(Δ_t A) ⊙ h_{t−1} + Δ_t B_t x_t`,
+//! `y_t = h_t C_t + D ⊙ x_t`; `out_proj(y ⊙ SiLU(z))`.
+//!
+//! Initialisation as `mamba_ssm`: `A_log = log(1..N)` per channel, `D = 1`, `dt_proj.W ~ U(±R^-½)`,
+//! `dt_proj.b = softplus⁻¹(Δ₀)` with Δ₀ log-uniform in [1e-3, 1e-1]; other layers PyTorch defaults.
+//! (The authors' COM re-initialises these layers to trunc-normal 0.02 with a zero dt bias, a side
+//! effect of a blanket `apply(_init_weights)`; we keep Mamba's own init in both places.)
+
+use burn::module::Param;
+use burn::nn::{Linear, LinearConfig};
+use burn::prelude::*;
+use burn::tensor::Distribution;
+use burn::tensor::activation::{silu, softplus};
+
+use crate::config::MambaSizes;
+use crate::ops::selective_scan;
+
+/// Sizes of one Mamba block.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MambaConfig {
+    pub d_model: usize,
+    pub d_state: usize,
+    pub d_conv: usize,
+    pub expand: usize,
+}
+
+impl MambaConfig {
+    pub fn new(d_model: usize, sizes: MambaSizes) -> MambaConfig {
+        MambaConfig {
+            d_model,
+            d_state: sizes.d_state,
+            d_conv: sizes.d_conv,
+            expand: sizes.expand,
+        }
+    }
+
+    /// E = expand · d_model.
+    pub fn d_inner(&self) -> usize {
+        self.expand * self.d_model
+    }
+
+    /// R = ceil(d_model / 16).
+    pub fn dt_rank(&self) -> usize {
+        self.d_model.div_ceil(16)
+    }
+
+    pub fn init(&self, device: &Device) -> Mamba {
+        let (d, e, n, r, k) =
+            (self.d_model, self.d_inner(), self.d_state, self.dt_rank(), self.d_conv);
+        let bound = 1.0 / (k as f64).sqrt(); // PyTorch Conv1d default for fan_in = k (depthwise)
+        let conv_weight = Tensor::random([k, e], Distribution::Uniform(-bound, bound), device);
+        let conv_bias = Tensor::random([e], Distribution::Uniform(-bound, bound), device);
+        let mut dt_proj = LinearConfig::new(r, e).init(device);
+        let dt_bound = (r as f64).powf(-0.5);
+        dt_proj.weight =
+            Param::from_tensor(Tensor::random([r, e], Distribution::Uniform(-dt_bound, dt_bound), device));
+        // Δ₀ = exp(U(ln 1e-3, ln 1e-1)), bias = Δ₀ + ln(1 − exp(−Δ₀)) = softplus⁻¹(Δ₀).
+        let dt0 = Tensor::<1>::random([e], Distribution::Uniform(1e-3f64.ln(), 1e-1f64.ln()), device)
+            .exp()
+            .clamp_min(1e-4);
+        let inv_softplus = dt0.clone() + (-(dt0.neg().exp()) + 1.0).log();
+        dt_proj.bias = Some(Param::from_tensor(inv_softplus));
+        let a_log = Tensor::<1, Int>::arange(1..n as i64 + 1, device)
+            .float()
+            .log()
+            .unsqueeze_dim::<2>(0)
+            .repeat_dim(0, e); // [E, N]
+        Mamba {
+            in_proj: LinearConfig::new(d, 2 * e).with_bias(false).init(device),
+            conv_weight: Param::from_tensor(conv_weight),
+            conv_bias: Param::from_tensor(conv_bias),
+            x_proj: LinearConfig::new(e, r + 2 * n).with_bias(false).init(device),
+            dt_proj,
+            a_log: Param::from_tensor(a_log),
+            d_skip: Param::from_tensor(Tensor::ones([e], device)),
+            out_proj: LinearConfig::new(e, d).with_bias(false).init(device),
+            d_state: n,
+            dt_rank: r,
+        }
+    }
+}
+
+#[derive(Module, Debug)]
+pub struct Mamba {
+    pub(crate) in_proj: Linear,
+    /// Depthwise causal convolution, `[d_conv, E]` (tap 0 = oldest).
+    conv_weight: Param<Tensor<2>>,
+    conv_bias: Param<Tensor<1>>,
+    x_proj: Linear,
+    dt_proj: Linear,
+    a_log: Param<Tensor<2>>,
+    d_skip: Param<Tensor<1>>,
+    out_proj: Linear,
+    d_state: usize,
+    dt_rank: usize,
+}
+
+impl Mamba {
+    /// # Shapes
+    /// - `u`: `[S, L, D]` (S sequences of L steps) → `[S, L, D]`
+    pub fn forward(&self, u: Tensor<3>) -> Tensor<3> {
+        self.forward_projected(self.in_proj.forward(u))
+    }
+
+    /// The block after `in_proj`, for callers that computed `in_proj(u)` more cheaply themselves.
+    ///
+    /// # Shapes
+    /// - `xz`: `[S, L, 2E]` → `[S, L, D]`
+    pub fn forward_projected(&self, xz: Tensor<3>) -> Tensor<3> {
+        let [s, l, two_e] = xz.dims();
+        let e = two_e / 2;
+        let (n, r) = (self.d_state, self.dt_rank);
+        let x = xz.clone().narrow(2, 0, e);
+        let z = xz.narrow(2, e, e);
+        let x = silu(self.causal_conv(x)); // [S, L, E]
+        let proj = self.x_proj.forward(x.clone()); // [S, L, R + 2N]
+        let dt = proj.clone().narrow(2, 0, r);
+        let b = proj.clone().narrow(2, r, n);
+        let c = proj.narrow(2, r + n, n);
+        let delta = softplus(self.dt_proj.forward(dt), 1.0); // [S, L, E]
+        let a = self.a_log.val().exp().neg(); // [E, N]
+        let y = selective_scan(x.clone(), delta, a, b, c);
+        let y = y + x * self.d_skip.val().reshape([1, 1, e]);
+        let y = y * silu(z);
+        let out = self.out_proj.forward(y);
+        debug_assert_eq!(out.dims()[..2], [s, l]);
+        out
+    }
+
+    /// Depthwise conv over time with left zero padding of `d_conv − 1` (causal), plus bias.
+    fn causal_conv(&self, x: Tensor<3>) -> Tensor<3> {
+        let [s, l, e] = x.dims();
+        let k = self.conv_weight.dims()[0];
+        let padded = Tensor::cat(vec![Tensor::zeros([s, k - 1, e], &x.device()), x], 1);
+        let weight = self.conv_weight.val();
+        let mut out = self.conv_bias.val().reshape([1, 1, e]).expand([s, l, e]);
+        for tap in 0..k {
+            let w = weight.clone().narrow(0, tap, 1).reshape([1, 1, e]);
+            out = out + padded.clone().narrow(1, tap, l) * w;
+        }
+        out
+    }
+}

@@ -1,0 +1,36 @@
+//! Pose heads (ARCHITECTURE §3.10): `[mean over points of the propagation output; ĝ_t]` →
+//! hidden layers (LeakyReLU 0.1) → a unit quaternion (w, x, y, z) and a translation.
+
+use burn::prelude::*;
+
+use super::layers::{Activation, Mlp};
+use crate::config::PoseHeadConfig;
+
+/// The code's normalisation: `q / (sqrt(Σq² + 1e-10) + 1e-10)`.
+const QUAT_EPS: f64 = 1e-10;
+
+#[derive(Module, Debug)]
+pub struct PoseHead {
+    rotation: Mlp,
+    translation: Mlp,
+}
+
+impl PoseHeadConfig {
+    pub fn init(&self, input: usize, device: &Device) -> PoseHead {
+        let widths = |out: usize| self.hidden.iter().copied().chain([out]).collect::<Vec<_>>();
+        PoseHead {
+            rotation: Mlp::new(input, &widths(4), Activation::LeakyRelu, false, device),
+            translation: Mlp::new(input, &widths(3), Activation::LeakyRelu, false, device),
+        }
+    }
+}
+
+impl PoseHead {
+    /// # Shapes
+    /// - `x`: `[B, 2 D_s]` → (`q [B, 4]` unit, w x y z; `t [B, 3]` in metres)
+    pub fn forward(&self, x: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
+        let q = self.rotation.forward(x.clone());
+        let norm = (q.clone().powi_scalar(2).sum_dim(1) + QUAT_EPS).sqrt() + QUAT_EPS;
+        (q / norm, self.translation.forward(x))
+    }
+}

@@ -1,0 +1,189 @@
+//! CAO-RONet (paper Fig. 2): backbone → LCM → frame context → large scale → CAM (registration +
+//! aggregation, two scales) → propagation → state → COM over the clip window → pose heads.
+
+use burn::prelude::*;
+
+use crate::batch::PairBatch;
+use crate::config::{ClipWindowMode, ModelConfig, WindowKind};
+use crate::loss::LossWeights;
+use crate::modules::aggregation::Aggregation;
+use crate::modules::clip_window::ClipWindowOptimiser;
+use crate::modules::local_completion::LocalCompletion;
+use crate::modules::pose_head::PoseHead;
+use crate::modules::propagation::Propagation;
+use crate::modules::registration::Registration;
+use crate::modules::set_abstraction::SetAbstraction;
+use crate::ops::{farthest_point_sample, gather_points};
+
+/// The network; build it with [`ModelConfig::init`].
+#[derive(Module, Debug)]
+pub struct CaoRonet {
+    pub(crate) backbone: SetAbstraction,
+    pub(crate) completion: Option<LocalCompletion>,
+    pub(crate) registration_dense: Registration,
+    pub(crate) registration_large: Option<Registration>,
+    pub(crate) aggregation_dense: Option<Aggregation>,
+    pub(crate) aggregation_large: Option<Aggregation>,
+    pub(crate) propagation: Option<Propagation>,
+    pub(crate) clip_window: ClipWindowOptimiser,
+    pub(crate) head: PoseHead,
+    pub(crate) loss_weights: LossWeights,
+    #[module(skip)]
+    config: ModelConfig,
+}
+
+/// What the per-pair part of the network produces for each pair.
+#[derive(Debug, Clone)]
+pub struct PairEncoding {
+    /// Mean over points of the propagation output (or of G without it), `[B, D_s]`.
+    pub pooled: Tensor<2>,
+    /// The state g_t = max over points, `[B, D_s]`.
+    pub state: Tensor<2>,
+}
+
+/// Predicted relative poses `T = target_from_source`.
+#[derive(Debug, Clone)]
+pub struct PoseOutput {
+    /// Unit quaternions (w, x, y, z), `[B, 4]`.
+    pub rotation: Tensor<2>,
+    /// Translations in metres, `[B, 3]`.
+    pub translation: Tensor<2>,
+}
+
+impl ModelConfig {
+    /// Builds the network (parameters from the device's RNG: seed the device first).
+    pub fn init(&self, device: &Device) -> CaoRonet {
+        self.validate().expect("ModelConfig::init needs a valid config (call validate first)");
+        let c = self.local_channels();
+        let frame = self.frame_channels();
+        let d_e = self.registration.out_channels();
+        let large = self.large_scale_points > 0;
+        let aggregation = |on: bool| (self.aggregation.enabled && on).then(|| self.aggregation.init(d_e, device));
+        CaoRonet {
+            backbone: self.backbone.init(self.features.len(), device),
+            completion: self.completion.enabled.then(|| self.completion.init(c, device)),
+            registration_dense: self.registration.init(frame, c, device),
+            registration_large: large.then(|| self.registration.init(frame, c, device)),
+            aggregation_dense: aggregation(true),
+            aggregation_large: aggregation(large),
+            propagation: self.propagation.enabled.then(|| self.propagation.init(frame, d_e, device)),
+            clip_window: self.clip_window.init(self.state_channels(), device),
+            head: self.head.init(2 * self.state_channels(), device),
+            loss_weights: LossWeights::new(device),
+            config: self.clone(),
+        }
+    }
+}
+
+/// One frame after backbone, completion and frame context.
+struct EncodedFrame {
+    /// Q: `[B, Q, 3]` and `[B, Q, 2C]`.
+    dense_xyz: Tensor<3>,
+    dense_f: Tensor<3>,
+    /// R ⊂ Q: `[B, W, 3]` and `[B, W, 2C]` (None with the hierarchy off).
+    large: Option<(Tensor<3>, Tensor<3>)>,
+}
+
+impl CaoRonet {
+    pub fn config(&self) -> &ModelConfig {
+        &self.config
+    }
+
+    /// The per-pair network, all pairs of the batch at once.
+    pub fn encode_pairs(&self, batch: &PairBatch) -> PairEncoding {
+        let [b, n, _] = batch.source_xyz.dims();
+        // Both frames share the backbone and LCM: run them as one batch of 2B.
+        let xyz = Tensor::cat(vec![batch.source_xyz.clone(), batch.target_xyz.clone()], 0);
+        let features = Tensor::cat(vec![batch.source_features.clone(), batch.target_features.clone()], 0);
+        assert_eq!(n, self.config.num_points, "pair batch has {n} points per frame");
+        let frames = self.encode_frames(xyz, features);
+        let split = |t: Tensor<3>| (t.clone().narrow(0, 0, b), t.narrow(0, b, b));
+        let (xyz1, xyz2) = split(frames.dense_xyz);
+        let (f1, f2) = split(frames.dense_f);
+
+        let e_dense = self.registration_dense.forward(xyz1.clone(), f1.clone(), xyz2, f2);
+        let e_dense = match &self.aggregation_dense {
+            Some(agg) => agg.forward(xyz1.clone(), e_dense),
+            None => e_dense,
+        };
+        let (mut g_xyz, mut g_f, mut g) = (vec![xyz1], vec![f1], vec![e_dense]);
+        if let (Some((large_xyz, large_f)), Some(reg)) = (frames.large, &self.registration_large) {
+            let (r_xyz1, r_xyz2) = split(large_xyz);
+            let (r_f1, r_f2) = split(large_f);
+            let e_large = reg.forward(r_xyz1.clone(), r_f1.clone(), r_xyz2, r_f2);
+            let e_large = match &self.aggregation_large {
+                Some(agg) => agg.forward(r_xyz1.clone(), e_large),
+                None => e_large,
+            };
+            g_xyz.push(r_xyz1);
+            g_f.push(r_f1);
+            g.push(e_large);
+        }
+        // G: both scales along the points, [B, Q + W, D_e].
+        let (g_xyz, g_f, g) = (Tensor::cat(g_xyz, 1), Tensor::cat(g_f, 1), Tensor::cat(g, 1));
+        let per_point = match &self.propagation {
+            Some(prop) => prop.forward(g_xyz, g_f, g),
+            None => g,
+        };
+        let [_, points, d_s] = per_point.dims();
+        debug_assert_eq!(points, self.config.matched_points());
+        PairEncoding {
+            pooled: per_point.clone().mean_dim(1).reshape([b, d_s]),
+            state: per_point.max_dim(1).reshape([b, d_s]),
+        }
+    }
+
+    fn encode_frames(&self, xyz: Tensor<3>, features: Tensor<3>) -> EncodedFrame {
+        let local = self.backbone.forward(xyz.clone(), features); // [2B, N, C]
+        let (dense_xyz, dense_local) = match &self.completion {
+            Some(lcm) => lcm.forward(xyz, local),
+            None => (xyz, local),
+        };
+        let [batch, q, c] = dense_local.dims();
+        let context = dense_local.clone().max_dim(1).expand([batch, q, c]); // frame-wide max
+        let dense_f = Tensor::cat(vec![dense_local, context], 2); // [2B, Q, 2C]
+        let w = self.config.large_scale_points;
+        let large = (w > 0).then(|| {
+            let idx = farthest_point_sample(dense_xyz.clone().detach(), w);
+            (gather_points(dense_xyz.clone(), idx.clone()), gather_points(dense_f.clone(), idx))
+        });
+        EncodedFrame { dense_xyz, dense_f, large }
+    }
+
+    /// COM over a window of raw states, `[B, T, D_s]` chronological → ĝ `[B, D_s]`.
+    pub fn refine_state(&self, window: Tensor<3>) -> Tensor<2> {
+        if self.config.clip_window.mode == ClipWindowMode::Off {
+            let [b, t, d] = window.dims();
+            return window.narrow(1, t - 1, 1).reshape([b, d]);
+        }
+        self.clip_window.forward(window)
+    }
+
+    /// Heads on `[pooled; ĝ]`.
+    pub fn predict(&self, pooled: Tensor<2>, refined: Tensor<2>) -> PoseOutput {
+        let (rotation, translation) = self.head.forward(Tensor::cat(vec![pooled, refined], 1));
+        PoseOutput { rotation, translation }
+    }
+
+    /// A batch of clips of L consecutive pairs each (clip-major: pair `j` of clip `i` is row
+    /// `i·L + j`), every clip starting at a window reset. Returns the poses in the same order.
+    pub fn forward_clips(&self, batch: &PairBatch, clip_len: usize) -> PoseOutput {
+        let encoding = self.encode_pairs(batch);
+        let [rows, d] = encoding.state.dims();
+        assert!(clip_len > 0 && rows % clip_len == 0, "{rows} pairs are not clips of {clip_len}");
+        let clips = rows / clip_len;
+        let states = encoding.state.reshape([clips, clip_len, d]);
+        let window_len = self.config.clip_window.length;
+        let refined: Vec<Tensor<2>> = (0..clip_len)
+            .map(|t| {
+                let start = match self.config.clip_window.window {
+                    WindowKind::Clip => t - t % window_len,
+                    WindowKind::Sliding => (t + 1).saturating_sub(window_len),
+                };
+                self.refine_state(states.clone().narrow(1, start, t + 1 - start))
+            })
+            .collect();
+        let refined = Tensor::stack::<3>(refined, 1).reshape([rows, d]);
+        self.predict(encoding.pooled, refined)
+    }
+}

@@ -1,0 +1,121 @@
+//! Streaming inference: frame in, relative pose out, with the clip window kept across calls.
+//!
+//! The window follows ARCHITECTURE §3.9: with `window = "clip"` it is emptied every L pairs counted
+//! from the sequence start (pairs 0, L, 2L, …), with `"sliding"` it keeps the last L states; both
+//! start empty at every new sequence ([`Odometer::reset`]). It holds the raw states g. This is what
+//! `ronet-eval --ckpt` and the trainer's validation call.
+
+use burn::prelude::*;
+use ronet_data::geometry::Pose;
+use ronet_data::preprocess::SampledFrame;
+
+use crate::batch::PairBatch;
+use crate::config::WindowKind;
+use crate::error::Result;
+use crate::loss::output_poses;
+use crate::network::CaoRonet;
+
+#[derive(Debug)]
+pub struct Odometer {
+    model: CaoRonet,
+    device: Device,
+    previous: Option<SampledFrame>,
+    /// Raw states of the current window, chronological, each `[1, D_s]`.
+    window: Vec<Tensor<2>>,
+    /// Pairs since the sequence start.
+    pairs: usize,
+}
+
+/// Pair `p`'s window in a sequence: states `start..=p`.
+pub fn window_start(kind: WindowKind, length: usize, p: usize) -> usize {
+    match kind {
+        WindowKind::Clip => p - p % length,
+        WindowKind::Sliding => (p + 1).saturating_sub(length),
+    }
+}
+
+impl Odometer {
+    /// Inference runs on `device` (pass a device without autodiff; the model is moved there).
+    pub fn new(model: CaoRonet, device: &Device) -> Odometer {
+        Odometer {
+            model: model.to_device(device),
+            device: device.clone(),
+            previous: None,
+            window: Vec::new(),
+            pairs: 0,
+        }
+    }
+
+    pub fn model(&self) -> &CaoRonet {
+        &self.model
+    }
+
+    /// Starts a new sequence: forgets the previous frame and the window.
+    pub fn reset(&mut self) {
+        self.previous = None;
+        self.window.clear();
+        self.pairs = 0;
+    }
+
+    /// Feeds the next frame of the sequence. Returns `T = frame_k+1_from_frame_k` from the second
+    /// frame on (None for the first).
+    pub fn push(&mut self, frame: SampledFrame) -> Result<Option<Pose>> {
+        let Some(previous) = self.previous.replace(frame) else {
+            return Ok(None);
+        };
+        let current = self.previous.as_ref().expect("just stored");
+        let config = self.model.config();
+        let batch = PairBatch::from_frames([(&previous, current)], config, &self.device)?;
+        let encoding = self.model.encode_pairs(&batch);
+        let (kind, length) = (config.clip_window.window, config.clip_window.length);
+        let keep = self.pairs - window_start(kind, length, self.pairs);
+        let drop = self.window.len().saturating_sub(keep);
+        self.window.drain(..drop);
+        self.window.push(encoding.state);
+        self.pairs += 1;
+        let window = Tensor::stack::<3>(self.window.clone(), 1); // [1, T, D]
+        let output = self.model.predict(encoding.pooled, self.model.refine_state(window));
+        Ok(output_poses(&output).pop())
+    }
+
+    /// All relative poses of one sequence (`frames.len() − 1` of them), the same as pushing the
+    /// frames one by one after a reset, but with the per-pair network batched `batch_size` pairs at
+    /// a time and the windows of equal length refined together.
+    pub fn run_sequence(&mut self, frames: &[SampledFrame], batch_size: usize) -> Result<Vec<Pose>> {
+        self.reset();
+        if frames.len() < 2 {
+            return Ok(Vec::new());
+        }
+        let config = self.model.config().clone();
+        let (mut pooled, mut states) = (Vec::new(), Vec::new());
+        for chunk in frames.windows(2).collect::<Vec<_>>().chunks(batch_size.max(1)) {
+            let batch = PairBatch::from_frames(chunk.iter().map(|w| (&w[0], &w[1])), &config, &self.device)?;
+            let encoding = self.model.encode_pairs(&batch);
+            pooled.push(encoding.pooled);
+            states.push(encoding.state);
+        }
+        let (pooled, states) = (Tensor::cat(pooled, 0), Tensor::cat(states, 0)); // [P, D]
+        let pairs = frames.len() - 1;
+        let (kind, length) = (config.clip_window.window, config.clip_window.length);
+        let mut poses = vec![Pose::identity(); pairs];
+        for t in 1..=length.min(pairs) {
+            let group: Vec<usize> =
+                (0..pairs).filter(|&p| p + 1 - window_start(kind, length, p) == t).collect();
+            if group.is_empty() {
+                continue;
+            }
+            let windows: Vec<Tensor<2>> =
+                group.iter().map(|&p| states.clone().narrow(0, p + 1 - t, t)).collect();
+            let windows = Tensor::stack::<3>(windows, 0); // [G, t, D]
+            let rows = Tensor::from_data(
+                TensorData::new(group.iter().map(|&p| p as i64).collect::<Vec<_>>(), [group.len()]),
+                &self.device,
+            );
+            let output = self.model.predict(pooled.clone().select(0, rows), self.model.refine_state(windows));
+            for (&p, pose) in group.iter().zip(output_poses(&output)) {
+                poses[p] = pose;
+            }
+        }
+        Ok(poses)
+    }
+}

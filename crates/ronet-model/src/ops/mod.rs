@@ -1,0 +1,193 @@
+//! Custom point ops: farthest point sampling, ball query, kNN and the Mamba selective scan.
+//!
+//! Three parts (STYLE §3): the plain-Rust reference in `ronet_data::neighbors` and [`host`] (the
+//! specification and the test oracle), the backend-extension trait [`PointOps`] whose default bodies
+//! run that reference on the host for any backend (Flex, NdArray), and an [`Autodiff`] implementation
+//! (indices carry no gradient; the scan has a hand-written backward). A GPU backend adds its kernels by
+//! implementing the trait for `Cube` and listing it in the macro; callers only use the `Tensor`-level
+//! functions below, so nothing else changes.
+//!
+//! Index outputs use the device's default int dtype (I32 on Flex, I64 on NdArray).
+
+mod autodiff;
+pub mod host;
+pub mod naive;
+
+use burn::backend::tensor::{FloatTensor, IntTensor};
+use burn::backend::{Backend, Dispatch, backend_extension};
+use burn::prelude::*;
+
+/// Backend extension for the point-cloud ops and the selective scan.
+///
+/// Every default body reads the inputs to the host and runs the reference, which is exact for the
+/// index ops and the fastest option on the CPU backends (the data is already in host memory).
+#[backend_extension(Flex: cfg(feature = "flex"), NdArray: cfg(feature = "ndarray"), Autodiff)]
+pub trait PointOps: Backend {
+    /// `points [B, N, 3]` → `[B, m]` FPS indices starting at point 0 (cycled when `m > N`).
+    fn farthest_point_sample(points: FloatTensor<Self>, m: usize) -> IntTensor<Self> {
+        host::farthest_point_sample::<Self>(points, m)
+    }
+
+    /// `points [B, N, 3]`, `queries [B, Q, 3]` → `[B, Q, k]` nearest points, nearest first.
+    /// With `exclude_self` the queries are the points themselves and query i never returns i.
+    fn knn(
+        points: FloatTensor<Self>,
+        queries: FloatTensor<Self>,
+        k: usize,
+        exclude_self: bool,
+    ) -> IntTensor<Self> {
+        host::knn::<Self>(points, queries, k, exclude_self)
+    }
+
+    /// `points [B, N, 3]`, `queries [B, Q, 3]` → `[B, Q, k]`: the k nearest with `d² < radius²`,
+    /// padded with the nearest (see `ronet_data::neighbors::ball_query`).
+    fn ball_query(
+        points: FloatTensor<Self>,
+        queries: FloatTensor<Self>,
+        radius: f32,
+        k: usize,
+    ) -> IntTensor<Self> {
+        host::ball_query::<Self>(points, queries, radius, k)
+    }
+
+    /// Mamba's selective scan with zero-order-hold discretisation fused in (see [`selective_scan`]).
+    fn selective_scan(
+        u: FloatTensor<Self>,
+        delta: FloatTensor<Self>,
+        a: FloatTensor<Self>,
+        b: FloatTensor<Self>,
+        c: FloatTensor<Self>,
+    ) -> FloatTensor<Self> {
+        host::selective_scan::<Self>(u, delta, a, b, c)
+    }
+
+    /// Gradients of [`selective_scan`] for `grad_y`: `(du, ddelta, da, db, dc)`. The hidden states are
+    /// recomputed, never stored, so memory stays at the size of the inputs.
+    #[allow(clippy::type_complexity)]
+    fn selective_scan_backward(
+        u: FloatTensor<Self>,
+        delta: FloatTensor<Self>,
+        a: FloatTensor<Self>,
+        b: FloatTensor<Self>,
+        c: FloatTensor<Self>,
+        grad_y: FloatTensor<Self>,
+    ) -> (
+        FloatTensor<Self>,
+        FloatTensor<Self>,
+        FloatTensor<Self>,
+        FloatTensor<Self>,
+        FloatTensor<Self>,
+    ) {
+        host::selective_scan_backward::<Self>(u, delta, a, b, c, grad_y)
+    }
+}
+
+#[cfg(feature = "flex")]
+impl PointOps for burn::backend::Flex {}
+
+#[cfg(feature = "ndarray")]
+#[allow(deprecated)]
+impl PointOps for burn::backend::NdArray {}
+
+/// Farthest point sampling: `points [B, N, 3]` → `[B, m]` indices, first pick index 0, ties to the
+/// lower index; cycled in FPS order when `m > N` (the reference is `ronet_data::neighbors::fps_cycled`).
+pub fn farthest_point_sample(points: Tensor<3>, m: usize) -> Tensor<2, Int> {
+    check_xyz(&points, "farthest_point_sample");
+    Tensor::from_dispatch(<Dispatch as PointOps>::farthest_point_sample(
+        points.into_dispatch(),
+        m,
+    ))
+}
+
+/// k nearest neighbours: `points [B, N, 3]`, `queries [B, Q, 3]` → `[B, Q, k]`, nearest first.
+pub fn knn(points: Tensor<3>, queries: Tensor<3>, k: usize) -> Tensor<3, Int> {
+    check_pair(&points, &queries, "knn");
+    Tensor::from_dispatch(<Dispatch as PointOps>::knn(
+        points.into_dispatch(),
+        queries.into_dispatch(),
+        k,
+        false,
+    ))
+}
+
+/// k nearest neighbours of every point in its own set, never the point itself: `[B, N, 3]` →
+/// `[B, N, k]` (a whole-point duplicate of the point is a neighbour at distance 0).
+pub fn knn_excluding_self(points: Tensor<3>, k: usize) -> Tensor<3, Int> {
+    check_xyz(&points, "knn_excluding_self");
+    let dispatch = points.into_dispatch();
+    Tensor::from_dispatch(<Dispatch as PointOps>::knn(dispatch.clone(), dispatch, k, true))
+}
+
+/// Ball query: `points [B, N, 3]`, `queries [B, Q, 3]` → `[B, Q, k]`.
+pub fn ball_query(points: Tensor<3>, queries: Tensor<3>, radius: f32, k: usize) -> Tensor<3, Int> {
+    check_pair(&points, &queries, "ball_query");
+    Tensor::from_dispatch(<Dispatch as PointOps>::ball_query(
+        points.into_dispatch(),
+        queries.into_dispatch(),
+        radius,
+        k,
+    ))
+}
+
+/// Mamba-1 selective scan (`selective_scan_ref` of mamba_ssm 1.1.1 without the `D` skip and gate):
+/// `h_t = exp(Δ_t A) ⊙ h_{t−1} + Δ_t B_t u_t` with `h_0 = 0`, `y_t = h_t C_t`.
+///
+/// # Shapes
+/// - `u`, `delta`: `[S, L, E]` (sequences, steps, channels)
+/// - `a`: `[E, N]` (N = state size)
+/// - `b`, `c`: `[S, L, N]`
+/// - output `y`: `[S, L, E]`
+///
+/// Differentiable in all five inputs, with a hand-written backward on autodiff devices.
+pub fn selective_scan(
+    u: Tensor<3>,
+    delta: Tensor<3>,
+    a: Tensor<2>,
+    b: Tensor<3>,
+    c: Tensor<3>,
+) -> Tensor<3> {
+    let [s, l, e] = u.dims();
+    let [e_a, n] = a.dims();
+    assert_eq!(delta.dims(), [s, l, e], "selective_scan: delta must match u [S, L, E]");
+    assert_eq!(e_a, e, "selective_scan: a must be [E, N] with E = {e}");
+    assert_eq!(b.dims(), [s, l, n], "selective_scan: b must be [S, L, N]");
+    assert_eq!(c.dims(), [s, l, n], "selective_scan: c must be [S, L, N]");
+    Tensor::from_dispatch(<Dispatch as PointOps>::selective_scan(
+        u.into_dispatch(),
+        delta.into_dispatch(),
+        a.into_dispatch(),
+        b.into_dispatch(),
+        c.into_dispatch(),
+    ))
+}
+
+/// Rows of `values [B, N, C]` picked by `indices [B, M]` → `[B, M, C]` (differentiable in `values`).
+pub fn gather_points(values: Tensor<3>, indices: Tensor<2, Int>) -> Tensor<3> {
+    let [batch, _, channels] = values.dims();
+    let [batch_i, m] = indices.dims();
+    assert_eq!(batch, batch_i, "gather_points: batch sizes differ");
+    values.gather(1, indices.unsqueeze_dim::<3>(2).expand([batch, m, channels]))
+}
+
+/// Neighbourhoods of `values [B, N, C]` picked by `indices [B, Q, K]` → `[B, Q, K, C]`.
+pub fn gather_groups(values: Tensor<3>, indices: Tensor<3, Int>) -> Tensor<4> {
+    let [batch, q, k] = indices.dims();
+    let [_, _, channels] = values.dims();
+    gather_points(values, indices.reshape([batch, q * k])).reshape([batch, q, k, channels])
+}
+
+fn check_xyz(points: &Tensor<3>, op: &str) {
+    let [_, n, three] = points.dims();
+    assert!(three == 3 && n > 0, "{op}: points must be [B, N > 0, 3], got {:?}", points.dims());
+}
+
+fn check_pair(points: &Tensor<3>, queries: &Tensor<3>, op: &str) {
+    check_xyz(points, op);
+    let [b, _, three] = queries.dims();
+    assert!(
+        three == 3 && b == points.dims()[0],
+        "{op}: queries must be [B, Q, 3] with the points' batch, got {:?} and {:?}",
+        queries.dims(),
+        points.dims()
+    );
+}
