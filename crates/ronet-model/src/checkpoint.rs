@@ -25,7 +25,7 @@ pub fn save(model: &CaoRonet, path: &Path) -> Result<()> {
     let header = format!(
         "# ronet-model checkpoint config for {} ({} parameters)\n",
         path.file_name().map(|n| n.to_string_lossy()).unwrap_or_default(),
-        model.num_params()
+        crate::summary::count_trainable(model)
     );
     let bytes = model.clone().into_record().into_bytes().map_err(|e| ModelError::BadWeights {
         path: path.to_path_buf(),

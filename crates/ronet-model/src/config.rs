@@ -238,7 +238,7 @@ impl ModelConfig {
         }
     }
 
-    /// Quarter widths (~1.4 M parameters, ~2.9 nominal GFLOP per pair): trains on a 2-core CPU.
+    /// Quarter widths (~1.2 M parameters, ~3.2 nominal GFLOP per pair): trains on a 2-core CPU.
     pub fn small() -> ModelConfig {
         let mut c = Self::paper();
         c.preset = "small".into();

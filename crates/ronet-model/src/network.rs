@@ -5,7 +5,7 @@ use burn::prelude::*;
 
 use crate::batch::PairBatch;
 use crate::config::{ClipWindowMode, ModelConfig, WindowKind};
-use crate::loss::LossWeights;
+use crate::loss::{LossParts, LossWeights, PoseTargets, TranslationNorm};
 use crate::modules::aggregation::Aggregation;
 use crate::modules::clip_window::ClipWindowOptimiser;
 use crate::modules::local_completion::LocalCompletion;
@@ -163,6 +163,11 @@ impl CaoRonet {
     pub fn predict(&self, pooled: Tensor<2>, refined: Tensor<2>) -> PoseOutput {
         let (rotation, translation) = self.head.forward(Tensor::cat(vec![pooled, refined], 1));
         PoseOutput { rotation, translation }
+    }
+
+    /// The training loss of predictions against targets (with the network's learnable weights).
+    pub fn loss(&self, output: &PoseOutput, target: &PoseTargets, norm: TranslationNorm) -> LossParts {
+        self.loss_weights.loss(output, target, norm)
     }
 
     /// A batch of clips of L consecutive pairs each (clip-major: pair `j` of clip `i` is row

@@ -1,4 +1,4 @@
-//! Model summary: parameters per module and estimated FLOPs per frame pair (batch 1).
+//! Model summary: trainable parameters per module and estimated FLOPs per frame pair (batch 1).
 //!
 //! FLOPs count matrix products at 2 per multiply-add, like `torch.utils.flop_counter` in
 //! OFFICIAL_CODE_NOTES §4 (element-wise ops, the scan, sorting and FPS are not counted), with COM
@@ -8,7 +8,8 @@
 
 use std::fmt;
 
-use burn::module::Module;
+use burn::module::{Module, ModuleVisitor, Param, ParamId};
+use burn::prelude::Tensor;
 
 use crate::config::{ClipWindowMode, MambaSizes, ModelConfig, SetAbstractionConfig};
 use crate::modules::mamba::MambaConfig;
@@ -29,7 +30,7 @@ pub struct Summary {
 }
 
 fn opt<M: Module>(module: &Option<M>) -> usize {
-    module.as_ref().map(Module::num_params).unwrap_or(0)
+    module.as_ref().map(count_trainable).unwrap_or(0)
 }
 
 impl Summary {
@@ -43,11 +44,11 @@ impl Summary {
             executed_flops,
         };
         let rows = vec![
-            row("backbone", model.backbone.num_params(), f.backbone()),
+            row("backbone", count_trainable(&model.backbone), f.backbone()),
             row("local completion (LCM)", opt(&model.completion), f.completion()),
             row(
                 "registration (CAM)",
-                model.registration_dense.num_params() + opt(&model.registration_large),
+                count_trainable(&model.registration_dense) + opt(&model.registration_large),
                 f.registration(),
             ),
             row(
@@ -56,9 +57,9 @@ impl Summary {
                 f.aggregation(),
             ),
             row("propagation", opt(&model.propagation), f.propagation()),
-            row("clip-window optimiser (COM)", model.clip_window.num_params(), f.clip_window()),
-            row("pose heads", model.head.num_params(), f.head()),
-            row("loss weights", model.loss_weights.num_params(), (0.0, 0.0)),
+            row("clip-window optimiser (COM)", count_trainable(&model.clip_window), f.clip_window()),
+            row("pose heads", count_trainable(&model.head), f.head()),
+            row("loss weights", count_trainable(&model.loss_weights), (0.0, 0.0)),
         ];
         Summary { preset: c.preset.clone(), rows }
     }
@@ -241,5 +242,53 @@ impl Flops<'_> {
         let widths = |out| self.c.head.hidden.iter().copied().chain([out]).collect::<Vec<_>>();
         let f = chain(1.0, d, &widths(4)) + chain(1.0, d, &widths(3));
         (f, f)
+    }
+}
+
+/// One trainable parameter: its module path (`registration_dense.mlp.linears.0.weight`), id and size.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParamInfo {
+    pub path: String,
+    pub id: ParamId,
+    pub elements: usize,
+}
+
+/// Every trainable parameter of a module (BatchNorm running statistics excluded, unlike Burn's
+/// `num_params`).
+pub fn trainable_parameters<M: Module>(module: &M) -> Vec<ParamInfo> {
+    let mut visitor = Trainable::default();
+    module.visit(&mut visitor);
+    visitor.params
+}
+
+/// Number of trainable parameters of a module.
+pub fn count_trainable<M: Module>(module: &M) -> usize {
+    trainable_parameters(module).iter().map(|p| p.elements).sum()
+}
+
+#[derive(Default)]
+struct Trainable {
+    path: Vec<String>,
+    params: Vec<ParamInfo>,
+}
+
+impl ModuleVisitor for Trainable {
+    fn enter_module(&mut self, name: &str, _container: &str) {
+        self.path.push(name.to_string());
+    }
+
+    fn exit_module(&mut self, _name: &str, _container: &str) {
+        self.path.pop();
+    }
+
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        if self.path.last().is_some_and(|name| name.starts_with("running_")) {
+            return;
+        }
+        self.params.push(ParamInfo {
+            path: self.path.join("."),
+            id: param.id,
+            elements: param.lazy_shape().num_elements(),
+        });
     }
 }

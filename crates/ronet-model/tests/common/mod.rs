@@ -1,0 +1,50 @@
+//! Synthetic frame pairs for the model tests: a random static scene seen from two poses.
+
+#![allow(dead_code)]
+
+use nalgebra::Vector3;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use ronet_data::geometry::{Pose, pose_from_ypr, transform_point};
+use ronet_data::preprocess::SampledFrame;
+use ronet_model::ModelConfig;
+
+pub fn frame(positions: Vec<[f32; 3]>, rng: &mut ChaCha8Rng, features: usize) -> SampledFrame {
+    let n = positions.len();
+    SampledFrame {
+        features: (0..n * features).map(|_| rng.random_range(-1.0..1.0)).collect(),
+        valid_points: n,
+        indices: (0..n).collect(),
+        positions,
+    }
+}
+
+/// `frames + 1` frames of one sequence moving forward with a gentle turn, and the `frames` targets
+/// `T_k = frame_k+1_from_frame_k`.
+pub fn sequence(config: &ModelConfig, pairs: usize, seed: u64) -> (Vec<SampledFrame>, Vec<Pose>) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let n = config.num_points;
+    let world: Vec<[f32; 3]> = (0..n)
+        .map(|_| [rng.random_range(2.0..40.0), rng.random_range(-15.0..15.0), rng.random_range(-1.5..2.0)])
+        .collect();
+    let mut frames = Vec::new();
+    let mut targets = Vec::new();
+    let mut world_from_frame = Pose::identity();
+    for k in 0..=pairs {
+        let frame_from_world = world_from_frame.try_inverse().unwrap();
+        let pts = world.iter().map(|p| transform_point(&frame_from_world, *p)).collect();
+        frames.push(frame(pts, &mut rng, config.features.len()));
+        if k < pairs {
+            let step = pose_from_ypr(
+                Vector3::new(rng.random_range(0.5..1.5), rng.random_range(-0.1..0.1), 0.0),
+                rng.random_range(-0.05..0.05),
+                0.0,
+                0.0,
+            );
+            // frame_{k+1} = frame_k · step, so T_k = frame_{k+1}_from_frame_k = step⁻¹.
+            world_from_frame *= step;
+            targets.push(step.try_inverse().unwrap());
+        }
+    }
+    (frames, targets)
+}

@@ -1,0 +1,165 @@
+//! Network behaviour: shapes per preset, gradients reach every parameter, determinism, the tiny
+//! preset overfitting one clip, and every ablation switch.
+
+mod common;
+
+use burn::module::{Module, ModuleVisitor, Param};
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::prelude::*;
+use ronet_model::config::{ClipWindowMode, WindowKind};
+use ronet_model::loss::{PoseTargets, TranslationNorm};
+use ronet_model::{CaoRonet, ModelConfig, PairBatch};
+
+fn batch(config: &ModelConfig, pairs: usize, seed: u64, device: &Device) -> (PairBatch, PoseTargets) {
+    let (frames, targets) = common::sequence(config, pairs, seed);
+    let batch = PairBatch::from_frames(frames.windows(2).map(|w| (&w[0], &w[1])), config, device).unwrap();
+    (batch, PoseTargets::from_poses(&targets, device))
+}
+
+fn floats<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data().convert::<f32>().try_into_vec::<f32>().unwrap()
+}
+
+#[test]
+fn output_shapes_for_each_preset_and_batch_size() {
+    let device = Device::flex();
+    for (preset, sizes) in [("tiny", vec![1, 4]), ("small", vec![1, 3]), ("paper", vec![1, 2])] {
+        let config = ModelConfig::preset(preset).unwrap();
+        let model = config.init(&device);
+        for b in sizes {
+            let (input, _) = batch(&config, b, 1, &device);
+            let encoding = model.encode_pairs(&input);
+            assert_eq!(encoding.state.dims(), [b, config.state_channels()], "{preset} B={b}");
+            let out = model.forward_clips(&input, 1);
+            assert_eq!(out.rotation.dims(), [b, 4], "{preset} B={b}");
+            assert_eq!(out.translation.dims(), [b, 3], "{preset} B={b}");
+            let norms: Vec<f32> = floats(out.rotation.powi_scalar(2).sum_dim(1));
+            assert!(norms.iter().all(|n| (n - 1.0).abs() < 1e-4), "{preset}: unit quaternions");
+        }
+    }
+}
+
+/// Checks every trainable parameter's gradient.
+struct GradientCheck<'a> {
+    grads: &'a GradientsParams,
+    path: Vec<String>,
+    problems: Vec<String>,
+    checked: usize,
+}
+
+impl ModuleVisitor for GradientCheck<'_> {
+    fn enter_module(&mut self, name: &str, _: &str) {
+        self.path.push(name.into());
+    }
+    fn exit_module(&mut self, _: &str, _: &str) {
+        self.path.pop();
+    }
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        let path = self.path.join(".");
+        if self.path.last().is_some_and(|n| n.starts_with("running_")) {
+            return;
+        }
+        self.checked += 1;
+        match self.grads.get::<D>(param.id) {
+            None => self.problems.push(format!("{path}: no gradient")),
+            Some(g) => {
+                let values = floats(g);
+                if values.iter().any(|v| !v.is_finite()) {
+                    self.problems.push(format!("{path}: non-finite gradient"));
+                } else if values.iter().all(|&v| v == 0.0) {
+                    self.problems.push(format!("{path}: gradient is all zero"));
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn every_parameter_of_tiny_gets_a_finite_non_zero_gradient() {
+    let device = Device::flex().autodiff();
+    device.seed(5);
+    let config = ModelConfig::tiny();
+    let model = config.init(&device);
+    let (input, targets) = batch(&config, 5, 2, &device);
+    let out = model.forward_clips(&input, 5);
+    let loss = model.loss(&out, &targets, TranslationNorm::L2).total;
+    let grads = GradientsParams::from_grads(loss.backward(), &model);
+    let mut check = GradientCheck { grads: &grads, path: Vec::new(), problems: Vec::new(), checked: 0 };
+    model.visit(&mut check);
+    eprintln!("{} trainable parameter tensors checked", check.checked);
+    assert!(check.checked > 50, "only {} parameters visited", check.checked);
+    assert!(check.problems.is_empty(), "{:#?}", check.problems);
+}
+
+#[test]
+fn same_seed_gives_identical_outputs() {
+    let run = |seed: u64| {
+        let device = Device::flex();
+        device.seed(seed);
+        let config = ModelConfig::tiny();
+        let model = config.init(&device);
+        let (input, _) = batch(&config, 5, 3, &device);
+        let out = model.forward_clips(&input, 5);
+        (floats(out.rotation), floats(out.translation))
+    };
+    assert_eq!(run(11), run(11));
+    assert_ne!(run(11), run(12));
+}
+
+#[test]
+fn tiny_overfits_one_clip() {
+    let device = Device::flex().autodiff();
+    device.seed(1);
+    let config = ModelConfig::tiny();
+    let mut model: CaoRonet = config.init(&device);
+    let (input, targets) = batch(&config, 5, 4, &device);
+    let mut optim = AdamConfig::new().init();
+    let error = |model: &CaoRonet| {
+        let out = model.forward_clips(&input, 5);
+        let parts = model.loss(&out, &targets, TranslationNorm::L2);
+        (parts.total, parts.translation.into_scalar::<f32>() + parts.rotation.into_scalar::<f32>())
+    };
+    let (_, first) = error(&model);
+    let mut last = first;
+    for _ in 0..300 {
+        let (loss, err) = error(&model);
+        last = err;
+        let grads = GradientsParams::from_grads(loss.backward(), &model);
+        model = optim.step(3e-3, model, grads);
+    }
+    eprintln!("tiny overfit: translation + rotation error {first:.4} → {last:.4} in 300 steps");
+    assert!(last < first / 10.0, "translation + rotation error {first} → {last}");
+}
+
+#[test]
+fn every_ablation_switch_builds_and_runs() {
+    let device = Device::flex().autodiff();
+    type Switch = (&'static str, fn(&mut ModelConfig));
+    let switches: [Switch; 9] = [
+        ("LCM off", |c| c.completion.enabled = false),
+        ("LCM as in the code", |c| c.completion.feature_mlp = false),
+        ("hierarchy off", |c| c.large_scale_points = 0),
+        ("feature matching off", |c| c.registration.feature_matching = false),
+        ("aggregation off", |c| c.aggregation.enabled = false),
+        ("propagation off", |c| c.propagation.enabled = false),
+        ("COM off", |c| c.clip_window.mode = ClipWindowMode::Off),
+        ("COM uni-directional", |c| c.clip_window.mode = ClipWindowMode::Unidirectional),
+        ("COM cross-attention, sliding window", |c| {
+            c.clip_window.mode = ClipWindowMode::CrossAttention;
+            c.clip_window.window = WindowKind::Sliding;
+        }),
+    ];
+    for (name, switch) in switches {
+        let mut config = ModelConfig::tiny();
+        switch(&mut config);
+        config.validate().unwrap();
+        let model = config.init(&device);
+        let (input, targets) = batch(&config, 5, 6, &device);
+        let out = model.forward_clips(&input, 5);
+        assert_eq!(out.translation.dims(), [5, 3], "{name}");
+        let loss = model.loss(&out, &targets, TranslationNorm::L1).total;
+        let value = loss.clone().into_scalar::<f32>();
+        assert!(value.is_finite(), "{name}: loss {value}");
+        let _ = loss.backward();
+    }
+}
