@@ -26,19 +26,28 @@ struct FrameStack {
     frames: usize,
 }
 
+/// Checks that a preprocessed frame has the model's point count and feature width.
+pub fn check_frame(frame: &SampledFrame, config: &ModelConfig) -> Result<()> {
+    let expected = config.num_points;
+    if frame.positions.len() != expected {
+        return Err(ModelError::WrongPointCount {
+            got: frame.positions.len(),
+            expected,
+        });
+    }
+    let f = config.features.len();
+    if frame.features.len() != expected * f {
+        return Err(ModelError::WrongFeatureCount {
+            got: frame.features.len() / expected,
+            expected: f,
+        });
+    }
+    Ok(())
+}
+
 impl FrameStack {
     fn push(&mut self, frame: &SampledFrame, config: &ModelConfig) -> Result<()> {
-        let expected = config.num_points;
-        if frame.positions.len() != expected {
-            return Err(ModelError::WrongPointCount { got: frame.positions.len(), expected });
-        }
-        let f = config.features.len();
-        if frame.features.len() != expected * f {
-            return Err(ModelError::WrongFeatureCount {
-                got: frame.features.len() / expected,
-                expected: f,
-            });
-        }
+        check_frame(frame, config)?;
         self.xyz.extend(frame.positions.iter().flatten());
         self.features.extend(&frame.features);
         self.frames += 1;
@@ -71,7 +80,12 @@ impl PairBatch {
         }
         let (source_xyz, source_features) = sources.into_tensors(config, device);
         let (target_xyz, target_features) = targets.into_tensors(config, device);
-        Ok(PairBatch { source_xyz, source_features, target_xyz, target_features })
+        Ok(PairBatch {
+            source_xyz,
+            source_features,
+            target_xyz,
+            target_features,
+        })
     }
 
     pub fn from_samples<'a>(
@@ -79,7 +93,11 @@ impl PairBatch {
         config: &ModelConfig,
         device: &Device,
     ) -> Result<PairBatch> {
-        Self::from_frames(samples.into_iter().map(|s| (&s.source, &s.target)), config, device)
+        Self::from_frames(
+            samples.into_iter().map(|s| (&s.source, &s.target)),
+            config,
+            device,
+        )
     }
 
     pub fn len(&self) -> usize {

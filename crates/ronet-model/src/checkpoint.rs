@@ -24,14 +24,23 @@ pub fn save(model: &CaoRonet, path: &Path) -> Result<()> {
     let config = model.config();
     let header = format!(
         "# ronet-model checkpoint config for {} ({} parameters)\n",
-        path.file_name().map(|n| n.to_string_lossy()).unwrap_or_default(),
+        path.file_name()
+            .map(|n| n.to_string_lossy())
+            .unwrap_or_default(),
         crate::summary::count_trainable(model)
     );
-    let bytes = model.clone().into_record().into_bytes().map_err(|e| ModelError::BadWeights {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    })?;
-    write_atomic(&config_path(path), format!("{header}{}", config.to_toml()).as_bytes())?;
+    let bytes = model
+        .clone()
+        .into_record()
+        .into_bytes()
+        .map_err(|e| ModelError::BadWeights {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+    write_atomic(
+        &config_path(path),
+        format!("{header}{}", config.to_toml()).as_bytes(),
+    )?;
     write_atomic(path, &bytes)?;
     Ok(())
 }
@@ -39,24 +48,38 @@ pub fn save(model: &CaoRonet, path: &Path) -> Result<()> {
 /// Reads the config beside `path`, builds that network on `device` and loads the weights.
 pub fn load(path: &Path, device: &Device) -> Result<CaoRonet> {
     let config = load_config(path)?;
-    let bytes = std::fs::read(path).map_err(|source| ModelError::Io { path: path.into(), source })?;
-    let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(bytes)).map_err(|e| {
-        ModelError::BadWeights { path: path.into(), message: e.to_string() }
-    })?;
-    config.init(device).try_load_record(record).map_err(|e| ModelError::Mismatch {
+    let bytes = std::fs::read(path).map_err(|source| ModelError::Io {
         path: path.into(),
-        preset: config.preset.clone(),
-        message: e.to_string(),
-    })
+        source,
+    })?;
+    let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(bytes)).map_err(|e| {
+        ModelError::BadWeights {
+            path: path.into(),
+            message: e.to_string(),
+        }
+    })?;
+    config
+        .init(device)
+        .try_load_record(record)
+        .map_err(|e| ModelError::Mismatch {
+            path: path.into(),
+            preset: config.preset.clone(),
+            message: e.to_string(),
+        })
 }
 
 /// The [`ModelConfig`] stored beside the weights `path`.
 pub fn load_config(path: &Path) -> Result<ModelConfig> {
     let config_file = config_path(path);
     if !config_file.is_file() {
-        return Err(ModelError::MissingConfig { weights: path.into(), config: config_file });
+        return Err(ModelError::MissingConfig {
+            weights: path.into(),
+            config: config_file,
+        });
     }
-    let text = std::fs::read_to_string(&config_file)
-        .map_err(|source| ModelError::Io { path: config_file.clone(), source })?;
+    let text = std::fs::read_to_string(&config_file).map_err(|source| ModelError::Io {
+        path: config_file.clone(),
+        source,
+    })?;
     ModelConfig::from_toml(&text, &config_file.display().to_string())
 }

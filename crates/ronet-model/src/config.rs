@@ -50,7 +50,12 @@ pub struct Scale {
 impl SetAbstractionConfig {
     /// Channels per point of the output (scales concatenated).
     pub fn out_channels(&self) -> usize {
-        let last = self.point_mlp.last().or(self.group_mlp.last()).copied().unwrap_or(0);
+        let last = self
+            .point_mlp
+            .last()
+            .or(self.group_mlp.last())
+            .copied()
+            .unwrap_or(0);
         self.scales.len() * last
     }
 }
@@ -85,7 +90,10 @@ pub struct RegistrationConfig {
 
 impl RegistrationConfig {
     pub fn out_channels(&self) -> usize {
-        *self.mlp.last().expect("registration.mlp is validated non-empty")
+        *self
+            .mlp
+            .last()
+            .expect("registration.mlp is validated non-empty")
     }
 }
 
@@ -183,10 +191,22 @@ impl ModelConfig {
     /// ARCHITECTURE §3 sizes (~15.5 M parameters, ~71 GFLOP per pair).
     pub fn paper() -> ModelConfig {
         let scales = vec![
-            Scale { radius_m: 2.0, k: 4 },
-            Scale { radius_m: 4.0, k: 8 },
-            Scale { radius_m: 8.0, k: 16 },
-            Scale { radius_m: 16.0, k: 32 },
+            Scale {
+                radius_m: 2.0,
+                k: 4,
+            },
+            Scale {
+                radius_m: 4.0,
+                k: 8,
+            },
+            Scale {
+                radius_m: 8.0,
+                k: 16,
+            },
+            Scale {
+                radius_m: 16.0,
+                k: 32,
+            },
         ];
         ModelConfig {
             preset: "paper".into(),
@@ -214,7 +234,11 @@ impl ModelConfig {
             aggregation: AggregationConfig {
                 enabled: true,
                 k: 8,
-                mamba: MambaSizes { d_state: 16, d_conv: 4, expand: 2 },
+                mamba: MambaSizes {
+                    d_state: 16,
+                    d_conv: 4,
+                    expand: 2,
+                },
                 weight_eps_m: 0.1,
             },
             propagation: PropagationConfig {
@@ -230,11 +254,17 @@ impl ModelConfig {
                 window: WindowKind::Clip,
                 length: 5,
                 blocks: 5,
-                mamba: MambaSizes { d_state: 64, d_conv: 2, expand: 2 },
+                mamba: MambaSizes {
+                    d_state: 64,
+                    d_conv: 2,
+                    expand: 2,
+                },
                 ffn_ratio: 4,
                 attention_heads: 4,
             },
-            head: PoseHeadConfig { hidden: vec![256, 128] },
+            head: PoseHeadConfig {
+                hidden: vec![256, 128],
+            },
         }
     }
 
@@ -256,7 +286,16 @@ impl ModelConfig {
 
     /// ~66 k parameters, 48 points: for tests.
     pub fn tiny() -> ModelConfig {
-        let scales = vec![Scale { radius_m: 4.0, k: 4 }, Scale { radius_m: 16.0, k: 8 }];
+        let scales = vec![
+            Scale {
+                radius_m: 4.0,
+                k: 4,
+            },
+            Scale {
+                radius_m: 16.0,
+                k: 8,
+            },
+        ];
         ModelConfig {
             preset: "tiny".into(),
             num_points: 48,
@@ -283,7 +322,11 @@ impl ModelConfig {
             aggregation: AggregationConfig {
                 enabled: true,
                 k: 4,
-                mamba: MambaSizes { d_state: 4, d_conv: 4, expand: 2 },
+                mamba: MambaSizes {
+                    d_state: 4,
+                    d_conv: 4,
+                    expand: 2,
+                },
                 weight_eps_m: 0.1,
             },
             propagation: PropagationConfig {
@@ -299,7 +342,11 @@ impl ModelConfig {
                 window: WindowKind::Clip,
                 length: 5,
                 blocks: 1,
-                mamba: MambaSizes { d_state: 4, d_conv: 2, expand: 2 },
+                mamba: MambaSizes {
+                    d_state: 4,
+                    d_conv: 2,
+                    expand: 2,
+                },
                 ffn_ratio: 2,
                 attention_heads: 2,
             },
@@ -319,7 +366,12 @@ impl ModelConfig {
 
     /// Points of Q: N raw plus M completion points when LCM is on.
     pub fn dense_points(&self) -> usize {
-        self.num_points + if self.completion.enabled { self.completion.anchors } else { 0 }
+        self.num_points
+            + if self.completion.enabled {
+                self.completion.anchors
+            } else {
+                0
+            }
     }
 
     /// Points carried into propagation and pooling: Q, plus W with the hierarchy on.
@@ -340,14 +392,26 @@ impl ModelConfig {
     pub fn validate(&self) -> Result<()> {
         let bad = |what: String| Err(ModelError::InvalidConfig(what));
         if self.num_points < 2 {
-            return bad(format!("num_points is {}, need at least 2", self.num_points));
+            return bad(format!(
+                "num_points is {}, need at least 2",
+                self.num_points
+            ));
         }
-        let sa = [("backbone", &self.backbone), ("propagation", &self.propagation.set_abstraction)];
+        let sa = [
+            ("backbone", &self.backbone),
+            ("propagation", &self.propagation.set_abstraction),
+        ];
         for (name, sa) in sa {
             if sa.scales.is_empty() || sa.group_mlp.is_empty() {
-                return bad(format!("{name}: needs at least one scale and one group_mlp width"));
+                return bad(format!(
+                    "{name}: needs at least one scale and one group_mlp width"
+                ));
             }
-            if sa.scales.iter().any(|s| s.k == 0 || !(s.radius_m > 0.0)) {
+            if sa
+                .scales
+                .iter()
+                .any(|s| s.k == 0 || s.radius_m.is_nan() || s.radius_m <= 0.0)
+            {
                 return bad(format!("{name}: every scale needs k >= 1 and radius_m > 0"));
             }
         }
@@ -384,7 +448,9 @@ impl ModelConfig {
             return bad("clip_window.length must be at least 1".into());
         }
         if window.mode == ClipWindowMode::CrossAttention
-            && self.state_channels() % window.attention_heads.max(1) != 0
+            && !self
+                .state_channels()
+                .is_multiple_of(window.attention_heads.max(1))
         {
             return bad(format!(
                 "clip_window.attention_heads ({}) must divide the state size {}",
@@ -425,6 +491,29 @@ mod tests {
     }
 
     #[test]
+    fn config_files_equal_the_presets() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/model");
+        for name in ["paper", "small", "tiny"] {
+            let path = dir.join(format!("{name}.toml"));
+            let text = std::fs::read_to_string(&path).unwrap();
+            let parsed = ModelConfig::from_toml(&text, &path.display().to_string()).unwrap();
+            assert_eq!(
+                parsed,
+                ModelConfig::preset(name).unwrap(),
+                "{}",
+                path.display()
+            );
+            // Key for key: re-serialising the file's config gives the file's body.
+            let body: String = text
+                .lines()
+                .skip_while(|l| l.starts_with('#') || l.is_empty())
+                .map(|l| format!("{l}\n"))
+                .collect();
+            assert_eq!(body, parsed.to_toml(), "{}", path.display());
+        }
+    }
+
+    #[test]
     fn paper_sizes_follow_the_architecture() {
         let c = ModelConfig::paper();
         assert_eq!(c.local_channels(), 256);
@@ -438,11 +527,18 @@ mod tests {
     fn rejects_unknown_keys_and_bad_sizes() {
         let mut text = ModelConfig::tiny().to_toml();
         text.push_str("\nbogus = 1\n");
-        let err = ModelConfig::from_toml(&text, "m.toml").unwrap_err().to_string();
+        let err = ModelConfig::from_toml(&text, "m.toml")
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("m.toml") && err.contains("bogus"), "{err}");
         let mut c = ModelConfig::tiny();
         c.large_scale_points = 1000;
-        assert!(c.validate().unwrap_err().to_string().contains("large_scale_points"));
+        assert!(
+            c.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("large_scale_points")
+        );
         assert!(ModelConfig::preset("huge").is_err());
     }
 }

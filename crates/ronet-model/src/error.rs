@@ -17,13 +17,23 @@ pub enum ModelError {
     #[error(
         "{path}: the weights do not fit the network of its config (preset `{preset}`): {message}"
     )]
-    Mismatch { path: PathBuf, preset: String, message: String },
+    Mismatch {
+        path: PathBuf,
+        preset: String,
+        message: String,
+    },
     #[error(transparent)]
     Data(#[from] ronet_data::error::DataError),
     #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("model needs feature `{feature:?}`, which {source_name} does not have")]
-    MissingFeature { feature: ronet_data::cloud::Field, source_name: String },
+    MissingFeature {
+        feature: ronet_data::cloud::Field,
+        source_name: String,
+    },
     #[error("frame has {got} points, the model expects {expected} (num_points)")]
     WrongPointCount { got: usize, expected: usize },
     #[error("frame has {got} features per point, the model expects {expected}")]

@@ -74,7 +74,12 @@ pub struct LossParts {
 }
 
 impl LossWeights {
-    pub fn loss(&self, output: &PoseOutput, target: &PoseTargets, norm: TranslationNorm) -> LossParts {
+    pub fn loss(
+        &self,
+        output: &PoseOutput,
+        target: &PoseTargets,
+        norm: TranslationNorm,
+    ) -> LossParts {
         let dt = output.translation.clone() - target.translation.clone();
         let translation = match norm {
             TranslationNorm::L2 => (dt.powi_scalar(2).sum_dim(1) + SMOOTH).sqrt().mean(),
@@ -87,7 +92,11 @@ impl LossWeights {
             + w_t
             + rotation.clone() * w_q.clone().neg().exp()
             + w_q;
-        LossParts { total, translation, rotation }
+        LossParts {
+            total,
+            translation,
+            rotation,
+        }
     }
 }
 
@@ -106,17 +115,25 @@ pub fn quaternion_translation(pose: &Pose) -> ([f64; 4], [f64; 3]) {
 pub fn pose_from_quaternion(q: [f64; 4], t: [f64; 3]) -> Pose {
     let unit = UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3]));
     let mut pose = Matrix4::identity();
-    pose.fixed_view_mut::<3, 3>(0, 0).copy_from(unit.to_rotation_matrix().matrix());
-    pose.fixed_view_mut::<3, 1>(0, 3).copy_from(&Vector3::from(t));
+    pose.fixed_view_mut::<3, 3>(0, 0)
+        .copy_from(unit.to_rotation_matrix().matrix());
+    pose.fixed_view_mut::<3, 1>(0, 3)
+        .copy_from(&Vector3::from(t));
     pose
 }
 
 /// Host poses of a [`PoseOutput`].
 pub fn output_poses(output: &PoseOutput) -> Vec<Pose> {
     let read = |t: Tensor<2>| -> Vec<f64> {
-        t.into_data().convert::<f64>().try_into_vec::<f64>().expect("f64 pose data")
+        t.into_data()
+            .convert::<f64>()
+            .try_into_vec::<f64>()
+            .expect("f64 pose data")
     };
-    let (q, t) = (read(output.rotation.clone()), read(output.translation.clone()));
+    let (q, t) = (
+        read(output.rotation.clone()),
+        read(output.translation.clone()),
+    );
     q.chunks_exact(4)
         .zip(t.chunks_exact(3))
         .map(|(q, t)| pose_from_quaternion([q[0], q[1], q[2], q[3]], [t[0], t[1], t[2]]))

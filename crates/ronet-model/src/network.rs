@@ -53,20 +53,28 @@ pub struct PoseOutput {
 impl ModelConfig {
     /// Builds the network (parameters from the device's RNG: seed the device first).
     pub fn init(&self, device: &Device) -> CaoRonet {
-        self.validate().expect("ModelConfig::init needs a valid config (call validate first)");
+        self.validate()
+            .expect("ModelConfig::init needs a valid config (call validate first)");
         let c = self.local_channels();
         let frame = self.frame_channels();
         let d_e = self.registration.out_channels();
         let large = self.large_scale_points > 0;
-        let aggregation = |on: bool| (self.aggregation.enabled && on).then(|| self.aggregation.init(d_e, device));
+        let aggregation =
+            |on: bool| (self.aggregation.enabled && on).then(|| self.aggregation.init(d_e, device));
         CaoRonet {
             backbone: self.backbone.init(self.features.len(), device),
-            completion: self.completion.enabled.then(|| self.completion.init(c, device)),
+            completion: self
+                .completion
+                .enabled
+                .then(|| self.completion.init(c, device)),
             registration_dense: self.registration.init(frame, c, device),
             registration_large: large.then(|| self.registration.init(frame, c, device)),
             aggregation_dense: aggregation(true),
             aggregation_large: aggregation(large),
-            propagation: self.propagation.enabled.then(|| self.propagation.init(frame, d_e, device)),
+            propagation: self
+                .propagation
+                .enabled
+                .then(|| self.propagation.init(frame, d_e, device)),
             clip_window: self.clip_window.init(self.state_channels(), device),
             head: self.head.init(2 * self.state_channels(), device),
             loss_weights: LossWeights::new(device),
@@ -94,14 +102,22 @@ impl CaoRonet {
         let [b, n, _] = batch.source_xyz.dims();
         // Both frames share the backbone and LCM: run them as one batch of 2B.
         let xyz = Tensor::cat(vec![batch.source_xyz.clone(), batch.target_xyz.clone()], 0);
-        let features = Tensor::cat(vec![batch.source_features.clone(), batch.target_features.clone()], 0);
-        assert_eq!(n, self.config.num_points, "pair batch has {n} points per frame");
+        let features = Tensor::cat(
+            vec![batch.source_features.clone(), batch.target_features.clone()],
+            0,
+        );
+        assert_eq!(
+            n, self.config.num_points,
+            "pair batch has {n} points per frame"
+        );
         let frames = self.encode_frames(xyz, features);
         let split = |t: Tensor<3>| (t.clone().narrow(0, 0, b), t.narrow(0, b, b));
         let (xyz1, xyz2) = split(frames.dense_xyz);
         let (f1, f2) = split(frames.dense_f);
 
-        let e_dense = self.registration_dense.forward(xyz1.clone(), f1.clone(), xyz2, f2);
+        let e_dense = self
+            .registration_dense
+            .forward(xyz1.clone(), f1.clone(), xyz2, f2);
         let e_dense = match &self.aggregation_dense {
             Some(agg) => agg.forward(xyz1.clone(), e_dense),
             None => e_dense,
@@ -120,7 +136,11 @@ impl CaoRonet {
             g.push(e_large);
         }
         // G: both scales along the points, [B, Q + W, D_e].
-        let (g_xyz, g_f, g) = (Tensor::cat(g_xyz, 1), Tensor::cat(g_f, 1), Tensor::cat(g, 1));
+        let (g_xyz, g_f, g) = (
+            Tensor::cat(g_xyz, 1),
+            Tensor::cat(g_f, 1),
+            Tensor::cat(g, 1),
+        );
         let per_point = match &self.propagation {
             Some(prop) => prop.forward(g_xyz, g_f, g),
             None => g,
@@ -145,9 +165,16 @@ impl CaoRonet {
         let w = self.config.large_scale_points;
         let large = (w > 0).then(|| {
             let idx = farthest_point_sample(dense_xyz.clone().detach(), w);
-            (gather_points(dense_xyz.clone(), idx.clone()), gather_points(dense_f.clone(), idx))
+            (
+                gather_points(dense_xyz.clone(), idx.clone()),
+                gather_points(dense_f.clone(), idx),
+            )
         });
-        EncodedFrame { dense_xyz, dense_f, large }
+        EncodedFrame {
+            dense_xyz,
+            dense_f,
+            large,
+        }
     }
 
     /// COM over a window of raw states, `[B, T, D_s]` chronological → ĝ `[B, D_s]`.
@@ -162,11 +189,19 @@ impl CaoRonet {
     /// Heads on `[pooled; ĝ]`.
     pub fn predict(&self, pooled: Tensor<2>, refined: Tensor<2>) -> PoseOutput {
         let (rotation, translation) = self.head.forward(Tensor::cat(vec![pooled, refined], 1));
-        PoseOutput { rotation, translation }
+        PoseOutput {
+            rotation,
+            translation,
+        }
     }
 
     /// The training loss of predictions against targets (with the network's learnable weights).
-    pub fn loss(&self, output: &PoseOutput, target: &PoseTargets, norm: TranslationNorm) -> LossParts {
+    pub fn loss(
+        &self,
+        output: &PoseOutput,
+        target: &PoseTargets,
+        norm: TranslationNorm,
+    ) -> LossParts {
         self.loss_weights.loss(output, target, norm)
     }
 
@@ -175,7 +210,10 @@ impl CaoRonet {
     pub fn forward_clips(&self, batch: &PairBatch, clip_len: usize) -> PoseOutput {
         let encoding = self.encode_pairs(batch);
         let [rows, d] = encoding.state.dims();
-        assert!(clip_len > 0 && rows % clip_len == 0, "{rows} pairs are not clips of {clip_len}");
+        assert!(
+            clip_len > 0 && rows % clip_len == 0,
+            "{rows} pairs are not clips of {clip_len}"
+        );
         let clips = rows / clip_len;
         let states = encoding.state.reshape([clips, clip_len, d]);
         let window_len = self.config.clip_window.length;

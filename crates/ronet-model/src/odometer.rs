@@ -9,7 +9,7 @@ use burn::prelude::*;
 use ronet_data::geometry::Pose;
 use ronet_data::preprocess::SampledFrame;
 
-use crate::batch::PairBatch;
+use crate::batch::{PairBatch, check_frame};
 use crate::config::WindowKind;
 use crate::error::Result;
 use crate::loss::output_poses;
@@ -60,6 +60,7 @@ impl Odometer {
     /// Feeds the next frame of the sequence. Returns `T = frame_k+1_from_frame_k` from the second
     /// frame on (None for the first).
     pub fn push(&mut self, frame: SampledFrame) -> Result<Option<Pose>> {
+        check_frame(&frame, self.model.config())?;
         let Some(previous) = self.previous.replace(frame) else {
             return Ok(None);
         };
@@ -74,22 +75,36 @@ impl Odometer {
         self.window.push(encoding.state);
         self.pairs += 1;
         let window = Tensor::stack::<3>(self.window.clone(), 1); // [1, T, D]
-        let output = self.model.predict(encoding.pooled, self.model.refine_state(window));
+        let output = self
+            .model
+            .predict(encoding.pooled, self.model.refine_state(window));
         Ok(output_poses(&output).pop())
     }
 
     /// All relative poses of one sequence (`frames.len() − 1` of them), the same as pushing the
     /// frames one by one after a reset, but with the per-pair network batched `batch_size` pairs at
     /// a time and the windows of equal length refined together.
-    pub fn run_sequence(&mut self, frames: &[SampledFrame], batch_size: usize) -> Result<Vec<Pose>> {
+    pub fn run_sequence(
+        &mut self,
+        frames: &[SampledFrame],
+        batch_size: usize,
+    ) -> Result<Vec<Pose>> {
         self.reset();
         if frames.len() < 2 {
             return Ok(Vec::new());
         }
         let config = self.model.config().clone();
         let (mut pooled, mut states) = (Vec::new(), Vec::new());
-        for chunk in frames.windows(2).collect::<Vec<_>>().chunks(batch_size.max(1)) {
-            let batch = PairBatch::from_frames(chunk.iter().map(|w| (&w[0], &w[1])), &config, &self.device)?;
+        for chunk in frames
+            .windows(2)
+            .collect::<Vec<_>>()
+            .chunks(batch_size.max(1))
+        {
+            let batch = PairBatch::from_frames(
+                chunk.iter().map(|w| (&w[0], &w[1])),
+                &config,
+                &self.device,
+            )?;
             let encoding = self.model.encode_pairs(&batch);
             pooled.push(encoding.pooled);
             states.push(encoding.state);
@@ -99,19 +114,28 @@ impl Odometer {
         let (kind, length) = (config.clip_window.window, config.clip_window.length);
         let mut poses = vec![Pose::identity(); pairs];
         for t in 1..=length.min(pairs) {
-            let group: Vec<usize> =
-                (0..pairs).filter(|&p| p + 1 - window_start(kind, length, p) == t).collect();
+            let group: Vec<usize> = (0..pairs)
+                .filter(|&p| p + 1 - window_start(kind, length, p) == t)
+                .collect();
             if group.is_empty() {
                 continue;
             }
-            let windows: Vec<Tensor<2>> =
-                group.iter().map(|&p| states.clone().narrow(0, p + 1 - t, t)).collect();
+            let windows: Vec<Tensor<2>> = group
+                .iter()
+                .map(|&p| states.clone().narrow(0, p + 1 - t, t))
+                .collect();
             let windows = Tensor::stack::<3>(windows, 0); // [G, t, D]
             let rows = Tensor::from_data(
-                TensorData::new(group.iter().map(|&p| p as i64).collect::<Vec<_>>(), [group.len()]),
+                TensorData::new(
+                    group.iter().map(|&p| p as i64).collect::<Vec<_>>(),
+                    [group.len()],
+                ),
                 &self.device,
             );
-            let output = self.model.predict(pooled.clone().select(0, rows), self.model.refine_state(windows));
+            let output = self.model.predict(
+                pooled.clone().select(0, rows),
+                self.model.refine_state(windows),
+            );
             for (&p, pose) in group.iter().zip(output_poses(&output)) {
                 poses[p] = pose;
             }

@@ -45,7 +45,11 @@ impl Summary {
         };
         let rows = vec![
             row("backbone", count_trainable(&model.backbone), f.backbone()),
-            row("local completion (LCM)", opt(&model.completion), f.completion()),
+            row(
+                "local completion (LCM)",
+                opt(&model.completion),
+                f.completion(),
+            ),
             row(
                 "registration (CAM)",
                 count_trainable(&model.registration_dense) + opt(&model.registration_large),
@@ -57,11 +61,22 @@ impl Summary {
                 f.aggregation(),
             ),
             row("propagation", opt(&model.propagation), f.propagation()),
-            row("clip-window optimiser (COM)", count_trainable(&model.clip_window), f.clip_window()),
+            row(
+                "clip-window optimiser (COM)",
+                count_trainable(&model.clip_window),
+                f.clip_window(),
+            ),
             row("pose heads", count_trainable(&model.head), f.head()),
-            row("loss weights", count_trainable(&model.loss_weights), (0.0, 0.0)),
+            row(
+                "loss weights",
+                count_trainable(&model.loss_weights),
+                (0.0, 0.0),
+            ),
         ];
-        Summary { preset: c.preset.clone(), rows }
+        Summary {
+            preset: c.preset.clone(),
+            rows,
+        }
     }
 
     pub fn parameters(&self) -> usize {
@@ -79,8 +94,15 @@ impl Summary {
 
 impl fmt::Display for Summary {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        writeln!(f, "model `{}`: parameters and FLOPs per frame pair (batch 1)", self.preset)?;
-        writeln!(f, "| module | parameters | nominal GFLOP | executed GFLOP |")?;
+        writeln!(
+            f,
+            "model `{}`: parameters and FLOPs per frame pair (batch 1)",
+            self.preset
+        )?;
+        writeln!(
+            f,
+            "| module | parameters | nominal GFLOP | executed GFLOP |"
+        )?;
         writeln!(f, "|---|---:|---:|---:|")?;
         for r in &self.rows {
             writeln!(
@@ -139,7 +161,8 @@ impl Flops<'_> {
     }
 
     fn backbone(&self) -> (f64, f64) {
-        let (n, e) = Self::set_abstraction(&self.c.backbone, self.c.num_points, self.c.features.len());
+        let (n, e) =
+            Self::set_abstraction(&self.c.backbone, self.c.num_points, self.c.features.len());
         (2.0 * n, 2.0 * e) // both frames
     }
 
@@ -149,7 +172,11 @@ impl Flops<'_> {
             return (0.0, 0.0);
         }
         let (m, c) = (lcm.anchors as f64, self.c.local_channels());
-        let mlp = if lcm.feature_mlp { chain(m, c, &[c, c]) } else { 0.0 };
+        let mlp = if lcm.feature_mlp {
+            chain(m, c, &[c, c])
+        } else {
+            0.0
+        };
         let attention = 2.0 * chain(m, c, &[c]) + 2.0 * m * m * (c + 3) as f64;
         let both = 2.0 * (mlp + attention);
         (both, both)
@@ -171,7 +198,12 @@ impl Flops<'_> {
         for points in self.scales() {
             let rows = (points * reg.k) as f64;
             let h = [reg.weight_hidden, reg.weight_hidden, d_e];
-            let nets = chain(rows, 3, &h) + if reg.feature_matching { chain(rows, 1, &h) } else { 0.0 };
+            let nets = chain(rows, 3, &h)
+                + if reg.feature_matching {
+                    chain(rows, 1, &h)
+                } else {
+                    0.0
+                };
             let rest = chain(rows, reg.mlp[0], &reg.mlp[1..]) + nets;
             nominal += chain(rows, 3 * q, &[reg.mlp[0]]) + rest;
             executed += 4.0 * chain(points as f64, q, &[reg.mlp[0]]) + rest; // W_a, W_b, 2× W_c
@@ -184,7 +216,9 @@ impl Flops<'_> {
         let m = MambaConfig::new(d, sizes);
         let (e, n, r) = (m.d_inner(), m.d_state, m.dt_rank());
         let in_proj = chain(tokens, d, &[2 * e]);
-        let rest = chain(tokens, e, &[r + 2 * n]) + chain(tokens, r, &[e]) + chain(tokens, e, &[d])
+        let rest = chain(tokens, e, &[r + 2 * n])
+            + chain(tokens, r, &[e])
+            + chain(tokens, e, &[d])
             + 2.0 * tokens * (e * m.d_conv) as f64;
         (in_proj, rest)
     }
@@ -225,11 +259,17 @@ impl Flops<'_> {
             ClipWindowMode::Off => 0.0,
             ClipWindowMode::Unidirectional | ClipWindowMode::Bidirectional => {
                 let (a, b) = Self::mamba(d, com.mamba, t);
-                let directions = if com.mode == ClipWindowMode::Bidirectional { 2.0 } else { 1.0 };
+                let directions = if com.mode == ClipWindowMode::Bidirectional {
+                    2.0
+                } else {
+                    1.0
+                };
                 directions * (a + b) + ffn
             }
             ClipWindowMode::CrossAttention => {
-                chain(1.0, d, &[d]) * 2.0 + 2.0 * chain(t, d, &[d]) + 4.0 * t * d as f64
+                chain(1.0, d, &[d]) * 2.0
+                    + 2.0 * chain(t, d, &[d])
+                    + 4.0 * t * d as f64
                     + chain(1.0, d, &[d * com.ffn_ratio, d])
             }
         };
@@ -239,7 +279,15 @@ impl Flops<'_> {
 
     fn head(&self) -> (f64, f64) {
         let d = 2 * self.c.state_channels();
-        let widths = |out| self.c.head.hidden.iter().copied().chain([out]).collect::<Vec<_>>();
+        let widths = |out| {
+            self.c
+                .head
+                .hidden
+                .iter()
+                .copied()
+                .chain([out])
+                .collect::<Vec<_>>()
+        };
         let f = chain(1.0, d, &widths(4)) + chain(1.0, d, &widths(3));
         (f, f)
     }
@@ -263,7 +311,10 @@ pub fn trainable_parameters<M: Module>(module: &M) -> Vec<ParamInfo> {
 
 /// Number of trainable parameters of a module.
 pub fn count_trainable<M: Module>(module: &M) -> usize {
-    trainable_parameters(module).iter().map(|p| p.elements).sum()
+    trainable_parameters(module)
+        .iter()
+        .map(|p| p.elements)
+        .sum()
 }
 
 #[derive(Default)]
@@ -282,7 +333,11 @@ impl ModuleVisitor for Trainable {
     }
 
     fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-        if self.path.last().is_some_and(|name| name.starts_with("running_")) {
+        if self
+            .path
+            .last()
+            .is_some_and(|name| name.starts_with("running_"))
+        {
             return;
         }
         self.params.push(ParamInfo {

@@ -10,31 +10,51 @@ use ronet_model::config::{ClipWindowMode, WindowKind};
 use ronet_model::loss::{PoseTargets, TranslationNorm};
 use ronet_model::{CaoRonet, ModelConfig, PairBatch};
 
-fn batch(config: &ModelConfig, pairs: usize, seed: u64, device: &Device) -> (PairBatch, PoseTargets) {
+fn batch(
+    config: &ModelConfig,
+    pairs: usize,
+    seed: u64,
+    device: &Device,
+) -> (PairBatch, PoseTargets) {
     let (frames, targets) = common::sequence(config, pairs, seed);
-    let batch = PairBatch::from_frames(frames.windows(2).map(|w| (&w[0], &w[1])), config, device).unwrap();
+    let batch =
+        PairBatch::from_frames(frames.windows(2).map(|w| (&w[0], &w[1])), config, device).unwrap();
     (batch, PoseTargets::from_poses(&targets, device))
 }
 
 fn floats<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-    t.into_data().convert::<f32>().try_into_vec::<f32>().unwrap()
+    t.into_data()
+        .convert::<f32>()
+        .try_into_vec::<f32>()
+        .unwrap()
 }
 
 #[test]
 fn output_shapes_for_each_preset_and_batch_size() {
     let device = Device::flex();
-    for (preset, sizes) in [("tiny", vec![1, 4]), ("small", vec![1, 3]), ("paper", vec![1, 2])] {
+    for (preset, sizes) in [
+        ("tiny", vec![1, 4]),
+        ("small", vec![1, 3]),
+        ("paper", vec![1, 2]),
+    ] {
         let config = ModelConfig::preset(preset).unwrap();
         let model = config.init(&device);
         for b in sizes {
             let (input, _) = batch(&config, b, 1, &device);
             let encoding = model.encode_pairs(&input);
-            assert_eq!(encoding.state.dims(), [b, config.state_channels()], "{preset} B={b}");
+            assert_eq!(
+                encoding.state.dims(),
+                [b, config.state_channels()],
+                "{preset} B={b}"
+            );
             let out = model.forward_clips(&input, 1);
             assert_eq!(out.rotation.dims(), [b, 4], "{preset} B={b}");
             assert_eq!(out.translation.dims(), [b, 3], "{preset} B={b}");
             let norms: Vec<f32> = floats(out.rotation.powi_scalar(2).sum_dim(1));
-            assert!(norms.iter().all(|n| (n - 1.0).abs() < 1e-4), "{preset}: unit quaternions");
+            assert!(
+                norms.iter().all(|n| (n - 1.0).abs() < 1e-4),
+                "{preset}: unit quaternions"
+            );
         }
     }
 }
@@ -84,10 +104,19 @@ fn every_parameter_of_tiny_gets_a_finite_non_zero_gradient() {
     let out = model.forward_clips(&input, 5);
     let loss = model.loss(&out, &targets, TranslationNorm::L2).total;
     let grads = GradientsParams::from_grads(loss.backward(), &model);
-    let mut check = GradientCheck { grads: &grads, path: Vec::new(), problems: Vec::new(), checked: 0 };
+    let mut check = GradientCheck {
+        grads: &grads,
+        path: Vec::new(),
+        problems: Vec::new(),
+        checked: 0,
+    };
     model.visit(&mut check);
     eprintln!("{} trainable parameter tensors checked", check.checked);
-    assert!(check.checked > 50, "only {} parameters visited", check.checked);
+    assert!(
+        check.checked > 50,
+        "only {} parameters visited",
+        check.checked
+    );
     assert!(check.problems.is_empty(), "{:#?}", check.problems);
 }
 
@@ -117,7 +146,10 @@ fn tiny_overfits_one_clip() {
     let error = |model: &CaoRonet| {
         let out = model.forward_clips(&input, 5);
         let parts = model.loss(&out, &targets, TranslationNorm::L2);
-        (parts.total, parts.translation.into_scalar::<f32>() + parts.rotation.into_scalar::<f32>())
+        (
+            parts.total,
+            parts.translation.into_scalar::<f32>() + parts.rotation.into_scalar::<f32>(),
+        )
     };
     let (_, first) = error(&model);
     let mut last = first;
@@ -128,7 +160,10 @@ fn tiny_overfits_one_clip() {
         model = optim.step(3e-3, model, grads);
     }
     eprintln!("tiny overfit: translation + rotation error {first:.4} → {last:.4} in 300 steps");
-    assert!(last < first / 10.0, "translation + rotation error {first} → {last}");
+    assert!(
+        last < first / 10.0,
+        "translation + rotation error {first} → {last}"
+    );
 }
 
 #[test]
@@ -139,11 +174,15 @@ fn every_ablation_switch_builds_and_runs() {
         ("LCM off", |c| c.completion.enabled = false),
         ("LCM as in the code", |c| c.completion.feature_mlp = false),
         ("hierarchy off", |c| c.large_scale_points = 0),
-        ("feature matching off", |c| c.registration.feature_matching = false),
+        ("feature matching off", |c| {
+            c.registration.feature_matching = false
+        }),
         ("aggregation off", |c| c.aggregation.enabled = false),
         ("propagation off", |c| c.propagation.enabled = false),
         ("COM off", |c| c.clip_window.mode = ClipWindowMode::Off),
-        ("COM uni-directional", |c| c.clip_window.mode = ClipWindowMode::Unidirectional),
+        ("COM uni-directional", |c| {
+            c.clip_window.mode = ClipWindowMode::Unidirectional
+        }),
         ("COM cross-attention, sliding window", |c| {
             c.clip_window.mode = ClipWindowMode::CrossAttention;
             c.clip_window.window = WindowKind::Sliding;

@@ -1,4 +1,5 @@
-//! `ronet-model summary --preset paper`: parameters per module and FLOPs per frame pair.
+//! `ronet-model summary --preset paper`: parameters per module and FLOPs per frame pair;
+//! `ronet-model config --preset small`: a preset's complete config TOML.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -26,6 +27,11 @@ enum Command {
         #[arg(long)]
         config: Option<PathBuf>,
     },
+    /// Print a preset's complete model config as TOML (a starting point for a custom model).
+    Config {
+        #[arg(long, default_value = "paper")]
+        preset: String,
+    },
 }
 
 fn main() -> ExitCode {
@@ -52,6 +58,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let model = config.init(&Device::flex());
             print!("{}", Summary::of(&model));
         }
+        Command::Config { preset } => print!("{}", ModelConfig::preset(&preset)?.to_toml()),
     }
     Ok(())
 }

@@ -13,7 +13,7 @@
 use burn::nn::{LayerNorm, LayerNormConfig};
 use burn::prelude::*;
 
-use super::layers::PointMlp;
+use super::layers::{PointMlp, linear_rows};
 use super::mamba::{Mamba, MambaConfig};
 use crate::config::AggregationConfig;
 use crate::ops::{gather_groups, knn_excluding_self};
@@ -49,15 +49,21 @@ impl Aggregation {
         let [batch, points, d] = e.dims();
         let seq_idx = self.sequence_indices(xyz.clone()); // [B, P, 3K]
         let len = seq_idx.dims()[2];
-        let projected = self.mamba.in_proj.forward(self.norm.forward(e.clone())); // [B, P, 2E]
+        let projected = linear_rows(&self.mamba.in_proj, self.norm.forward(e.clone())); // [B, P, 2E]
         let two_e = projected.dims()[2];
-        let tokens = gather_groups(projected, seq_idx.clone()).reshape([batch * points, len, two_e]);
+        let tokens =
+            gather_groups(projected, seq_idx.clone()).reshape([batch * points, len, two_e]);
         let residual = gather_groups(e.clone(), seq_idx.clone()).reshape([batch * points, len, d]);
-        let encoded = self.norm_out.forward(residual + self.mamba.forward_projected(tokens));
+        let encoded = self
+            .norm_out
+            .forward(residual + self.mamba.forward_projected(tokens));
         let encoded = encoded.reshape([batch, points, len, d]);
 
         let neighbour_xyz = gather_groups(xyz.clone(), seq_idx); // [B, P, 3K, 3]
-        let dist = (neighbour_xyz - xyz.unsqueeze_dim::<4>(2)).powi_scalar(2).sum_dim(3).sqrt();
+        let dist = (neighbour_xyz - xyz.unsqueeze_dim::<4>(2))
+            .powi_scalar(2)
+            .sum_dim(3)
+            .sqrt();
         let inv = (dist + self.weight_eps_m as f64).recip(); // [B, P, 3K, 1]
         let weights = inv.clone() / inv.sum_dim(2);
         let aggregated = (encoded * weights).sum_dim(2).reshape([batch, points, d]);
@@ -72,7 +78,10 @@ impl Aggregation {
         let [batch, points, k, _] = neighbours.dims();
         let orders = (0..3)
             .map(|axis| {
-                let key = neighbours.clone().narrow(3, axis, 1).reshape([batch, points, k]);
+                let key = neighbours
+                    .clone()
+                    .narrow(3, axis, 1)
+                    .reshape([batch, points, k]);
                 let (_, order) = key.sort_with_indices(2);
                 idx.clone().gather(2, order)
             })

@@ -35,7 +35,10 @@ impl FeedForward {
 
     /// `x + FFN(LN(x))`.
     fn residual<const D: usize>(&self, x: Tensor<D>) -> Tensor<D> {
-        x.clone() + self.down.forward(self.gelu.forward(self.up.forward(self.norm.forward(x))))
+        x.clone()
+            + self
+                .down
+                .forward(self.gelu.forward(self.up.forward(self.norm.forward(x))))
     }
 }
 
@@ -89,7 +92,10 @@ impl ClipWindowConfig {
                 ClipWindowMode::CrossAttention => attention_blocks.push(attention_block()),
             }
         }
-        ClipWindowOptimiser { ssm_blocks, attention_blocks }
+        ClipWindowOptimiser {
+            ssm_blocks,
+            attention_blocks,
+        }
     }
 }
 
@@ -128,7 +134,10 @@ impl AttentionBlock {
     fn forward(&self, current: Tensor<3>, window: Tensor<3>) -> Tensor<3> {
         let query = self.norm_query.forward(current.clone());
         let window = self.norm_window.forward(window);
-        let attended = self.attention.forward(MhaInput::new(query, window.clone(), window)).context;
+        let attended = self
+            .attention
+            .forward(MhaInput::new(query, window.clone(), window))
+            .context;
         self.ffn.residual(current + attended)
     }
 }

@@ -7,6 +7,17 @@ use burn::nn::{Linear, LinearConfig};
 use burn::prelude::*;
 use burn::tensor::activation::{leaky_relu, relu};
 
+/// `linear` on the last axis of any-rank `x`, run as one 2-D matmul (Burn's `Linear` on a rank-4
+/// input runs a batched matmul per leading index, ~2.5× slower on Flex).
+pub fn linear_rows<const D: usize>(linear: &Linear, x: Tensor<D>) -> Tensor<D> {
+    let mut dims = x.dims();
+    let d_in = dims[D - 1];
+    let rows = x.shape().num_elements() / d_in.max(1);
+    let out: Tensor<2> = linear.forward(x.reshape([rows, d_in]));
+    dims[D - 1] = out.dims()[1];
+    out.reshape(dims)
+}
+
 /// BatchNorm over the last axis of a channel-last tensor `[..., C]` (PyTorch defaults: ε 1e-5,
 /// momentum 0.1). Batch statistics on autodiff devices (training), running statistics otherwise.
 #[derive(Module, Debug)]
@@ -44,7 +55,11 @@ impl ChannelNorm {
             (mean, var)
         } else {
             let device = flat.device();
-            let mean = self.running_mean.value().to_device(&device).unsqueeze_dim(0);
+            let mean = self
+                .running_mean
+                .value()
+                .to_device(&device)
+                .unsqueeze_dim(0);
             let var = self.running_var.value().to_device(&device).unsqueeze_dim(0);
             (mean, var)
         };
@@ -62,7 +77,8 @@ impl ChannelNorm {
         let old_var = self.running_var.value_sync().to_device(&device);
         self.running_mean
             .update((old_mean * (1.0 - NORM_MOMENTUM) + mean * NORM_MOMENTUM).detach());
-        self.running_var.update((old_var * (1.0 - NORM_MOMENTUM) + var * NORM_MOMENTUM).detach());
+        self.running_var
+            .update((old_var * (1.0 - NORM_MOMENTUM) + var * NORM_MOMENTUM).detach());
     }
 }
 
@@ -100,7 +116,7 @@ impl PointMlp {
     /// Layers from `first` on; layer `first - 1`'s linear output is `x` (see [`Self::finish_first`]).
     pub fn forward_from<const D: usize>(&self, first: usize, mut x: Tensor<D>) -> Tensor<D> {
         for (linear, norm) in self.linears.iter().zip(&self.norms).skip(first) {
-            x = relu(norm.forward(linear.forward(x)));
+            x = relu(norm.forward(linear_rows(linear, x)));
         }
         x
     }
@@ -145,7 +161,11 @@ impl Mlp {
                 l
             })
             .collect();
-        Mlp { linears, leaky: activation == Activation::LeakyRelu, activate_last }
+        Mlp {
+            linears,
+            leaky: activation == Activation::LeakyRelu,
+            activate_last,
+        }
     }
 
     /// # Shapes
@@ -162,7 +182,7 @@ impl Mlp {
             x = self.activate(x);
         }
         for (i, linear) in self.linears.iter().enumerate().skip(first) {
-            x = linear.forward(x);
+            x = linear_rows(linear, x);
             if i < last || self.activate_last {
                 x = self.activate(x);
             }
@@ -171,6 +191,10 @@ impl Mlp {
     }
 
     fn activate<const D: usize>(&self, x: Tensor<D>) -> Tensor<D> {
-        if self.leaky { leaky_relu(x, 0.1) } else { relu(x) }
+        if self.leaky {
+            leaky_relu(x, 0.1)
+        } else {
+            relu(x)
+        }
     }
 }

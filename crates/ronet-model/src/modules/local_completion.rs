@@ -31,14 +31,24 @@ impl LocalCompletionConfig {
     /// `channels` = C, the backbone's per-point width.
     pub fn init(&self, channels: usize, device: &Device) -> LocalCompletion {
         let feature_mlp = self.feature_mlp.then(|| {
-            Mlp::new(channels, &[channels, channels], Activation::Relu, false, device)
+            Mlp::new(
+                channels,
+                &[channels, channels],
+                Activation::Relu,
+                false,
+                device,
+            )
         });
         LocalCompletion {
             feature_mlp,
             norm_q: LayerNormConfig::new(channels).init(device),
             norm_k: LayerNormConfig::new(channels).init(device),
-            w_q: LinearConfig::new(channels, channels).with_bias(false).init(device),
-            w_k: LinearConfig::new(channels, channels).with_bias(false).init(device),
+            w_q: LinearConfig::new(channels, channels)
+                .with_bias(false)
+                .init(device),
+            w_k: LinearConfig::new(channels, channels)
+                .with_bias(false)
+                .init(device),
             anchors: self.anchors,
             radius_m: self.radius_m,
             k: self.k,
@@ -74,6 +84,9 @@ impl LocalCompletion {
         let delta_x = softmax(scores, 2).matmul(offsets); // [B, M, 3]
         let new_xyz = s + delta_x;
         let new_f = f + delta_f;
-        (Tensor::cat(vec![xyz, new_xyz], 1), Tensor::cat(vec![features, new_f], 1))
+        (
+            Tensor::cat(vec![xyz, new_xyz], 1),
+            Tensor::cat(vec![features, new_f], 1),
+        )
     }
 }

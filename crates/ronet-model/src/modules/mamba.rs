@@ -14,10 +14,11 @@ use burn::module::Param;
 use burn::nn::{Linear, LinearConfig};
 use burn::prelude::*;
 use burn::tensor::Distribution;
-use burn::tensor::activation::{silu, softplus};
+use burn::tensor::activation::silu;
 
+use super::layers::linear_rows;
 use crate::config::MambaSizes;
-use crate::ops::selective_scan;
+use crate::ops::{ScanInput, selective_scan};
 
 /// Sizes of one Mamba block.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -49,19 +50,31 @@ impl MambaConfig {
     }
 
     pub fn init(&self, device: &Device) -> Mamba {
-        let (d, e, n, r, k) =
-            (self.d_model, self.d_inner(), self.d_state, self.dt_rank(), self.d_conv);
+        let (d, e, n, r, k) = (
+            self.d_model,
+            self.d_inner(),
+            self.d_state,
+            self.dt_rank(),
+            self.d_conv,
+        );
         let bound = 1.0 / (k as f64).sqrt(); // PyTorch Conv1d default for fan_in = k (depthwise)
         let conv_weight = Tensor::random([k, e], Distribution::Uniform(-bound, bound), device);
         let conv_bias = Tensor::random([e], Distribution::Uniform(-bound, bound), device);
         let mut dt_proj = LinearConfig::new(r, e).init(device);
         let dt_bound = (r as f64).powf(-0.5);
-        dt_proj.weight =
-            Param::from_tensor(Tensor::random([r, e], Distribution::Uniform(-dt_bound, dt_bound), device));
+        dt_proj.weight = Param::from_tensor(Tensor::random(
+            [r, e],
+            Distribution::Uniform(-dt_bound, dt_bound),
+            device,
+        ));
         // Δ₀ = exp(U(ln 1e-3, ln 1e-1)), bias = Δ₀ + ln(1 − exp(−Δ₀)) = softplus⁻¹(Δ₀).
-        let dt0 = Tensor::<1>::random([e], Distribution::Uniform(1e-3f64.ln(), 1e-1f64.ln()), device)
-            .exp()
-            .clamp_min(1e-4);
+        let dt0 = Tensor::<1>::random(
+            [e],
+            Distribution::Uniform(1e-3f64.ln(), 1e-1f64.ln()),
+            device,
+        )
+        .exp()
+        .clamp_min(1e-4);
         let inv_softplus = dt0.clone() + (-(dt0.neg().exp()) + 1.0).log();
         dt_proj.bias = Some(Param::from_tensor(inv_softplus));
         let a_log = Tensor::<1, Int>::arange(1..n as i64 + 1, device)
@@ -73,7 +86,9 @@ impl MambaConfig {
             in_proj: LinearConfig::new(d, 2 * e).with_bias(false).init(device),
             conv_weight: Param::from_tensor(conv_weight),
             conv_bias: Param::from_tensor(conv_bias),
-            x_proj: LinearConfig::new(e, r + 2 * n).with_bias(false).init(device),
+            x_proj: LinearConfig::new(e, r + 2 * n)
+                .with_bias(false)
+                .init(device),
             dt_proj,
             a_log: Param::from_tensor(a_log),
             d_skip: Param::from_tensor(Tensor::ones([e], device)),
@@ -103,7 +118,7 @@ impl Mamba {
     /// # Shapes
     /// - `u`: `[S, L, D]` (S sequences of L steps) → `[S, L, D]`
     pub fn forward(&self, u: Tensor<3>) -> Tensor<3> {
-        self.forward_projected(self.in_proj.forward(u))
+        self.forward_projected(linear_rows(&self.in_proj, u))
     }
 
     /// The block after `in_proj`, for callers that computed `in_proj(u)` more cheaply themselves.
@@ -117,16 +132,34 @@ impl Mamba {
         let x = xz.clone().narrow(2, 0, e);
         let z = xz.narrow(2, e, e);
         let x = silu(self.causal_conv(x)); // [S, L, E]
-        let proj = self.x_proj.forward(x.clone()); // [S, L, R + 2N]
+        let proj = linear_rows(&self.x_proj, x.clone()); // [S, L, R + 2N]
         let dt = proj.clone().narrow(2, 0, r);
         let b = proj.clone().narrow(2, r, n);
         let c = proj.narrow(2, r + n, n);
-        let delta = softplus(self.dt_proj.forward(dt), 1.0); // [S, L, E]
+        // dt_proj without its bias: the bias and the softplus are fused into the scan.
+        let delta = dt
+            .reshape([s * l, r])
+            .matmul(self.dt_proj.weight.val())
+            .reshape([s, l, e]);
+        let delta_bias = self
+            .dt_proj
+            .bias
+            .as_ref()
+            .expect("dt_proj has a bias")
+            .val();
         let a = self.a_log.val().exp().neg(); // [E, N]
-        let y = selective_scan(x.clone(), delta, a, b, c);
-        let y = y + x * self.d_skip.val().reshape([1, 1, e]);
-        let y = y * silu(z);
-        let out = self.out_proj.forward(y);
+        let d = self.d_skip.val();
+        let y = selective_scan(ScanInput {
+            u: x,
+            delta,
+            delta_bias,
+            a,
+            b,
+            c,
+            d,
+            z,
+        }); // [S, L, E]
+        let out = linear_rows(&self.out_proj, y);
         debug_assert_eq!(out.dims()[..2], [s, l]);
         out
     }

@@ -14,7 +14,12 @@ pub struct Propagation {
 
 impl PropagationConfig {
     /// `frame_channels` = 2C, `embedding_channels` = D_e.
-    pub fn init(&self, frame_channels: usize, embedding_channels: usize, device: &Device) -> Propagation {
+    pub fn init(
+        &self,
+        frame_channels: usize,
+        embedding_channels: usize,
+        device: &Device,
+    ) -> Propagation {
         Propagation {
             set_abstraction: self
                 .set_abstraction
@@ -26,7 +31,13 @@ impl PropagationConfig {
 impl Propagation {
     /// # Shapes
     /// - `xyz [B, P, 3]`, `frame_features [B, P, 2C]`, `embeddings [B, P, D_e]` → `[B, P, D_s]`
-    pub fn forward(&self, xyz: Tensor<3>, frame_features: Tensor<3>, embeddings: Tensor<3>) -> Tensor<3> {
-        self.set_abstraction.forward(xyz, Tensor::cat(vec![frame_features, embeddings], 2))
+    pub fn forward(
+        &self,
+        xyz: Tensor<3>,
+        frame_features: Tensor<3>,
+        embeddings: Tensor<3>,
+    ) -> Tensor<3> {
+        self.set_abstraction
+            .forward(xyz, Tensor::cat(vec![frame_features, embeddings], 2))
     }
 }

@@ -76,7 +76,8 @@ impl Registration {
         let q_j = gather_groups(q_t.clone(), idx.clone()); // [B, P1, K, q]
 
         // σ: unbiased std over all n·K·q entries of each sample (OFFICIAL_CODE_NOTES §2.5).
-        let diff: Tensor<2> = (q_j - q_i.clone().unsqueeze_dim::<4>(2)).reshape([batch, p1 * self.k * q_dim]);
+        let diff: Tensor<2> =
+            (q_j - q_i.clone().unsqueeze_dim::<4>(2)).reshape([batch, p1 * self.k * q_dim]);
         let count = (p1 * self.k * q_dim) as f64;
         let mean = diff.clone().mean_dim(1);
         let var = (diff - mean).powi_scalar(2).sum_dim(1) / (count - 1.0).max(1.0);
@@ -90,7 +91,11 @@ impl Registration {
         let w_c_scaled = w_c.clone() * self.affine_scale.val().unsqueeze_dim::<2>(1); // diag(α) W_c
         let h1 = w_a.dims()[1];
         let shift = self.affine_shift.val().unsqueeze_dim::<2>(0).matmul(w_c); // [1, h1]: β_aff W_c
-        let bias = first.bias.as_ref().map(|b| b.val()).expect("mlp layers have a bias");
+        let bias = first
+            .bias
+            .as_ref()
+            .map(|b| b.val())
+            .expect("mlp layers have a bias");
         let per_point = |q: Tensor<3>, w: Tensor<2>| {
             let [b, p, _] = q.dims();
             q.reshape([b * p, q_dim]).matmul(w).reshape([b, p, h1])
@@ -98,8 +103,7 @@ impl Registration {
         let source_term = per_point(q_i.clone(), w_a)
             - per_point(q_i, w_c_scaled.clone()) * inv_sigma.clone()
             + (shift + bias.unsqueeze_dim(0)).unsqueeze_dim(0);
-        let target_term =
-            per_point(q_t.clone(), w_b) + per_point(q_t, w_c_scaled) * inv_sigma;
+        let target_term = per_point(q_t.clone(), w_b) + per_point(q_t, w_c_scaled) * inv_sigma;
         let layer1 = gather_groups(target_term, idx.clone()) + source_term.unsqueeze_dim::<4>(2);
         let h = self.mlp.forward_from(1, layer1); // [B, P1, K, D_e]
 
@@ -110,7 +114,9 @@ impl Registration {
         match (&self.feature_weights, &self.beta) {
             (Some(weights), Some(beta)) => {
                 let sim = self.cosine(source_f, target_f, idx); // [B, P1, K, 1]
-                let feature_term = (h * weights.forward(sim)).sum_dim(2).reshape([batch, p1, d_e]);
+                let feature_term = (h * weights.forward(sim))
+                    .sum_dim(2)
+                    .reshape([batch, p1, d_e]);
                 let beta = beta.val().reshape([1, 1, 1]);
                 feature_term * beta.clone() + distance_term * (beta.neg() + 1.0)
             }
@@ -123,7 +129,12 @@ impl Registration {
         let c = self.local_channels;
         let unit = |f: Tensor<3>| {
             let f = f.narrow(2, 0, c);
-            let norm = f.clone().powi_scalar(2).sum_dim(2).sqrt().clamp_min(COS_EPS);
+            let norm = f
+                .clone()
+                .powi_scalar(2)
+                .sum_dim(2)
+                .sqrt()
+                .clamp_min(COS_EPS);
             f / norm
         };
         let target = gather_groups(unit(target_f), idx); // [B, P1, K, C]

@@ -9,7 +9,7 @@
 
 use burn::prelude::*;
 
-use super::layers::PointMlp;
+use super::layers::{PointMlp, linear_rows};
 use crate::config::{Scale, SetAbstractionConfig};
 use crate::ops::{ball_query, gather_groups};
 
@@ -38,10 +38,18 @@ impl SetAbstractionConfig {
             .map(|&Scale { radius_m, k }| {
                 let group_mlp = PointMlp::new(3 + in_features, &self.group_mlp, device);
                 let point_mlp = PointMlp::new(group_mlp.out_channels(), &self.point_mlp, device);
-                ScaleBranch { group_mlp, point_mlp, radius_m, k }
+                ScaleBranch {
+                    group_mlp,
+                    point_mlp,
+                    radius_m,
+                    k,
+                }
             })
             .collect();
-        SetAbstraction { branches, in_features }
+        SetAbstraction {
+            branches,
+            in_features,
+        }
     }
 }
 
@@ -52,7 +60,11 @@ impl SetAbstraction {
     pub fn forward(&self, xyz: Tensor<3>, features: Tensor<3>) -> Tensor<3> {
         let [batch, points, _] = xyz.dims();
         let [_, points_f, channels] = features.dims();
-        assert_eq!((points_f, channels), (points, self.in_features), "set abstraction input");
+        assert_eq!(
+            (points_f, channels),
+            (points, self.in_features),
+            "set abstraction input"
+        );
         let input = Tensor::cat(vec![xyz.clone(), features], 2); // [B, P, 3 + F]
         let outs = self
             .branches
@@ -64,10 +76,16 @@ impl SetAbstraction {
 }
 
 impl ScaleBranch {
-    fn forward(&self, xyz: &Tensor<3>, input: &Tensor<3>, batch: usize, points: usize) -> Tensor<3> {
+    fn forward(
+        &self,
+        xyz: &Tensor<3>,
+        input: &Tensor<3>,
+        batch: usize,
+        points: usize,
+    ) -> Tensor<3> {
         let idx = ball_query(xyz.clone(), xyz.clone(), self.radius_m, self.k); // [B, P, K]
         let first = &self.group_mlp.linears[0];
-        let per_point = first.forward(input.clone()); // [B, P, c1]: W_x x_j + W_f f_j
+        let per_point = linear_rows(first, input.clone()); // [B, P, c1]: W_x x_j + W_f f_j
         let w_xyz = first.weight.val().narrow(0, 0, 3); // [3, c1]
         let c1 = w_xyz.dims()[1];
         let centre = xyz.clone().reshape([batch * points, 3]).matmul(w_xyz); // W_x x_i

@@ -22,7 +22,12 @@ impl<B: PointOps, C: CheckpointStrategy> PointOps for Autodiff<B, C> {
         k: usize,
         exclude_self: bool,
     ) -> IntTensor<Self> {
-        B::knn(points.into_parts().0, queries.into_parts().0, k, exclude_self)
+        B::knn(
+            points.into_parts().0,
+            queries.into_parts().0,
+            k,
+            exclude_self,
+        )
     }
 
     fn ball_query(
@@ -37,33 +42,47 @@ impl<B: PointOps, C: CheckpointStrategy> PointOps for Autodiff<B, C> {
     fn selective_scan(
         u: FloatTensor<Self>,
         delta: FloatTensor<Self>,
+        delta_bias: FloatTensor<Self>,
         a: FloatTensor<Self>,
         b: FloatTensor<Self>,
         c: FloatTensor<Self>,
+        d: FloatTensor<Self>,
+        z: FloatTensor<Self>,
     ) -> FloatTensor<Self> {
-        let (u, u_node) = u.into_parts();
-        let (delta, delta_node) = delta.into_parts();
-        let (a, a_node) = a.into_parts();
-        let (b, b_node) = b.into_parts();
-        let (c, c_node) = c.into_parts();
-        let nodes = [u_node, delta_node, a_node, b_node, c_node];
-        match SelectiveScanBackward.prepare::<C>(nodes).compute_bound().stateful() {
+        let nodes = [&u, &delta, &delta_bias, &a, &b, &c, &d, &z].map(|t| t.node());
+        let [u, delta, delta_bias, a, b, c, d, z] =
+            [u, delta, delta_bias, a, b, c, d, z].map(|t| t.into_parts().0);
+        let forward = |[u, delta, delta_bias, a, b, c, d, z]: [FloatTensor<B>; 8]| {
+            B::selective_scan(u, delta, delta_bias, a, b, c, d, z)
+        };
+        let inputs = [u, delta, delta_bias, a, b, c, d, z];
+        match SelectiveScanBackward
+            .prepare::<C>(nodes)
+            .compute_bound()
+            .stateful()
+        {
             OpsKind::Tracked(prep) => {
-                let y = B::selective_scan(u.clone(), delta.clone(), a.clone(), b.clone(), c.clone());
-                prep.finish(ScanState { u, delta, a, b, c }, y)
+                let out = forward(inputs.clone());
+                prep.finish(ScanState(inputs), out)
             }
-            OpsKind::UnTracked(prep) => prep.finish(B::selective_scan(u, delta, a, b, c)),
+            OpsKind::UnTracked(prep) => prep.finish(forward(inputs)),
         }
     }
 
     fn selective_scan_backward(
         u: FloatTensor<Self>,
         delta: FloatTensor<Self>,
+        delta_bias: FloatTensor<Self>,
         a: FloatTensor<Self>,
         b: FloatTensor<Self>,
         c: FloatTensor<Self>,
-        grad_y: FloatTensor<Self>,
+        d: FloatTensor<Self>,
+        z: FloatTensor<Self>,
+        grad_out: FloatTensor<Self>,
     ) -> (
+        FloatTensor<Self>,
+        FloatTensor<Self>,
+        FloatTensor<Self>,
         FloatTensor<Self>,
         FloatTensor<Self>,
         FloatTensor<Self>,
@@ -71,20 +90,19 @@ impl<B: PointOps, C: CheckpointStrategy> PointOps for Autodiff<B, C> {
         FloatTensor<Self>,
     ) {
         // Not differentiable again (no second-order use): computed on the inner backend, untracked.
-        let (gu, gd, ga, gb, gc) = B::selective_scan_backward(
-            u.into_parts().0,
-            delta.into_parts().0,
-            a.into_parts().0,
-            b.into_parts().0,
-            c.into_parts().0,
-            grad_y.into_parts().0,
-        );
+        let [u, delta, delta_bias, a, b, c, d, z, grad_out] =
+            [u, delta, delta_bias, a, b, c, d, z, grad_out].map(|t| t.into_parts().0);
+        let g = B::selective_scan_backward(u, delta, delta_bias, a, b, c, d, z, grad_out);
+        let wrap = <Self as AutodiffBackend>::from_inner;
         (
-            <Self as AutodiffBackend>::from_inner(gu),
-            <Self as AutodiffBackend>::from_inner(gd),
-            <Self as AutodiffBackend>::from_inner(ga),
-            <Self as AutodiffBackend>::from_inner(gb),
-            <Self as AutodiffBackend>::from_inner(gc),
+            wrap(g.0),
+            wrap(g.1),
+            wrap(g.2),
+            wrap(g.3),
+            wrap(g.4),
+            wrap(g.5),
+            wrap(g.6),
+            wrap(g.7),
         )
     }
 }
@@ -92,24 +110,19 @@ impl<B: PointOps, C: CheckpointStrategy> PointOps for Autodiff<B, C> {
 #[derive(Debug)]
 struct SelectiveScanBackward;
 
-/// The scan's inputs, kept for the backward (the states are recomputed from them).
+/// The scan's eight inputs, kept for the backward (the states are recomputed from them).
 #[derive(Debug, Clone)]
-struct ScanState<T> {
-    u: T,
-    delta: T,
-    a: T,
-    b: T,
-    c: T,
-}
+struct ScanState<T>([T; 8]);
 
-impl<B: PointOps> Backward<B, 5> for SelectiveScanBackward {
+impl<B: PointOps> Backward<B, 8> for SelectiveScanBackward {
     type State = ScanState<FloatTensor<B>>;
 
-    fn backward(self, ops: Ops<Self::State, 5>, grads: &mut Gradients, _: &mut Checkpointer) {
-        let grad_y = grads.consume::<B>(&ops.node);
-        let ScanState { u, delta, a, b, c } = ops.state;
-        let (gu, gd, ga, gb, gc) = B::selective_scan_backward(u, delta, a, b, c, grad_y);
-        for (parent, grad) in ops.parents.into_iter().zip([gu, gd, ga, gb, gc]) {
+    fn backward(self, ops: Ops<Self::State, 8>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let grad_out = grads.consume::<B>(&ops.node);
+        let [u, delta, delta_bias, a, b, c, d, z] = ops.state.0;
+        let g = B::selective_scan_backward(u, delta, delta_bias, a, b, c, d, z, grad_out);
+        let all = [g.0, g.1, g.2, g.3, g.4, g.5, g.6, g.7];
+        for (parent, grad) in ops.parents.into_iter().zip(all) {
             if let Some(node) = parent {
                 grads.register::<B>(node.id, grad);
             }

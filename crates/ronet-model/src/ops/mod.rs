@@ -12,6 +12,7 @@
 mod autodiff;
 pub mod host;
 pub mod naive;
+pub mod scan;
 
 use burn::backend::tensor::{FloatTensor, IntTensor};
 use burn::backend::{Backend, Dispatch, backend_extension};
@@ -50,35 +51,47 @@ pub trait PointOps: Backend {
         host::ball_query::<Self>(points, queries, radius, k)
     }
 
-    /// Mamba's selective scan with zero-order-hold discretisation fused in (see [`selective_scan`]).
+    /// The fused selective scan (see [`selective_scan`] and [`scan`]).
+    #[allow(clippy::too_many_arguments)]
     fn selective_scan(
         u: FloatTensor<Self>,
         delta: FloatTensor<Self>,
+        delta_bias: FloatTensor<Self>,
         a: FloatTensor<Self>,
         b: FloatTensor<Self>,
         c: FloatTensor<Self>,
+        d: FloatTensor<Self>,
+        z: FloatTensor<Self>,
     ) -> FloatTensor<Self> {
-        host::selective_scan::<Self>(u, delta, a, b, c)
+        host::selective_scan::<Self>([u, delta, delta_bias, a, b, c, d, z])
     }
 
-    /// Gradients of [`selective_scan`] for `grad_y`: `(du, ddelta, da, db, dc)`. The hidden states are
+    /// Gradients of [`selective_scan`] for `grad_out`, in input order. The hidden states are
     /// recomputed, never stored, so memory stays at the size of the inputs.
-    #[allow(clippy::type_complexity)]
+    #[allow(clippy::too_many_arguments, clippy::type_complexity)]
     fn selective_scan_backward(
         u: FloatTensor<Self>,
         delta: FloatTensor<Self>,
+        delta_bias: FloatTensor<Self>,
         a: FloatTensor<Self>,
         b: FloatTensor<Self>,
         c: FloatTensor<Self>,
-        grad_y: FloatTensor<Self>,
+        d: FloatTensor<Self>,
+        z: FloatTensor<Self>,
+        grad_out: FloatTensor<Self>,
     ) -> (
         FloatTensor<Self>,
         FloatTensor<Self>,
         FloatTensor<Self>,
         FloatTensor<Self>,
         FloatTensor<Self>,
+        FloatTensor<Self>,
+        FloatTensor<Self>,
+        FloatTensor<Self>,
     ) {
-        host::selective_scan_backward::<Self>(u, delta, a, b, c, grad_y)
+        let [gu, gdelta, gbias, ga, gb, gc, gd, gz] =
+            host::selective_scan_backward::<Self>([u, delta, delta_bias, a, b, c, d, z], grad_out);
+        (gu, gdelta, gbias, ga, gb, gc, gd, gz)
     }
 }
 
@@ -115,7 +128,12 @@ pub fn knn(points: Tensor<3>, queries: Tensor<3>, k: usize) -> Tensor<3, Int> {
 pub fn knn_excluding_self(points: Tensor<3>, k: usize) -> Tensor<3, Int> {
     check_xyz(&points, "knn_excluding_self");
     let dispatch = points.into_dispatch();
-    Tensor::from_dispatch(<Dispatch as PointOps>::knn(dispatch.clone(), dispatch, k, true))
+    Tensor::from_dispatch(<Dispatch as PointOps>::knn(
+        dispatch.clone(),
+        dispatch,
+        k,
+        true,
+    ))
 }
 
 /// Ball query: `points [B, N, 3]`, `queries [B, Q, 3]` → `[B, Q, k]`.
@@ -129,44 +147,88 @@ pub fn ball_query(points: Tensor<3>, queries: Tensor<3>, radius: f32, k: usize) 
     ))
 }
 
-/// Mamba-1 selective scan (`selective_scan_ref` of mamba_ssm 1.1.1 without the `D` skip and gate):
-/// `h_t = exp(Δ_t A) ⊙ h_{t−1} + Δ_t B_t u_t` with `h_0 = 0`, `y_t = h_t C_t`.
+/// Inputs of the fused selective scan (mamba_ssm's `selective_scan_fn(u, delta, A, B, C, D, z,
+/// delta_bias, delta_softplus=True)`).
 ///
 /// # Shapes
-/// - `u`, `delta`: `[S, L, E]` (sequences, steps, channels)
-/// - `a`: `[E, N]` (N = state size)
+/// - `u`, `delta`, `z`: `[S, L, E]` (sequences, steps, channels)
+/// - `delta_bias`, `d`: `[E]`
+/// - `a`: `[E, N]` (N = state size; negative for a stable scan)
 /// - `b`, `c`: `[S, L, N]`
-/// - output `y`: `[S, L, E]`
+#[derive(Debug, Clone)]
+pub struct ScanInput {
+    pub u: Tensor<3>,
+    pub delta: Tensor<3>,
+    pub delta_bias: Tensor<1>,
+    pub a: Tensor<2>,
+    pub b: Tensor<3>,
+    pub c: Tensor<3>,
+    pub d: Tensor<1>,
+    pub z: Tensor<3>,
+}
+
+/// Mamba-1's selective scan with the discretisation, `D` skip and gate fused in:
+/// `Δ = softplus(delta + delta_bias)`, `h_t = exp(Δ_t A) ⊙ h_{t−1} + Δ_t B_t u_t` (`h_0 = 0`),
+/// `out_t = (h_t C_t + D ⊙ u_t) ⊙ SiLU(z_t)` → `[S, L, E]`.
 ///
-/// Differentiable in all five inputs, with a hand-written backward on autodiff devices.
-pub fn selective_scan(
-    u: Tensor<3>,
-    delta: Tensor<3>,
-    a: Tensor<2>,
-    b: Tensor<3>,
-    c: Tensor<3>,
-) -> Tensor<3> {
+/// Differentiable in every input, with a hand-written backward on autodiff devices.
+pub fn selective_scan(input: ScanInput) -> Tensor<3> {
+    let ScanInput {
+        u,
+        delta,
+        delta_bias,
+        a,
+        b,
+        c,
+        d,
+        z,
+    } = input;
     let [s, l, e] = u.dims();
     let [e_a, n] = a.dims();
-    assert_eq!(delta.dims(), [s, l, e], "selective_scan: delta must match u [S, L, E]");
+    assert_eq!(
+        delta.dims(),
+        [s, l, e],
+        "selective_scan: delta must match u [S, L, E]"
+    );
+    assert_eq!(
+        z.dims(),
+        [s, l, e],
+        "selective_scan: z must match u [S, L, E]"
+    );
+    assert_eq!(
+        (delta_bias.dims(), d.dims()),
+        ([e], [e]),
+        "selective_scan: delta_bias, d are [E]"
+    );
     assert_eq!(e_a, e, "selective_scan: a must be [E, N] with E = {e}");
     assert_eq!(b.dims(), [s, l, n], "selective_scan: b must be [S, L, N]");
     assert_eq!(c.dims(), [s, l, n], "selective_scan: c must be [S, L, N]");
     Tensor::from_dispatch(<Dispatch as PointOps>::selective_scan(
         u.into_dispatch(),
         delta.into_dispatch(),
+        delta_bias.into_dispatch(),
         a.into_dispatch(),
         b.into_dispatch(),
         c.into_dispatch(),
+        d.into_dispatch(),
+        z.into_dispatch(),
     ))
 }
 
 /// Rows of `values [B, N, C]` picked by `indices [B, M]` → `[B, M, C]` (differentiable in `values`).
+///
+/// A row `select` on the flattened batch (whole rows copied; ~10× faster on Flex than an
+/// element-wise `gather` for wide features).
 pub fn gather_points(values: Tensor<3>, indices: Tensor<2, Int>) -> Tensor<3> {
-    let [batch, _, channels] = values.dims();
+    let [batch, n, channels] = values.dims();
     let [batch_i, m] = indices.dims();
     assert_eq!(batch, batch_i, "gather_points: batch sizes differ");
-    values.gather(1, indices.unsqueeze_dim::<3>(2).expand([batch, m, channels]))
+    let offsets = Tensor::<1, Int>::arange(0..batch as i64, &indices.device()).mul_scalar(n as i64);
+    let flat = (indices + offsets.unsqueeze_dim::<2>(1)).reshape([batch * m]);
+    values
+        .reshape([batch * n, channels])
+        .select(0, flat)
+        .reshape([batch, m, channels])
 }
 
 /// Neighbourhoods of `values [B, N, C]` picked by `indices [B, Q, K]` → `[B, Q, K, C]`.
@@ -178,7 +240,11 @@ pub fn gather_groups(values: Tensor<3>, indices: Tensor<3, Int>) -> Tensor<4> {
 
 fn check_xyz(points: &Tensor<3>, op: &str) {
     let [_, n, three] = points.dims();
-    assert!(three == 3 && n > 0, "{op}: points must be [B, N > 0, 3], got {:?}", points.dims());
+    assert!(
+        three == 3 && n > 0,
+        "{op}: points must be [B, N > 0, 3], got {:?}",
+        points.dims()
+    );
 }
 
 fn check_pair(points: &Tensor<3>, queries: &Tensor<3>, op: &str) {

@@ -1,22 +1,30 @@
-//! The selective scan as a per-step loop of ordinary tensor ops (how `burn-mamba` writes it): the
-//! autodiff cross-check of the custom op's backward, and the baseline of the scan benchmark. Under
-//! Burn's autodiff every step's slice allocates a full-size gradient, so its backward is quadratic
-//! in the sequence length — use [`super::selective_scan`] in models.
+//! The fused selective scan as a per-step loop of ordinary tensor ops (how `burn-mamba` writes
+//! it): the autodiff cross-check of the custom op's backward, and the baseline of the scan
+//! benchmark. Under Burn's autodiff every step's slice allocates a full-size gradient, so its
+//! backward is quadratic in the sequence length — use [`super::selective_scan`] in models.
 
 use burn::prelude::*;
+use burn::tensor::activation::{silu, softplus};
+
+use super::ScanInput;
 
 /// Same contract and shapes as [`super::selective_scan`].
-pub fn selective_scan_naive(
-    u: Tensor<3>,
-    delta: Tensor<3>,
-    a: Tensor<2>,
-    b: Tensor<3>,
-    c: Tensor<3>,
-) -> Tensor<3> {
+pub fn selective_scan_naive(input: ScanInput) -> Tensor<3> {
+    let ScanInput {
+        u,
+        delta,
+        delta_bias,
+        a,
+        b,
+        c,
+        d,
+        z,
+    } = input;
     let [s, l, e] = u.dims();
     let [_, n] = a.dims();
-    let decay = (delta.clone().unsqueeze_dim::<4>(3) * a.reshape([1, 1, e, n])).exp(); // [S, L, E, N]
-    let drive = (delta * u).unsqueeze_dim::<4>(3) * b.unsqueeze_dim::<4>(2); // [S, L, E, N]
+    let dt = softplus(delta + delta_bias.clone().reshape([1, 1, e]), 1.0);
+    let decay = (dt.clone().unsqueeze_dim::<4>(3) * a.reshape([1, 1, e, n])).exp(); // [S, L, E, N]
+    let drive = (dt * u.clone()).unsqueeze_dim::<4>(3) * b.unsqueeze_dim::<4>(2); // [S, L, E, N]
     let mut h: Tensor<3> = Tensor::zeros([s, e, n], &decay.device());
     let mut ys = Vec::with_capacity(l);
     for t in 0..l {
@@ -26,5 +34,6 @@ pub fn selective_scan_naive(
         let c_t = c.clone().narrow(1, t, 1); // [S, 1, N]
         ys.push((h.clone() * c_t).sum_dim(2).reshape([s, 1, e]));
     }
-    Tensor::cat(ys, 1)
+    let y = Tensor::cat(ys, 1) + u * d.reshape([1, 1, e]);
+    y * silu(z)
 }

@@ -12,7 +12,9 @@ use ronet_model::ModelConfig;
 pub fn frame(positions: Vec<[f32; 3]>, rng: &mut ChaCha8Rng, features: usize) -> SampledFrame {
     let n = positions.len();
     SampledFrame {
-        features: (0..n * features).map(|_| rng.random_range(-1.0..1.0)).collect(),
+        features: (0..n * features)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect(),
         valid_points: n,
         indices: (0..n).collect(),
         positions,
@@ -25,14 +27,23 @@ pub fn sequence(config: &ModelConfig, pairs: usize, seed: u64) -> (Vec<SampledFr
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let n = config.num_points;
     let world: Vec<[f32; 3]> = (0..n)
-        .map(|_| [rng.random_range(2.0..40.0), rng.random_range(-15.0..15.0), rng.random_range(-1.5..2.0)])
+        .map(|_| {
+            [
+                rng.random_range(2.0..40.0),
+                rng.random_range(-15.0..15.0),
+                rng.random_range(-1.5..2.0),
+            ]
+        })
         .collect();
     let mut frames = Vec::new();
     let mut targets = Vec::new();
     let mut world_from_frame = Pose::identity();
     for k in 0..=pairs {
         let frame_from_world = world_from_frame.try_inverse().unwrap();
-        let pts = world.iter().map(|p| transform_point(&frame_from_world, *p)).collect();
+        let pts = world
+            .iter()
+            .map(|p| transform_point(&frame_from_world, *p))
+            .collect();
         frames.push(frame(pts, &mut rng, config.features.len()));
         if k < pairs {
             let step = pose_from_ypr(

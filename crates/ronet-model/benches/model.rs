@@ -1,0 +1,209 @@
+//! `cargo bench -p ronet-model --bench model`: one run printing the issue's table —
+//! forward latency per frame pair (batch 1) per preset and CPU backend, a `small` training step,
+//! the custom scan against the naive loop (forward + backward), and the achieved GFLOP/s of the
+//! `paper` forward next to a large matmul measured in the same process. Medians of repeated runs.
+//!
+//! `RONET_BENCH_QUICK=1` runs fewer repetitions.
+
+use std::time::{Duration, Instant};
+
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::prelude::*;
+use burn::tensor::Distribution;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use ronet_data::preprocess::SampledFrame;
+use ronet_model::loss::{PoseTargets, TranslationNorm};
+use ronet_model::ops::naive::selective_scan_naive;
+use ronet_model::ops::{ScanInput, selective_scan};
+use ronet_model::{ModelConfig, PairBatch, Summary};
+
+fn median(mut v: Vec<Duration>) -> Duration {
+    v.sort();
+    v[v.len() / 2]
+}
+
+fn time<T>(reps: usize, mut f: impl FnMut() -> T) -> Duration {
+    f(); // warm-up
+    median(
+        (0..reps)
+            .map(|_| {
+                let start = Instant::now();
+                std::hint::black_box(f());
+                start.elapsed()
+            })
+            .collect(),
+    )
+}
+
+fn frame(rng: &mut ChaCha8Rng, config: &ModelConfig) -> SampledFrame {
+    let n = config.num_points;
+    SampledFrame {
+        positions: (0..n)
+            .map(|_| {
+                [
+                    rng.random_range(2.0..60.0),
+                    rng.random_range(-30.0..30.0),
+                    rng.random_range(-2.0..2.0),
+                ]
+            })
+            .collect(),
+        features: (0..n * config.features.len())
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect(),
+        valid_points: n,
+        indices: (0..n).collect(),
+    }
+}
+
+fn pairs(config: &ModelConfig, count: usize, device: &Device) -> PairBatch {
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let frames: Vec<SampledFrame> = (0..count + 1).map(|_| frame(&mut rng, config)).collect();
+    PairBatch::from_frames(frames.windows(2).map(|w| (&w[0], &w[1])), config, device).unwrap()
+}
+
+fn sync<const D: usize>(t: Tensor<D>) -> f32 {
+    t.sum().into_scalar::<f32>()
+}
+
+fn main() {
+    let quick = std::env::var_os("RONET_BENCH_QUICK").is_some();
+    let reps = |full: usize| if quick { 3.min(full) } else { full };
+    #[allow(deprecated)]
+    let backends = [("flex", Device::flex()), ("ndarray", Device::ndarray())];
+
+    println!(
+        "## ronet-model benchmark ({} threads)\n",
+        rayon::current_num_threads()
+    );
+    println!("| measurement | flex | ndarray |\n|---|---:|---:|");
+    let mut paper_flex = Duration::ZERO;
+    for preset in ["paper", "small", "tiny"] {
+        let config = ModelConfig::preset(preset).unwrap();
+        let mut cells = Vec::new();
+        for (name, device) in &backends {
+            let model = config.init(device);
+            let batch = pairs(&config, 1, device);
+            let runs = match preset {
+                "paper" => reps(5),
+                "small" => reps(9),
+                _ => reps(15),
+            };
+            let t = time(runs, || sync(model.forward_clips(&batch, 1).translation));
+            if preset == "paper" && *name == "flex" {
+                paper_flex = t;
+            }
+            cells.push(format!("{:.1} ms", t.as_secs_f64() * 1e3));
+        }
+        println!(
+            "| forward per pair, `{preset}`, batch 1 | {} | {} |",
+            cells[0], cells[1]
+        );
+    }
+
+    // Training step of `small`: 4 clips of 5 pairs, forward + backward + Adam.
+    let mut cells = Vec::new();
+    for (_, device) in &backends {
+        let device = device.clone().autodiff();
+        let config = ModelConfig::small();
+        let mut model = config.init(&device);
+        let batch = pairs(&config, 20, &device);
+        let targets =
+            PoseTargets::from_poses(&vec![ronet_data::geometry::Pose::identity(); 20], &device);
+        let mut optim = AdamConfig::new().init();
+        let t = time(reps(5), || {
+            let out = model.forward_clips(&batch, 5);
+            let loss = model.loss(&out, &targets, TranslationNorm::L2).total;
+            let grads = GradientsParams::from_grads(loss.backward(), &model);
+            model = optim.step(1e-4, model.clone(), grads);
+        });
+        cells.push(format!("{:.0} ms", t.as_secs_f64() * 1e3));
+    }
+    println!(
+        "| training step, `small`, 4 clips × 5 pairs | {} | {} |",
+        cells[0], cells[1]
+    );
+
+    // Scan: custom op vs the naive per-step loop, forward + backward, CAM-like shape.
+    let (s, l, e, n) = (64, 24, 256, 16);
+    let mut cells = Vec::new();
+    let mut ratio_flex = 0.0;
+    for (name, device) in &backends {
+        let device = device.clone().autodiff();
+        let rand3 = |shape: [usize; 3], lo: f64, hi: f64| {
+            Tensor::<3>::random(shape, Distribution::Uniform(lo, hi), &device)
+        };
+        let input = ScanInput {
+            u: rand3([s, l, e], -1.0, 1.0),
+            delta: rand3([s, l, e], -3.0, 0.0),
+            delta_bias: Tensor::zeros([e], &device),
+            a: Tensor::<2>::random([e, n], Distribution::Uniform(-4.0, -0.5), &device),
+            b: rand3([s, l, n], -1.0, 1.0),
+            c: rand3([s, l, n], -1.0, 1.0),
+            d: Tensor::ones([e], &device),
+            z: rand3([s, l, e], -1.0, 1.0),
+        };
+        let run = |naive: bool| {
+            let mut input = input.clone();
+            input.u = input.u.require_grad();
+            input.a = input.a.require_grad();
+            let (u, a) = (input.u.clone(), input.a.clone());
+            let y = if naive {
+                selective_scan_naive(input)
+            } else {
+                selective_scan(input)
+            };
+            let grads = y.sum().backward();
+            sync(u.grad(&grads).unwrap()) + sync(a.grad(&grads).unwrap())
+        };
+        let custom = time(reps(7), || run(false));
+        let naive = time(reps(5), || run(true));
+        let ratio = naive.as_secs_f64() / custom.as_secs_f64();
+        if *name == "flex" {
+            ratio_flex = ratio;
+        }
+        cells.push(format!(
+            "{:.1} ms vs {:.1} ms (×{ratio:.1})",
+            custom.as_secs_f64() * 1e3,
+            naive.as_secs_f64() * 1e3
+        ));
+    }
+    println!(
+        "| scan fwd+bwd [{s}×{l}×{e}, N={n}]: custom vs naive loop | {} | {} |",
+        cells[0], cells[1]
+    );
+
+    // Matmul rate in the same process.
+    let mut cells = Vec::new();
+    let mut matmul_flex = 0.0;
+    let size = 1024;
+    for (name, device) in &backends {
+        let x = Tensor::<2>::random([size, size], Distribution::Default, device);
+        let y = Tensor::<2>::random([size, size], Distribution::Default, device);
+        let t = time(reps(15), || sync(x.clone().matmul(y.clone())));
+        let gflops = 2.0 * (size as f64).powi(3) / t.as_secs_f64() / 1e9;
+        if *name == "flex" {
+            matmul_flex = gflops;
+        }
+        cells.push(format!("{gflops:.0} GFLOP/s"));
+    }
+    println!("| matmul {size}³ | {} | {} |", cells[0], cells[1]);
+
+    let summary = Summary::of(&ModelConfig::paper().init(&Device::flex()));
+    let secs = paper_flex.as_secs_f64();
+    println!(
+        "\n`paper` forward on flex: {:.3} s per pair; nominal {:.1} GFLOP → {:.0} GFLOP/s effective, \
+         executed {:.1} GFLOP → {:.0} GFLOP/s achieved; 1024³ matmul {:.0} GFLOP/s",
+        secs,
+        summary.nominal_flops() / 1e9,
+        summary.nominal_flops() / 1e9 / secs,
+        summary.executed_flops() / 1e9,
+        summary.executed_flops() / 1e9 / secs,
+        matmul_flex
+    );
+    println!(
+        "targets: paper forward <= 1.0 s ({}), custom scan >= 5x the naive loop on flex ({})",
+        if secs <= 1.0 { "met" } else { "NOT met" },
+        if ratio_flex >= 5.0 { "met" } else { "NOT met" }
+    );
+}

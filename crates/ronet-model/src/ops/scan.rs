@@ -1,0 +1,364 @@
+//! Host kernels of the fused Mamba-1 selective scan (`selective_scan_fn` of mamba_ssm 1.1.1 with
+//! `delta_softplus = True`), the reference the naive tensor loop is checked against:
+//!
+//! ```text
+//! Δ_t   = softplus(delta_t + delta_bias)                      [E]
+//! h_t   = exp(Δ_t A) ⊙ h_{t−1} + (Δ_t u_t) B_t,  h_{−1} = 0    [E, N]
+//! out_t = (h_t C_t + D ⊙ u_t) ⊙ SiLU(z_t)                      [E]
+//! ```
+//!
+//! Fusing the discretisation, the `D` skip and the gate keeps the `[S, L, E, N]` tensors out of
+//! memory. The backward recomputes each channel's states and runs the adjoint recurrence
+//! `g_t = ∂out/∂h_t + exp(Δ_{t+1} A) ⊙ g_{t+1}` in reverse (Mamba's `selective_scan_bwd`).
+//! Sequences run in parallel; `exp` is a vectorisable polynomial (relative error about 1e-7).
+
+use rayon::prelude::*;
+
+/// Sizes of one scan: `s` sequences of `l` steps, `e` channels, `n` states per channel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ScanDims {
+    pub s: usize,
+    pub l: usize,
+    pub e: usize,
+    pub n: usize,
+}
+
+/// Row-major inputs: `u`, `delta`, `z` `[S, L, E]`; `delta_bias`, `d` `[E]`; `a` `[E, N]`;
+/// `b`, `c` `[S, L, N]`.
+#[derive(Debug, Clone, Copy)]
+pub struct ScanSlices<'a> {
+    pub u: &'a [f32],
+    pub delta: &'a [f32],
+    pub delta_bias: &'a [f32],
+    pub a: &'a [f32],
+    pub b: &'a [f32],
+    pub c: &'a [f32],
+    pub d: &'a [f32],
+    pub z: &'a [f32],
+}
+
+/// Gradients, laid out like the inputs.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ScanGrads {
+    pub u: Vec<f32>,
+    pub delta: Vec<f32>,
+    pub delta_bias: Vec<f32>,
+    pub a: Vec<f32>,
+    pub b: Vec<f32>,
+    pub c: Vec<f32>,
+    pub d: Vec<f32>,
+    pub z: Vec<f32>,
+}
+
+/// `exp(x)` (clamped to [−87, 88]) as `2^k · e^f`: `k` rounded by the 1.5·2²³ trick, `f = x − k ln 2`
+/// in two parts (Cody–Waite), `e^f` by a degree-7 polynomial on |f| <= ln2/2. No branches, so loops
+/// over it vectorise; relative error about 1e-7.
+#[inline(always)]
+pub fn fast_exp(x: f32) -> f32 {
+    const MAGIC: f32 = 12_582_912.0; // 1.5 · 2^23
+    const LN2_HI: f32 = 0.693_359_4;
+    const LN2_LO: f32 = -2.121_944_4e-4;
+    let x = x.clamp(-87.0, 88.0);
+    // k = round(x / ln 2): the sum's low mantissa bits hold k + 2^22 (so k needs no float→int cast).
+    let shifted = x * std::f32::consts::LOG2_E + MAGIC;
+    let k = shifted - MAGIC;
+    let f = (x - k * LN2_HI) - k * LN2_LO;
+    let p = 1.0
+        + f * (1.0
+            + f * (0.5
+                + f * (1.0 / 6.0
+                    + f * (1.0 / 24.0
+                        + f * (1.0 / 120.0 + f * (1.0 / 720.0 + f * (1.0 / 5040.0)))))));
+    let two_k = (shifted
+        .to_bits()
+        .wrapping_sub(MAGIC.to_bits())
+        .wrapping_add(127))
+        << 23;
+    p * f32::from_bits(two_k)
+}
+
+#[inline(always)]
+fn sigmoid(x: f32) -> f32 {
+    1.0 / (1.0 + fast_exp(-x))
+}
+
+/// `softplus(x) = max(x, 0) + ln(1 + e^{−|x|})` without branches (equal to PyTorch's thresholded
+/// form to f32 precision); `ln(1 + y)` for y in (0, 1] by the atanh series `2(s + s³/3 + …)`,
+/// `s = y / (2 + y)`.
+#[inline(always)]
+fn softplus(x: f32) -> f32 {
+    let tiny = fast_exp(-x.abs()); // ln(1 + tiny) with s = tiny / (2 + tiny): no cancellation
+    let s = tiny / (2.0 + tiny);
+    let s2 = s * s;
+    let ln = 2.0
+        * s
+        * (1.0 + s2 * (1.0 / 3.0 + s2 * (0.2 + s2 * (1.0 / 7.0 + s2 * (1.0 / 9.0 + s2 / 11.0)))));
+    x.max(0.0) + ln
+}
+
+/// Per-step, per-channel values of one sequence: `Δ` and `SiLU(z)`, `[L, E]`.
+fn step_values(x: &ScanSlices<'_>, seq: usize, dims: ScanDims) -> (Vec<f32>, Vec<f32>) {
+    let (l, e) = (dims.l, dims.e);
+    let delta = &x.delta[seq * l * e..][..l * e];
+    let z = &x.z[seq * l * e..][..l * e];
+    let bias = x.delta_bias.iter().cycle();
+    let dt = delta
+        .iter()
+        .zip(bias)
+        .map(|(&v, &b)| softplus(v + b))
+        .collect();
+    let gate = z.iter().map(|&v| v * sigmoid(v)).collect();
+    (dt, gate)
+}
+
+/// `[E, N]` → `[N, E]`, so every inner loop runs over the channels (contiguous, vectorised).
+fn transpose(v: &[f32], rows: usize, cols: usize) -> Vec<f32> {
+    let mut out = vec![0.0; v.len()];
+    for r in 0..rows {
+        for c in 0..cols {
+            out[c * rows + r] = v[r * cols + c];
+        }
+    }
+    out
+}
+
+/// Sum with eight independent accumulators (vectorises; a plain `sum` of f32 does not).
+fn lane_sum(v: &[f32]) -> f32 {
+    let mut acc = [0.0f32; 8];
+    let chunks = v.chunks_exact(8);
+    let tail: f32 = chunks.remainder().iter().sum();
+    for chunk in chunks {
+        for (a, &x) in acc.iter_mut().zip(chunk) {
+            *a += x;
+        }
+    }
+    acc.iter().sum::<f32>() + tail
+}
+
+/// The forward: `out [S, L, E]`.
+pub fn scan_forward(x: &ScanSlices<'_>, dims: ScanDims) -> Vec<f32> {
+    let ScanDims { l, e, n, .. } = dims;
+    let a_t = transpose(x.a, e, n); // [N, E]
+    let mut out = vec![0.0f32; dims.s * l * e];
+    out.par_chunks_mut(l * e)
+        .enumerate()
+        .for_each(|(seq, out)| {
+            let (dt, gate) = step_values(x, seq, dims);
+            let u = &x.u[seq * l * e..][..l * e];
+            let (b, c) = (&x.b[seq * l * n..][..l * n], &x.c[seq * l * n..][..l * n]);
+            let mut h = vec![0.0f32; n * e]; // [N, E]
+            let mut drive = vec![0.0f32; e];
+            for t in 0..l {
+                let (dt, u) = (&dt[t * e..][..e], &u[t * e..][..e]);
+                let y = &mut out[t * e..][..e];
+                for (((y, &u), &d), (drive, &dt)) in
+                    y.iter_mut().zip(u).zip(x.d).zip(drive.iter_mut().zip(dt))
+                {
+                    *y = d * u;
+                    *drive = dt * u;
+                }
+                for j in 0..n {
+                    let (b_j, c_j) = (b[t * n + j], c[t * n + j]);
+                    let (h, a) = (&mut h[j * e..][..e], &a_t[j * e..][..e]);
+                    for ((h, y), ((&a, &dt), &drive)) in h
+                        .iter_mut()
+                        .zip(y.iter_mut())
+                        .zip(a.iter().zip(dt).zip(&drive))
+                    {
+                        *h = fast_exp(dt * a) * *h + drive * b_j;
+                        *y += *h * c_j;
+                    }
+                }
+                for (y, &g) in y.iter_mut().zip(&gate[t * e..][..e]) {
+                    *y *= g;
+                }
+            }
+        });
+    out
+}
+
+/// The backward for `grad_out [S, L, E]`.
+pub fn scan_backward(x: &ScanSlices<'_>, grad_out: &[f32], dims: ScanDims) -> ScanGrads {
+    let ScanDims { s, l, e, n } = dims;
+    let a_t = transpose(x.a, e, n);
+    let mut g = ScanGrads {
+        u: vec![0.0; s * l * e],
+        delta: vec![0.0; s * l * e],
+        b: vec![0.0; s * l * n],
+        c: vec![0.0; s * l * n],
+        z: vec![0.0; s * l * e],
+        ..ScanGrads::default()
+    };
+    // Per-channel gradients summed over sequences: [dA as [N, E] | dD (E) | d delta_bias (E)].
+    let shared_len = e * n + 2 * e;
+    let per_seq =
+        g.u.par_chunks_mut(l * e)
+            .zip(g.delta.par_chunks_mut(l * e))
+            .zip(g.z.par_chunks_mut(l * e))
+            .zip(g.b.par_chunks_mut(l * n).zip(g.c.par_chunks_mut(l * n)))
+            .enumerate();
+    let shared = per_seq
+        .fold(
+            || vec![0.0f32; shared_len],
+            |mut shared, (seq, (((gu, gd), gz), (gb, gc)))| {
+                let out = SeqGrads {
+                    u: gu,
+                    delta: gd,
+                    z: gz,
+                    b: gb,
+                    c: gc,
+                    shared: &mut shared,
+                };
+                backward_one(x, &a_t, &grad_out[seq * l * e..][..l * e], dims, seq, out);
+                shared
+            },
+        )
+        .reduce(
+            || vec![0.0f32; shared_len],
+            |mut acc, part| {
+                acc.iter_mut().zip(part).for_each(|(a, p)| *a += p);
+                acc
+            },
+        );
+    g.a = transpose(&shared[..e * n], n, e);
+    g.d = shared[e * n..e * n + e].to_vec();
+    g.delta_bias = shared[e * n + e..].to_vec();
+    g
+}
+
+struct SeqGrads<'a> {
+    u: &'a mut [f32],
+    delta: &'a mut [f32],
+    z: &'a mut [f32],
+    b: &'a mut [f32],
+    c: &'a mut [f32],
+    /// `[dA as [N, E] | dD (E) | d delta_bias (E)]`.
+    shared: &'a mut [f32],
+}
+
+fn backward_one(
+    x: &ScanSlices<'_>,
+    a_t: &[f32],
+    g_out: &[f32],
+    dims: ScanDims,
+    seq: usize,
+    g: SeqGrads<'_>,
+) {
+    let ScanDims { l, e, n, .. } = dims;
+    let (dt, gate) = step_values(x, seq, dims);
+    let u = &x.u[seq * l * e..][..l * e];
+    let (delta_in, z) = (
+        &x.delta[seq * l * e..][..l * e],
+        &x.z[seq * l * e..][..l * e],
+    );
+    let (b, c) = (&x.b[seq * l * n..][..l * n], &x.c[seq * l * n..][..l * n]);
+    let (shared_a, rest) = g.shared.split_at_mut(e * n);
+    let (shared_d, shared_bias) = rest.split_at_mut(e);
+    let ne = n * e;
+    // hs[t] = h_{t−1} ([N, E], hs[0] = 0), hs[t + 1] = h_t; decay[t] = exp(Δ_t A).
+    let (mut hs, mut decay) = (vec![0.0f32; (l + 1) * ne], vec![0.0f32; l * ne]);
+    for t in 0..l {
+        let (before, after) = hs.split_at_mut((t + 1) * ne);
+        let (h_prev, h_t) = (&before[t * ne..], &mut after[..ne]);
+        let (dt, u) = (&dt[t * e..][..e], &u[t * e..][..e]);
+        for j in 0..n {
+            let b_j = b[t * n + j];
+            let rows = (
+                &h_prev[j * e..][..e],
+                &mut h_t[j * e..][..e],
+                &mut decay[t * ne + j * e..][..e],
+            );
+            for (((&prev, h), dec), ((&a, &dt), &u)) in rows
+                .0
+                .iter()
+                .zip(rows.1)
+                .zip(rows.2)
+                .zip(a_t[j * e..][..e].iter().zip(dt).zip(u))
+            {
+                *dec = fast_exp(dt * a);
+                *h = *dec * prev + dt * u * b_j;
+            }
+        }
+    }
+    let mut carry = vec![0.0f32; ne]; // exp(Δ_{t+1} A) ⊙ ∂/∂h_{t+1}, [N, E]
+    let (mut gy, mut g_delta, mut g_u) = (vec![0.0f32; e], vec![0.0f32; e], vec![0.0f32; e]);
+    let (mut tmp_c, mut tmp_b) = (vec![0.0f32; e], vec![0.0f32; e]);
+    for t in (0..l).rev() {
+        let i0 = t * e;
+        let (dt, u_t) = (&dt[i0..][..e], &u[i0..][..e]);
+        let (h_prev, h_t) = (&hs[t * ne..][..ne], &hs[(t + 1) * ne..][..ne]);
+        // out = y1 · SiLU(z), y1 = h_t C_t + D u: SiLU'(z) = σ(z)(1 + z(1 − σ(z))).
+        for ch in 0..e {
+            let y0: f32 = (0..n).map(|j| h_t[j * e + ch] * c[t * n + j]).sum();
+            let y1 = y0 + x.d[ch] * u_t[ch];
+            let (zi, go) = (z[i0 + ch], g_out[i0 + ch]);
+            let sig = sigmoid(zi);
+            g.z[i0 + ch] = go * y1 * sig * (1.0 + zi * (1.0 - sig));
+            gy[ch] = go * gate[i0 + ch];
+            shared_d[ch] += gy[ch] * u_t[ch];
+            g_u[ch] = gy[ch] * x.d[ch];
+            g_delta[ch] = 0.0;
+        }
+        for j in 0..n {
+            let (b_j, c_j) = (b[t * n + j], c[t * n + j]);
+            let r = j * e..(j + 1) * e;
+            let rows = (
+                &h_prev[r.clone()],
+                &h_t[r.clone()],
+                &decay[t * ne..][r.clone()],
+                &a_t[r.clone()],
+            );
+            let (carry, shared_a) = (&mut carry[r.clone()], &mut shared_a[r]);
+            for ch in 0..e {
+                let gh = gy[ch] * c_j + carry[ch];
+                tmp_c[ch] = gy[ch] * rows.1[ch];
+                let dec = rows.2[ch];
+                let g_exponent = gh * rows.0[ch] * dec; // ∂/∂(Δ A) of exp(Δ A) h_{t−1}
+                g_delta[ch] += g_exponent * rows.3[ch] + gh * b_j * u_t[ch];
+                shared_a[ch] += g_exponent * dt[ch];
+                tmp_b[ch] = gh * dt[ch] * u_t[ch];
+                g_u[ch] += gh * dt[ch] * b_j;
+                carry[ch] = dec * gh;
+            }
+            g.c[t * n + j] = lane_sum(&tmp_c);
+            g.b[t * n + j] = lane_sum(&tmp_b);
+        }
+        for ch in 0..e {
+            // Δ = softplus(delta + bias): dΔ/d(delta) = σ(delta + bias).
+            let g_pre = g_delta[ch] * sigmoid(delta_in[i0 + ch] + x.delta_bias[ch]);
+            g.delta[i0 + ch] = g_pre;
+            shared_bias[ch] += g_pre;
+            g.u[i0 + ch] = g_u[ch];
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fast_exp_is_accurate_over_the_useful_range() {
+        let mut worst = 0.0f64;
+        for i in -8700..=8800 {
+            let x = i as f32 * 0.01;
+            let (got, want) = (fast_exp(x) as f64, (x as f64).exp());
+            worst = worst.max(((got - want) / want).abs());
+        }
+        assert!(worst < 4e-7, "relative error {worst}");
+        assert_eq!(fast_exp(-1000.0), fast_exp(-87.0)); // clamped, never NaN or denormal garbage
+        for i in -3000..=3000 {
+            let x = i as f32 * 0.01;
+            let want = if x > 20.0 {
+                x as f64
+            } else {
+                (x as f64).exp().ln_1p()
+            };
+            let got = softplus(x) as f64;
+            assert!(
+                (got - want).abs() <= 5e-7 * want.max(1e-3),
+                "softplus({x}) = {got}, want {want}"
+            );
+        }
+    }
+}

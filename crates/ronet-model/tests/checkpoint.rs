@@ -1,0 +1,111 @@
+//! Checkpoints: round trip, and every bad case with its error.
+
+mod common;
+
+use burn::prelude::*;
+use ronet_model::checkpoint::{config_path, load, save};
+use ronet_model::{ModelConfig, ModelError, PairBatch};
+
+fn outputs(model: &ronet_model::CaoRonet, seed: u64) -> Vec<f32> {
+    let config = model.config();
+    let (frames, _) = common::sequence(config, 5, seed);
+    let device = Device::flex();
+    let batch =
+        PairBatch::from_frames(frames.windows(2).map(|w| (&w[0], &w[1])), config, &device).unwrap();
+    let out = model.forward_clips(&batch, 5);
+    let mut v = out
+        .rotation
+        .into_data()
+        .convert::<f32>()
+        .try_into_vec::<f32>()
+        .unwrap();
+    v.extend(
+        out.translation
+            .into_data()
+            .convert::<f32>()
+            .try_into_vec::<f32>()
+            .unwrap(),
+    );
+    v
+}
+
+#[test]
+fn round_trip_gives_identical_outputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("model.bpk");
+    let device = Device::flex();
+    device.seed(3);
+    let model = ModelConfig::tiny().init(&device);
+    save(&model, &path).unwrap();
+    assert!(config_path(&path).is_file());
+    let loaded = load(&path, &device).unwrap();
+    assert_eq!(loaded.config(), model.config());
+    assert_eq!(outputs(&loaded, 1), outputs(&model, 1));
+    // Nothing but the two files is left behind (no temp files).
+    let names: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(names.len(), 2, "{names:?}");
+}
+
+#[test]
+fn rejects_missing_config() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("model.bpk");
+    save(&ModelConfig::tiny().init(&Device::flex()), &path).unwrap();
+    std::fs::remove_file(config_path(&path)).unwrap();
+    let err = load(&path, &Device::flex()).unwrap_err();
+    assert!(matches!(err, ModelError::MissingConfig { .. }), "{err}");
+    assert!(err.to_string().contains("model.toml"), "{err}");
+}
+
+#[test]
+fn rejects_malformed_config_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("model.bpk");
+    save(&ModelConfig::tiny().init(&Device::flex()), &path).unwrap();
+    let text = std::fs::read_to_string(config_path(&path)).unwrap();
+    std::fs::write(
+        config_path(&path),
+        text.replace("num_points = 48", "num_points = \"many\""),
+    )
+    .unwrap();
+    let err = load(&path, &Device::flex()).unwrap_err().to_string();
+    assert!(
+        err.contains("model.toml") && err.contains("num_points"),
+        "{err}"
+    );
+}
+
+#[test]
+fn rejects_truncated_weights() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("model.bpk");
+    save(&ModelConfig::tiny().init(&Device::flex()), &path).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
+    let err = load(&path, &Device::flex()).unwrap_err();
+    assert!(matches!(err, ModelError::BadWeights { .. }), "{err}");
+    assert!(err.to_string().contains("model.bpk"), "{err}");
+}
+
+#[test]
+fn rejects_weights_of_another_preset() {
+    let dir = tempfile::tempdir().unwrap();
+    let device = Device::flex();
+    let tiny = dir.path().join("tiny.bpk");
+    let small = dir.path().join("small.bpk");
+    save(&ModelConfig::tiny().init(&device), &tiny).unwrap();
+    save(&ModelConfig::small().init(&device), &small).unwrap();
+    // small's weights beside tiny's config, and the other way round.
+    std::fs::copy(config_path(&tiny), config_path(&small)).unwrap();
+    let err = load(&small, &device).unwrap_err();
+    assert!(matches!(err, ModelError::Mismatch { .. }), "{err}");
+    assert!(err.to_string().contains("tiny"), "{err}");
+    let mut config = ModelConfig::tiny();
+    config.registration.mlp = vec![32, 64];
+    std::fs::write(config_path(&tiny), config.to_toml()).unwrap();
+    let err = load(&tiny, &device).unwrap_err();
+    assert!(matches!(err, ModelError::Mismatch { .. }), "{err}");
+}
