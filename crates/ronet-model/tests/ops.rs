@@ -6,11 +6,11 @@ use burn::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use ronet_data::neighbors;
-use ronet_model::ops::naive::selective_scan_naive;
+use ronet_model::ops::naive::{causal_conv_silu_naive, selective_scan_naive};
 use ronet_model::ops::scan::{ScanDims, ScanSlices, scan_backward, scan_forward};
 use ronet_model::ops::{
-    ScanInput, ball_query, farthest_point_sample, gather_points, knn, knn_excluding_self,
-    selective_scan,
+    ScanInput, ball_query, causal_conv_silu, farthest_point_sample, gather_points, knn,
+    knn_excluding_self, selective_scan,
 };
 
 fn devices() -> Vec<(&'static str, Device)> {
@@ -362,6 +362,52 @@ fn scan_backward_matches_the_autodiff_of_the_naive_loop() {
                 assert!(
                     (p - q).abs() < 1e-4 * (1.0 + q.abs()),
                     "{name} grad {k}: {p} vs {q}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn causal_conv_equals_the_naive_version_forward_and_backward() {
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let (s, l, e, k) = (3, 10, 7, 4);
+    let mut v =
+        |len: usize| -> Vec<f32> { (0..len).map(|_| rng.random_range(-1.0..1.0)).collect() };
+    let (x, w, b, go) = (v(s * l * e), v(k * e), v(e), v(s * l * e));
+    for (name, device) in devices() {
+        let device = device.autodiff();
+        let run = |naive: bool| {
+            let xt = Tensor::<3>::from_data(TensorData::new(x.clone(), [s, l, e]), &device)
+                .require_grad();
+            let wt =
+                Tensor::<2>::from_data(TensorData::new(w.clone(), [k, e]), &device).require_grad();
+            let bt =
+                Tensor::<1>::from_data(TensorData::new(b.clone(), [e]), &device).require_grad();
+            let g = Tensor::<3>::from_data(TensorData::new(go.clone(), [s, l, e]), &device);
+            let out = if naive {
+                causal_conv_silu_naive(xt.clone(), wt.clone(), bt.clone())
+            } else {
+                causal_conv_silu(xt.clone(), wt.clone(), bt.clone())
+            };
+            let grads = (out.clone() * g).sum().backward();
+            vec![
+                floats(out),
+                floats(xt.grad(&grads).unwrap()),
+                floats(wt.grad(&grads).unwrap()),
+                floats(bt.grad(&grads).unwrap()),
+            ]
+        };
+        let (op, naive) = (run(false), run(true));
+        for (part, (x, y)) in ["out", "dx", "dweight", "dbias"]
+            .iter()
+            .zip(op.iter().zip(&naive))
+        {
+            assert_eq!(x.len(), y.len());
+            for (p, q) in x.iter().zip(y) {
+                assert!(
+                    (p - q).abs() < 1e-5 * (1.0 + q.abs()),
+                    "{name} {part}: {p} vs {q}"
                 );
             }
         }

@@ -13,7 +13,7 @@
 use burn::nn::{LayerNorm, LayerNormConfig};
 use burn::prelude::*;
 
-use super::layers::{PointMlp, linear_rows};
+use super::layers::PointMlp;
 use super::mamba::{Mamba, MambaConfig};
 use crate::config::AggregationConfig;
 use crate::ops::{gather_groups, knn_excluding_self};
@@ -49,14 +49,16 @@ impl Aggregation {
         let [batch, points, d] = e.dims();
         let seq_idx = self.sequence_indices(xyz.clone()); // [B, P, 3K]
         let len = seq_idx.dims()[2];
-        let projected = linear_rows(&self.mamba.in_proj, self.norm.forward(e.clone())); // [B, P, 2E]
-        let two_e = projected.dims()[2];
-        let tokens =
-            gather_groups(projected, seq_idx.clone()).reshape([batch * points, len, two_e]);
-        let residual = gather_groups(e.clone(), seq_idx.clone()).reshape([batch * points, len, d]);
+        let (x, z) = self.mamba.in_projection(self.norm.forward(e.clone())); // [B, P, E] each
+        let inner = x.dims()[2];
+        let tokens = |t: Tensor<3>, width: usize| {
+            gather_groups(t, seq_idx.clone()).reshape([batch * points, len, width])
+        };
+        let (x, z) = (tokens(x, inner), tokens(z, inner));
+        let residual = tokens(e.clone(), d);
         let encoded = self
             .norm_out
-            .forward(residual + self.mamba.forward_projected(tokens));
+            .forward(residual + self.mamba.forward_projected(x, z));
         let encoded = encoded.reshape([batch, points, len, d]);
 
         let neighbour_xyz = gather_groups(xyz.clone(), seq_idx); // [B, P, 3K, 3]

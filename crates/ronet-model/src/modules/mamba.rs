@@ -14,11 +14,10 @@ use burn::module::Param;
 use burn::nn::{Linear, LinearConfig};
 use burn::prelude::*;
 use burn::tensor::Distribution;
-use burn::tensor::activation::silu;
 
 use super::layers::linear_rows;
 use crate::config::MambaSizes;
-use crate::ops::{ScanInput, selective_scan};
+use crate::ops::{ScanInput, causal_conv_silu, selective_scan};
 
 /// Sizes of one Mamba block.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -118,20 +117,36 @@ impl Mamba {
     /// # Shapes
     /// - `u`: `[S, L, D]` (S sequences of L steps) → `[S, L, D]`
     pub fn forward(&self, u: Tensor<3>) -> Tensor<3> {
-        self.forward_projected(linear_rows(&self.in_proj, u))
+        let (x, z) = self.in_projection(u);
+        self.forward_projected(x, z)
     }
 
-    /// The block after `in_proj`, for callers that computed `in_proj(u)` more cheaply themselves.
+    /// `in_proj` as its two halves `(x, z)`, each `[..., E]` and contiguous (narrowing one
+    /// `[..., 2E]` output instead leaves strided views that every later pass reads slowly).
+    pub fn in_projection<const D: usize>(&self, u: Tensor<D>) -> (Tensor<D>, Tensor<D>) {
+        let mut dims = u.dims();
+        let d_in = dims[D - 1];
+        let rows = u.shape().num_elements() / d_in.max(1);
+        let weight = self.in_proj.weight.val(); // [D, 2E]
+        let e = weight.dims()[1] / 2;
+        let u: Tensor<2> = u.reshape([rows, d_in]);
+        dims[D - 1] = e;
+        let x = u
+            .clone()
+            .matmul(weight.clone().narrow(1, 0, e))
+            .reshape(dims);
+        let z = u.matmul(weight.narrow(1, e, e)).reshape(dims);
+        (x, z)
+    }
+
+    /// The block after [`Self::in_projection`], for callers that computed it more cheaply.
     ///
     /// # Shapes
-    /// - `xz`: `[S, L, 2E]` → `[S, L, D]`
-    pub fn forward_projected(&self, xz: Tensor<3>) -> Tensor<3> {
-        let [s, l, two_e] = xz.dims();
-        let e = two_e / 2;
+    /// - `x`, `z`: `[S, L, E]` → `[S, L, D]`
+    pub fn forward_projected(&self, x: Tensor<3>, z: Tensor<3>) -> Tensor<3> {
+        let [s, l, e] = x.dims();
         let (n, r) = (self.d_state, self.dt_rank);
-        let x = xz.clone().narrow(2, 0, e);
-        let z = xz.narrow(2, e, e);
-        let x = silu(self.causal_conv(x)); // [S, L, E]
+        let x = causal_conv_silu(x, self.conv_weight.val(), self.conv_bias.val()); // [S, L, E]
         let proj = linear_rows(&self.x_proj, x.clone()); // [S, L, R + 2N]
         let dt = proj.clone().narrow(2, 0, r);
         let b = proj.clone().narrow(2, r, n);
@@ -161,20 +176,6 @@ impl Mamba {
         }); // [S, L, E]
         let out = linear_rows(&self.out_proj, y);
         debug_assert_eq!(out.dims()[..2], [s, l]);
-        out
-    }
-
-    /// Depthwise conv over time with left zero padding of `d_conv − 1` (causal), plus bias.
-    fn causal_conv(&self, x: Tensor<3>) -> Tensor<3> {
-        let [s, l, e] = x.dims();
-        let k = self.conv_weight.dims()[0];
-        let padded = Tensor::cat(vec![Tensor::zeros([s, k - 1, e], &x.device()), x], 1);
-        let weight = self.conv_weight.val();
-        let mut out = self.conv_bias.val().reshape([1, 1, e]).expand([s, l, e]);
-        for tap in 0..k {
-            let w = weight.clone().narrow(0, tap, 1).reshape([1, 1, e]);
-            out = out + padded.clone().narrow(1, tap, l) * w;
-        }
         out
     }
 }

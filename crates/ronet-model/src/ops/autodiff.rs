@@ -1,7 +1,7 @@
 //! [`PointOps`] on autodiff devices: the index ops run on the inner backend (indices carry no
-//! gradient; gathers with them backpropagate through Burn's own `gather` backward), and the selective
-//! scan records a node whose backward is [`PointOps::selective_scan_backward`] — one reverse scan, so
-//! the cost stays linear in the sequence length.
+//! gradient; gathers with them backpropagate through Burn's own `select` backward); the selective
+//! scan and the causal convolution record a node whose backward is their `*_backward` method — for
+//! the scan one reverse scan, so the cost stays linear in the sequence length.
 
 use burn::backend::autodiff::checkpoint::{base::Checkpointer, strategy::CheckpointStrategy};
 use burn::backend::autodiff::grads::Gradients;
@@ -37,6 +37,39 @@ impl<B: PointOps, C: CheckpointStrategy> PointOps for Autodiff<B, C> {
         k: usize,
     ) -> IntTensor<Self> {
         B::ball_query(points.into_parts().0, queries.into_parts().0, radius, k)
+    }
+
+    fn causal_conv_silu(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+    ) -> FloatTensor<Self> {
+        let nodes = [&x, &weight, &bias].map(|t| t.node());
+        let inputs = [x, weight, bias].map(|t| t.into_parts().0);
+        let forward = |[x, w, b]: [FloatTensor<B>; 3]| B::causal_conv_silu(x, w, b);
+        match CausalConvBackward
+            .prepare::<C>(nodes)
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => {
+                let out = forward(inputs.clone());
+                prep.finish(inputs, out)
+            }
+            OpsKind::UnTracked(prep) => prep.finish(forward(inputs)),
+        }
+    }
+
+    fn causal_conv_silu_backward(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+        grad_out: FloatTensor<Self>,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
+        let [x, w, b, g] = [x, weight, bias, grad_out].map(|t| t.into_parts().0);
+        let (gx, gw, gb) = B::causal_conv_silu_backward(x, w, b, g);
+        let wrap = <Self as AutodiffBackend>::from_inner;
+        (wrap(gx), wrap(gw), wrap(gb))
     }
 
     fn selective_scan(
@@ -123,6 +156,24 @@ impl<B: PointOps> Backward<B, 8> for SelectiveScanBackward {
         let g = B::selective_scan_backward(u, delta, delta_bias, a, b, c, d, z, grad_out);
         let all = [g.0, g.1, g.2, g.3, g.4, g.5, g.6, g.7];
         for (parent, grad) in ops.parents.into_iter().zip(all) {
+            if let Some(node) = parent {
+                grads.register::<B>(node.id, grad);
+            }
+        }
+    }
+}
+
+#[derive(Debug)]
+struct CausalConvBackward;
+
+impl<B: PointOps> Backward<B, 3> for CausalConvBackward {
+    type State = [FloatTensor<B>; 3];
+
+    fn backward(self, ops: Ops<Self::State, 3>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let grad_out = grads.consume::<B>(&ops.node);
+        let [x, weight, bias] = ops.state;
+        let (gx, gw, gb) = B::causal_conv_silu_backward(x, weight, bias, grad_out);
+        for (parent, grad) in ops.parents.into_iter().zip([gx, gw, gb]) {
             if let Some(node) = parent {
                 grads.register::<B>(node.id, grad);
             }

@@ -10,6 +10,7 @@ use burn::tensor::{DType, TensorData, read_sync};
 use rayon::prelude::*;
 use ronet_data::neighbors;
 
+use super::conv::{ConvDims, conv_backward, conv_forward};
 use super::scan::{ScanDims, ScanSlices, scan_backward, scan_forward};
 
 pub(crate) fn farthest_point_sample<B: Backend>(points: FloatTensor<B>, m: usize) -> IntTensor<B> {
@@ -142,6 +143,44 @@ fn slices(host: &[Vec<f32>; 8]) -> ScanSlices<'_> {
         d,
         z,
     }
+}
+
+pub(crate) fn causal_conv_silu<B: Backend>(
+    x: FloatTensor<B>,
+    weight: FloatTensor<B>,
+    bias: FloatTensor<B>,
+) -> FloatTensor<B> {
+    let device = x.device();
+    let dims = conv_dims::<B>(&x, &weight);
+    let [x, weight, bias] = [x, weight, bias].map(read_floats::<B>);
+    float_tensor::<B, _>(
+        conv_forward(&x, &weight, &bias, dims),
+        [dims.s, dims.l, dims.e],
+        &device,
+    )
+}
+
+pub(crate) fn causal_conv_silu_backward<B: Backend>(
+    x: FloatTensor<B>,
+    weight: FloatTensor<B>,
+    bias: FloatTensor<B>,
+    grad_out: FloatTensor<B>,
+) -> [FloatTensor<B>; 3] {
+    let device = x.device();
+    let dims = conv_dims::<B>(&x, &weight);
+    let [x, weight, bias, grad_out] = [x, weight, bias, grad_out].map(read_floats::<B>);
+    let g = conv_backward(&x, &weight, &bias, &grad_out, dims);
+    [
+        float_tensor::<B, _>(g.x, [dims.s, dims.l, dims.e], &device),
+        float_tensor::<B, _>(g.weight, [dims.k, dims.e], &device),
+        float_tensor::<B, _>(g.bias, [dims.e], &device),
+    ]
+}
+
+fn conv_dims<B: Backend>(x: &FloatTensor<B>, weight: &FloatTensor<B>) -> ConvDims {
+    let [s, l, e] = x.shape().dims::<3>();
+    let [k, _] = weight.shape().dims::<2>();
+    ConvDims { s, l, e, k }
 }
 
 fn read_floats<B: Backend>(t: FloatTensor<B>) -> Vec<f32> {

@@ -1,4 +1,5 @@
-//! Custom point ops: farthest point sampling, ball query, kNN and the Mamba selective scan.
+//! Custom ops: farthest point sampling, ball query, kNN, and Mamba's selective scan and causal
+//! convolution.
 //!
 //! Three parts (STYLE §3): the plain-Rust reference in `ronet_data::neighbors` and [`host`] (the
 //! specification and the test oracle), the backend-extension trait [`PointOps`] whose default bodies
@@ -10,6 +11,7 @@
 //! Index outputs use the device's default int dtype (I32 on Flex, I64 on NdArray).
 
 mod autodiff;
+pub mod conv;
 pub mod host;
 pub mod naive;
 pub mod scan;
@@ -49,6 +51,26 @@ pub trait PointOps: Backend {
         k: usize,
     ) -> IntTensor<Self> {
         host::ball_query::<Self>(points, queries, radius, k)
+    }
+
+    /// Causal depthwise conv + SiLU (see [`causal_conv_silu`] and [`conv`]).
+    fn causal_conv_silu(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+    ) -> FloatTensor<Self> {
+        host::causal_conv_silu::<Self>(x, weight, bias)
+    }
+
+    /// Gradients of [`causal_conv_silu`] for `grad_out`: `(dx, dweight, dbias)`.
+    fn causal_conv_silu_backward(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+        grad_out: FloatTensor<Self>,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
+        let [gx, gw, gb] = host::causal_conv_silu_backward::<Self>(x, weight, bias, grad_out);
+        (gx, gw, gb)
     }
 
     /// The fused selective scan (see [`selective_scan`] and [`scan`]).
@@ -212,6 +234,26 @@ pub fn selective_scan(input: ScanInput) -> Tensor<3> {
         c.into_dispatch(),
         d.into_dispatch(),
         z.into_dispatch(),
+    ))
+}
+
+/// Mamba's causal depthwise convolution followed by SiLU: `out[t, e] = SiLU(bias[e] +
+/// Σ_k weight[k, e] · x[t − K + 1 + k, e])` with zeros before the first step (tap 0 = oldest).
+///
+/// # Shapes
+/// - `x`: `[S, L, E]`, `weight`: `[K, E]`, `bias`: `[E]` → `[S, L, E]`
+pub fn causal_conv_silu(x: Tensor<3>, weight: Tensor<2>, bias: Tensor<1>) -> Tensor<3> {
+    let [_, _, e] = x.dims();
+    let [_, e_w] = weight.dims();
+    assert_eq!(
+        (e_w, bias.dims()[0]),
+        (e, e),
+        "causal_conv_silu: weight [K, E], bias [E]"
+    );
+    Tensor::from_dispatch(<Dispatch as PointOps>::causal_conv_silu(
+        x.into_dispatch(),
+        weight.into_dispatch(),
+        bias.into_dispatch(),
     ))
 }
 

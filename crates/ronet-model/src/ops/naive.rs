@@ -1,4 +1,4 @@
-//! The fused selective scan as a per-step loop of ordinary tensor ops (how `burn-mamba` writes
+//! The fused ops as plain tensor code. The selective scan is a per-step loop of ordinary tensor ops (how `burn-mamba` writes
 //! it): the autodiff cross-check of the custom op's backward, and the baseline of the scan
 //! benchmark. Under Burn's autodiff every step's slice allocates a full-size gradient, so its
 //! backward is quadratic in the sequence length — use [`super::selective_scan`] in models.
@@ -36,4 +36,17 @@ pub fn selective_scan_naive(input: ScanInput) -> Tensor<3> {
     }
     let y = Tensor::cat(ys, 1) + u * d.reshape([1, 1, e]);
     y * silu(z)
+}
+
+/// Same contract and shapes as [`super::causal_conv_silu`]: left zero padding, K slices.
+pub fn causal_conv_silu_naive(x: Tensor<3>, weight: Tensor<2>, bias: Tensor<1>) -> Tensor<3> {
+    let [s, l, e] = x.dims();
+    let k = weight.dims()[0];
+    let padded = Tensor::cat(vec![Tensor::zeros([s, k - 1, e], &x.device()), x], 1);
+    let mut out = bias.reshape([1, 1, e]).expand([s, l, e]);
+    for tap in 0..k {
+        let w = weight.clone().narrow(0, tap, 1).reshape([1, 1, e]);
+        out = out + padded.clone().narrow(1, tap, l) * w;
+    }
+    silu(out)
 }
