@@ -16,6 +16,9 @@ pub struct PairBatch {
     /// Frame k+1.
     pub target_xyz: Tensor<3>,
     pub target_features: Tensor<3>,
+    /// `[B, N]`: 1 for frame k's distinct points, 0 for its padding duplicates (see
+    /// `SampledFrame::valid_points`), so means over points ignore the padding.
+    pub source_valid: Tensor<2>,
 }
 
 /// Positions and features of frames, flattened for one tensor.
@@ -23,6 +26,7 @@ pub struct PairBatch {
 struct FrameStack {
     xyz: Vec<f32>,
     features: Vec<f32>,
+    valid: Vec<f32>,
     frames: usize,
 }
 
@@ -50,6 +54,10 @@ impl FrameStack {
         check_frame(frame, config)?;
         self.xyz.extend(frame.positions.iter().flatten());
         self.features.extend(&frame.features);
+        let n = frame.positions.len();
+        let valid = frame.valid_points.max(1);
+        self.valid
+            .extend((0..n).map(|i| if i < valid { 1.0 } else { 0.0 }));
         self.frames += 1;
         Ok(())
     }
@@ -78,6 +86,9 @@ impl PairBatch {
             sources.push(source, config)?;
             targets.push(target, config)?;
         }
+        let valid = std::mem::take(&mut sources.valid);
+        let valid = TensorData::new(valid, [sources.frames, config.num_points]);
+        let source_valid = Tensor::from_data(valid, device);
         let (source_xyz, source_features) = sources.into_tensors(config, device);
         let (target_xyz, target_features) = targets.into_tensors(config, device);
         Ok(PairBatch {
@@ -85,6 +96,7 @@ impl PairBatch {
             source_features,
             target_xyz,
             target_features,
+            source_valid,
         })
     }
 

@@ -1,5 +1,10 @@
 //! CAO-RONet (paper Fig. 2): backbone → LCM → frame context → large scale → CAM (registration +
 //! aggregation, two scales) → propagation → state → COM over the clip window → pose heads.
+//!
+//! Padding (frames with fewer than N points, `ronet_data::preprocess`): the duplicates are whole
+//! points, so every max pool (backbone groups, frame context, the state g_t) equals the pool over
+//! the distinct points; the heads' mean over points is masked with `PairBatch::source_valid`.
+//! Neighbourhood ops do see a duplicate as a neighbour at distance 0 (as the authors' code does).
 
 use burn::prelude::*;
 
@@ -35,7 +40,8 @@ pub struct CaoRonet {
 /// What the per-pair part of the network produces for each pair.
 #[derive(Debug, Clone)]
 pub struct PairEncoding {
-    /// Mean over points of the propagation output (or of G without it), `[B, D_s]`.
+    /// Mean over points of the propagation output (or of G without it), `[B, D_s]`; frame k's
+    /// padding duplicates are left out (every other point of G counts once).
     pub pooled: Tensor<2>,
     /// The state g_t = max over points, `[B, D_s]`.
     pub state: Tensor<2>,
@@ -147,8 +153,13 @@ impl CaoRonet {
         };
         let [_, points, d_s] = per_point.dims();
         debug_assert_eq!(points, self.config.matched_points());
+        // Max pooling ignores whole-point duplicates by itself; the mean needs the mask.
+        let extra = points - n; // completion + large-scale points, never padding
+        let device = per_point.device();
+        let ones = Tensor::ones([b, extra], &device);
+        let weights = Tensor::cat(vec![batch.source_valid.clone(), ones], 1);
         PairEncoding {
-            pooled: per_point.clone().mean_dim(1).reshape([b, d_s]),
+            pooled: masked_mean(per_point.clone(), weights),
             state: per_point.max_dim(1).reshape([b, d_s]),
         }
     }
@@ -228,5 +239,29 @@ impl CaoRonet {
             .collect();
         let refined = Tensor::stack::<3>(refined, 1).reshape([rows, d]);
         self.predict(encoding.pooled, refined)
+    }
+}
+
+/// Mean over points with weights: `values [B, P, C]`, `weights [B, P]` (≥ 0, not all 0) → `[B, C]`.
+pub fn masked_mean(values: Tensor<3>, weights: Tensor<2>) -> Tensor<2> {
+    let [b, _, c] = values.dims();
+    let total = weights.clone().sum_dim(1); // [B, 1]
+    let weighted = (values * weights.unsqueeze_dim::<3>(2))
+        .sum_dim(1)
+        .reshape([b, c]);
+    weighted / total
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn masked_mean_leaves_out_padding_rows() {
+        let device = Device::flex();
+        let values = Tensor::<3>::from_floats([[[1.0, 2.0], [3.0, 4.0], [100.0, 100.0]]], &device);
+        let weights = Tensor::<2>::from_floats([[1.0, 1.0, 0.0]], &device);
+        let mean = masked_mean(values, weights).into_data().convert::<f32>();
+        assert_eq!(mean.try_into_vec::<f32>().unwrap(), vec![2.0, 3.0]);
     }
 }
