@@ -35,11 +35,13 @@ pub fn window_start(kind: WindowKind, length: usize, p: usize) -> usize {
 }
 
 impl Odometer {
-    /// Inference runs on `device` (pass a device without autodiff; the model is moved there).
+    /// Inference runs on `device` without autodiff (a training device is stripped of it, so
+    /// BatchNorm uses its running statistics); the model is moved there.
     pub fn new(model: CaoRonet, device: &Device) -> Odometer {
+        let device = device.clone().without_autodiff();
         Odometer {
-            model: model.to_device(device),
-            device: device.clone(),
+            model: model.valid().to_device(&device),
+            device,
             previous: None,
             window: Vec::new(),
             pairs: 0,

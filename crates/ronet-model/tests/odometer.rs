@@ -90,3 +90,17 @@ fn rejects_frames_of_the_wrong_size() {
     let err = odo.push(frames[0].clone()).unwrap_err().to_string();
     assert!(err.contains("10 points") && err.contains("48"), "{err}");
 }
+
+#[test]
+fn a_model_from_a_training_device_runs_in_inference_mode() {
+    let train_device = Device::flex().autodiff();
+    train_device.seed(8);
+    let model = ModelConfig::tiny().init(&train_device);
+    let (frames, _) = common::sequence(model.config(), 6, 5);
+    let mut from_training = Odometer::new(model.clone(), &train_device);
+    let mut plain = Odometer::new(model, &Device::flex());
+    let a = from_training.run_sequence(&frames, 3).unwrap();
+    // Batch statistics would make a pair's pose depend on its batch-mates: compare batch sizes too.
+    let b = plain.run_sequence(&frames, 1).unwrap();
+    assert!(close(&a, &b));
+}

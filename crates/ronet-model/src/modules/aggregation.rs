@@ -47,6 +47,11 @@ impl Aggregation {
     /// - `xyz`: `[B, P, 3]`, `e`: `[B, P, D]` → `[B, P, D]`
     pub fn forward(&self, xyz: Tensor<3>, e: Tensor<3>) -> Tensor<3> {
         let [batch, points, d] = e.dims();
+        assert_eq!(
+            xyz.dims(),
+            [batch, points, 3],
+            "aggregation: xyz [B, P, 3] beside e [B, P, D]"
+        );
         let seq_idx = self.sequence_indices(xyz.clone()); // [B, P, 3K]
         let len = seq_idx.dims()[2];
         let (x, z) = self.mamba.in_projection(self.norm.forward(e.clone())); // [B, P, E] each

@@ -63,7 +63,12 @@ impl LocalCompletion {
     /// - `xyz`: `[B, N, 3]`, `features`: `[B, N, C]`
     /// - output: `([B, N + M, 3], [B, N + M, C])`
     pub fn forward(&self, xyz: Tensor<3>, features: Tensor<3>) -> (Tensor<3>, Tensor<3>) {
-        let [batch, _, channels] = features.dims();
+        let [batch, n, channels] = features.dims();
+        assert_eq!(
+            xyz.dims(),
+            [batch, n, 3],
+            "local completion: xyz [B, N, 3] beside [B, N, C]"
+        );
         let m = self.anchors;
         let anchor_idx = farthest_point_sample(xyz.clone(), m); // [B, M]
         let s = gather_points(xyz.clone(), anchor_idx.clone()); // [B, M, 3]

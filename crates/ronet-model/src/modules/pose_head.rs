@@ -29,6 +29,12 @@ impl PoseHead {
     /// # Shapes
     /// - `x`: `[B, 2 D_s]` → (`q [B, 4]` unit, w x y z; `t [B, 3]` in metres)
     pub fn forward(&self, x: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
+        let expected = self.rotation.linears[0].weight.dims()[0];
+        assert_eq!(
+            x.dims()[1],
+            expected,
+            "pose head input must be [B, {expected}]"
+        );
         let q = self.rotation.forward(x.clone());
         let norm = (q.clone().powi_scalar(2).sum_dim(1) + QUAT_EPS).sqrt() + QUAT_EPS;
         (q / norm, self.translation.forward(x))

@@ -70,6 +70,22 @@ impl Registration {
     ) -> Tensor<3> {
         let [batch, p1, channels] = source_f.dims();
         let q_dim = channels + 3;
+        let [_, p2, target_channels] = target_f.dims();
+        assert_eq!(
+            (
+                channels,
+                target_channels,
+                source_xyz.dims(),
+                target_xyz.dims()
+            ),
+            (
+                self.affine_scale.dims()[0] - 3,
+                channels,
+                [batch, p1, 3],
+                [batch, p2, 3]
+            ),
+            "registration inputs: [B, P1, 3], [B, P1, 2C], [B, P2, 3], [B, P2, 2C]"
+        );
         let idx = knn(target_xyz.clone(), source_xyz.clone(), self.k); // [B, P1, K]
         let q_i = Tensor::cat(vec![source_f.clone(), source_xyz.clone()], 2); // [B, P1, q]
         let q_t = Tensor::cat(vec![target_f.clone(), target_xyz.clone()], 2); // [B, P2, q]
