@@ -73,6 +73,7 @@ pub struct Profile {
     pub azimuth_noise_deg: f64,
     pub elevation_noise_deg: f64,
     pub velocity_noise_mps: f64,
+    /// Speckle: std of a scatterer's RCS fluctuation (dB), fixed per 2° of aspect and 1.5 m of range.
     pub rcs_fluctuation_db: f64,
     /// Probability that a return off a vehicle/person also appears mirrored across a near façade,
     /// and across the ground.

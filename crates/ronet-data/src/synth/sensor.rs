@@ -1,5 +1,6 @@
 //! The radar model: ray casting with occlusion, detection probability from RCS and range, noise in
-//! range/azimuth/elevation, RCS fluctuation, Doppler, multipath ghosts and clutter.
+//! range/azimuth/elevation, speckle (RCS fluctuation and detection fixed by the viewing geometry),
+//! Doppler, multipath ghosts and clutter.
 
 use nalgebra::{Vector2, Vector3};
 use rand::Rng;
@@ -46,6 +47,7 @@ struct Candidate {
     range: f64,
     z: f64,
     rcs_dbsm: f64,
+    speckle_seed: u64,
 }
 
 /// One azimuth cell of a scan: its scatterers, the hits of its central ray (range, object, nearest
@@ -68,6 +70,35 @@ pub struct Scan<'a> {
     pub radar_velocity: Vector3<f64>,
     /// A degraded stretch: half the rays lost, triple clutter.
     pub degraded: bool,
+}
+
+/// Aspect-angle and range cells over which a scatterer's speckle stays the same.
+const SPECKLE_ASPECT_RAD: f64 = 0.035; // 2 degrees
+const SPECKLE_RANGE_M: f64 = 1.5;
+
+/// A scatterer's speckle seen from `aspect` (world angle from the scatterer to the radar) at
+/// `range`: `(standard-normal RCS fluctuation, uniform detection draw)`. Real speckle is a fixed
+/// function of the geometry, not of time: a radar standing still sees the same returns frame after
+/// frame, and a moving one sees them change as the aspect and range change. Each scatterer's grid of
+/// cells is offset by its own seed, so cells do not switch for every scatterer at once.
+fn speckle(seed: u64, aspect: f64, range: f64) -> (f64, f64) {
+    let offset = |k: u64| (splitmix(seed ^ k) >> 11) as f64 / (1u64 << 53) as f64;
+    let a = (aspect / SPECKLE_ASPECT_RAD + offset(1)).floor() as i64;
+    let r = (range / SPECKLE_RANGE_M + offset(2)).floor() as i64;
+    let key =
+        splitmix(seed ^ splitmix(a as u64 ^ 0x9e37_79b9_7f4a_7c15) ^ splitmix((r as u64) << 1));
+    let unit = |k: u64| ((splitmix(key ^ k) >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
+    // Box–Muller for the fluctuation.
+    let gauss = (-2.0 * unit(3).ln()).sqrt() * (std::f64::consts::TAU * unit(4)).cos();
+    (gauss, unit(5))
+}
+
+/// SplitMix64 finaliser: a well-mixed 64-bit hash.
+fn splitmix(x: u64) -> u64 {
+    let mut z = x.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
 }
 
 fn normal(rng: &mut ChaCha8Rng, std: f64) -> f64 {
@@ -186,6 +217,7 @@ impl Scan<'_> {
                     range,
                     z: s.z,
                     rcs_dbsm: s.rcs_dbsm,
+                    speckle_seed: s.speckle_seed,
                 });
             }
         }
@@ -238,8 +270,13 @@ impl Scan<'_> {
             let o = objects[c.object];
             // Walls seen at grazing angles mostly reflect away from the radar.
             let strength = incidence_cos(&o.shape, dir).max(0.12).sqrt();
-            let rcs = c.rcs_dbsm + normal(rng, p.rcs_fluctuation_db);
-            if rng.random::<f64>() < self.detection_probability(rcs, c.range, az, strength) {
+            let aspect = {
+                let d = self.origin().xy() - c.pos;
+                d.y.atan2(d.x)
+            };
+            let (fluctuation, draw) = speckle(c.speckle_seed, aspect, c.range);
+            let rcs = c.rcs_dbsm + fluctuation * p.rcs_fluctuation_db;
+            if draw < self.detection_probability(rcs, c.range, az, strength) {
                 let is_static = o.velocity.norm() == 0.0;
                 out.push(Return {
                     point: Vector3::new(c.pos.x, c.pos.y, c.z),
@@ -398,4 +435,34 @@ fn nearest_facade(
         }
     }
     best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn speckle_is_fixed_by_the_geometry_and_well_distributed() {
+        // Same scatterer, same geometry: same draws (a radar standing still sees the same returns).
+        assert_eq!(speckle(7, 0.3, 20.0), speckle(7, 0.3, 20.0));
+        // A different aspect cell or scatterer draws anew.
+        assert_ne!(
+            speckle(7, 0.3, 20.0),
+            speckle(7, 0.3 + 3.0 * SPECKLE_ASPECT_RAD, 20.0)
+        );
+        assert_ne!(speckle(7, 0.3, 20.0), speckle(8, 0.3, 20.0));
+        let n = 20_000;
+        let draws: Vec<(f64, f64)> = (0..n).map(|i| speckle(i, 0.1 * i as f64, 30.0)).collect();
+        let below_half = draws.iter().filter(|d| d.1 < 0.5).count() as f64 / n as f64;
+        let mean = draws.iter().map(|d| d.0).sum::<f64>() / n as f64;
+        let var = draws.iter().map(|d| (d.0 - mean).powi(2)).sum::<f64>() / n as f64;
+        assert!(
+            (below_half - 0.5).abs() < 0.02,
+            "uniform draw: {below_half}"
+        );
+        assert!(
+            mean.abs() < 0.03 && (var - 1.0).abs() < 0.05,
+            "normal: mean {mean}, var {var}"
+        );
+    }
 }

@@ -333,6 +333,9 @@ pub struct Scatterer {
     pub u: f64,
     pub z: f64,
     pub rcs_dbsm: f64,
+    /// Seeds this scatterer's speckle: its RCS fluctuation and detection draws are a fixed function
+    /// of the viewing geometry (see `sensor::speckle`), so a radar standing still sees the same points.
+    pub speckle_seed: u64,
 }
 
 /// An object where it is at one instant, with its velocity (odom frame, m/s).
@@ -413,6 +416,7 @@ impl World {
                         z: o.z_min + (top - o.z_min) * shape,
                         rcs_dbsm: rcs_mean
                             + rng.sample::<f64, _>(rand_distr::StandardNormal) * rcs_spread,
+                        speckle_seed: rng.random(),
                     }
                 })
                 .collect();
