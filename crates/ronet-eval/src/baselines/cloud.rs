@@ -6,10 +6,16 @@ use std::num::NonZero;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 
+/// Up to this many points a nearest-neighbour query scans all of them (vectorised), which beats
+/// the k-d tree's leaf scans for radar-frame sizes (~4× at 256 points).
+const SCAN_MAX_POINTS: usize = 512;
+
 /// Points of one frame with a k-d tree over them.
 pub struct Cloud {
     pub points: Vec<Vector3<f64>>,
     tree: Option<ImmutableKdTree<f64, 3>>,
+    /// f32 coordinates, axis by axis, for the scanning nearest-neighbour query of small clouds.
+    scan: Option<[Vec<f32>; 3]>,
 }
 
 impl std::fmt::Debug for Cloud {
@@ -22,7 +28,9 @@ impl Cloud {
     pub fn new(points: Vec<Vector3<f64>>) -> Cloud {
         let raw: Vec<[f64; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
         let tree = (!raw.is_empty()).then(|| ImmutableKdTree::new_from_slice(&raw));
-        Cloud { points, tree }
+        let scan = (points.len() <= SCAN_MAX_POINTS)
+            .then(|| [0, 1, 2].map(|axis| points.iter().map(|p| p[axis] as f32).collect()));
+        Cloud { points, tree, scan }
     }
 
     pub fn len(&self) -> usize {
@@ -35,6 +43,10 @@ impl Cloud {
 
     /// The nearest point: (index, squared distance).
     pub fn nearest(&self, q: &Vector3<f64>) -> Option<(usize, f64)> {
+        if let Some(axes) = &self.scan {
+            let j = nearest_by_scan(axes, q)?;
+            return Some((j, (self.points[j] - q).norm_squared()));
+        }
         let tree = self.tree.as_ref()?;
         let n = tree.nearest_one::<SquaredEuclidean>(&[q.x, q.y, q.z]);
         Some((n.item as usize, n.distance))
@@ -74,6 +86,49 @@ impl Cloud {
             .map(|p| mean_covariance(self.knn(p, k).iter().map(|&(i, _)| &self.points[i])))
             .collect()
     }
+}
+
+const LANES: usize = 8;
+
+/// Index of the point nearest to `q` (squared f32 distance, lowest index on ties), scanning eight
+/// points at a time with a running minimum per lane; `None` for no points.
+fn nearest_by_scan(axes: &[Vec<f32>; 3], q: &Vector3<f64>) -> Option<usize> {
+    let [xs, ys, zs] = axes;
+    let (qx, qy, qz) = (q.x as f32, q.y as f32, q.z as f32);
+    let d2 = |i: usize| {
+        let (dx, dy, dz) = (xs[i] - qx, ys[i] - qy, zs[i] - qz);
+        dx * dx + dy * dy + dz * dz
+    };
+    let body = xs.len() / LANES * LANES;
+    let (mut best_d, mut best_i) = ([f32::INFINITY; LANES], [u32::MAX; LANES]);
+    for base in (0..body).step_by(LANES) {
+        let (x, y, z) = (
+            &xs[base..base + LANES],
+            &ys[base..base + LANES],
+            &zs[base..base + LANES],
+        );
+        for lane in 0..LANES {
+            let (dx, dy, dz) = (x[lane] - qx, y[lane] - qy, z[lane] - qz);
+            let d = dx * dx + dy * dy + dz * dz;
+            let better = d < best_d[lane];
+            best_d[lane] = if better { d } else { best_d[lane] };
+            best_i[lane] = if better {
+                (base + lane) as u32
+            } else {
+                best_i[lane]
+            };
+        }
+    }
+    let mut best: Option<(f32, usize)> = None;
+    let candidates = (best_d.into_iter().zip(best_i))
+        .filter(|&(_, i)| i != u32::MAX)
+        .map(|(d, i)| (d, i as usize));
+    for (d, i) in candidates.chain((body..xs.len()).map(|i| (d2(i), i))) {
+        if best.is_none_or(|(bd, bi)| d < bd || (d == bd && i < bi)) {
+            best = Some((d, i));
+        }
+    }
+    best.map(|(_, i)| i)
 }
 
 /// Mean and (population) covariance of points.
