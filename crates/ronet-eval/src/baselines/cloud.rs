@@ -179,3 +179,45 @@ pub fn regularise(
     };
     vectors * Matrix3::from_diagonal(&v) * vectors.transpose()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A deterministic pseudo-random cloud (an LCG; no test dependency needed).
+    fn cloud(n: usize, seed: u64) -> Vec<Vector3<f64>> {
+        let mut state = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        let mut next = move || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 80.0 - 40.0
+        };
+        (0..n)
+            .map(|_| Vector3::new(next(), next(), next() * 0.1))
+            .collect()
+    }
+
+    #[test]
+    fn nearest_equals_brute_force_for_scanned_and_tree_clouds() {
+        for (n, seed) in [(1, 1), (7, 2), (256, 3), (513, 4), (2000, 5)] {
+            let c = Cloud::new(cloud(n, seed));
+            for q in cloud(50, seed + 100) {
+                let (j, d2) = c.nearest(&q).unwrap();
+                let best = c
+                    .points
+                    .iter()
+                    .map(|p| (p - q).norm_squared())
+                    .fold(f64::INFINITY, f64::min);
+                assert!(
+                    (d2 - best).abs() <= 1e-6 * best.max(1.0),
+                    "n {n}: got {d2}, best {best}"
+                );
+                assert_eq!((c.points[j] - q).norm_squared(), d2);
+            }
+        }
+        assert!(Cloud::new(Vec::new()).nearest(&Vector3::zeros()).is_none());
+    }
+}
