@@ -1,7 +1,8 @@
-//! ronet-model: CAO-RONet (Zhuang et al., ICRA 2025) on Burn 0.22.
+//! ronet-model: CAO-RONet (Li et al., ICRA 2025) on Burn 0.22.
 //!
-//! * [`ops`]: FPS, ball query, kNN and Mamba's selective scan as a backend extension (Flex, NdArray,
-//!   Autodiff; the scan with a hand-written backward), with the plain-Rust reference as oracle;
+//! * [`ops`]: FPS, ball query, kNN, and Mamba's selective scan and causal convolution as a backend
+//!   extension (Flex, NdArray, Autodiff; the last two with hand-written backwards), with the plain-Rust
+//!   reference as oracle;
 //! * [`modules`]: set abstraction, local completion, registration, aggregation, Mamba, propagation,
 //!   clip-window optimiser, pose heads — one per file;
 //! * [`network`]: the whole network ([`CaoRonet`]), per pair and per clip;

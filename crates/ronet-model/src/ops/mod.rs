@@ -1,10 +1,11 @@
 //! Custom ops: farthest point sampling, ball query, kNN, and Mamba's selective scan and causal
 //! convolution.
 //!
-//! Three parts (STYLE §3): the plain-Rust reference in `ronet_data::neighbors` and [`host`] (the
-//! specification and the test oracle), the backend-extension trait [`PointOps`] whose default bodies
-//! run that reference on the host for any backend (Flex, NdArray), and an [`Autodiff`] implementation
-//! (indices carry no gradient; the scan has a hand-written backward). A GPU backend adds its kernels by
+//! Three parts (STYLE §3): the plain-Rust reference — `ronet_data::neighbors`, [`scan`], [`conv`] —
+//! (the specification and the test oracle), the backend-extension trait [`PointOps`] whose default
+//! bodies run that reference on the host for any backend (Flex, NdArray, via [`host`]), and an
+//! `Autodiff` implementation (indices carry no gradient; the scan and the convolution have
+//! hand-written backwards). [`naive`] holds the plain tensor versions. A GPU backend adds its kernels by
 //! implementing the trait for `Cube` and listing it in the macro; callers only use the `Tensor`-level
 //! functions below, so nothing else changes.
 //!
