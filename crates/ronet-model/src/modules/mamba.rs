@@ -92,8 +92,6 @@ impl MambaConfig {
             a_log: Param::from_tensor(a_log),
             d_skip: Param::from_tensor(Tensor::ones([e], device)),
             out_proj: LinearConfig::new(e, d).with_bias(false).init(device),
-            d_state: n,
-            dt_rank: r,
         }
     }
 }
@@ -109,8 +107,6 @@ pub struct Mamba {
     a_log: Param<Tensor<2>>,
     d_skip: Param<Tensor<1>>,
     out_proj: Linear,
-    d_state: usize,
-    dt_rank: usize,
 }
 
 impl Mamba {
@@ -145,7 +141,8 @@ impl Mamba {
     /// - `x`, `z`: `[S, L, E]` → `[S, L, D]`
     pub fn forward_projected(&self, x: Tensor<3>, z: Tensor<3>) -> Tensor<3> {
         let [s, l, e] = x.dims();
-        let (n, r) = (self.d_state, self.dt_rank);
+        let n = self.a_log.dims()[1]; // d_state
+        let r = self.dt_proj.weight.dims()[0]; // dt_rank
         let x = causal_conv_silu(x, self.conv_weight.val(), self.conv_bias.val()); // [S, L, E]
         let proj = linear_rows(&self.x_proj, x.clone()); // [S, L, R + 2N]
         let dt = proj.clone().narrow(2, 0, r);

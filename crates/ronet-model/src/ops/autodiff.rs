@@ -3,6 +3,7 @@
 //! scan and the causal convolution record a node whose backward is their `*_backward` method — for
 //! the scan one reverse scan, so the cost stays linear in the sequence length.
 
+use burn::backend::autodiff::NodeId;
 use burn::backend::autodiff::checkpoint::{base::Checkpointer, strategy::CheckpointStrategy};
 use burn::backend::autodiff::grads::Gradients;
 use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
@@ -154,12 +155,11 @@ impl<B: PointOps> Backward<B, 8> for SelectiveScanBackward {
         let grad_out = grads.consume::<B>(&ops.node);
         let [u, delta, delta_bias, a, b, c, d, z] = ops.state.0;
         let g = B::selective_scan_backward(u, delta, delta_bias, a, b, c, d, z, grad_out);
-        let all = [g.0, g.1, g.2, g.3, g.4, g.5, g.6, g.7];
-        for (parent, grad) in ops.parents.into_iter().zip(all) {
-            if let Some(node) = parent {
-                grads.register::<B>(node.id, grad);
-            }
-        }
+        register_parents::<B, 8>(
+            ops.parents.map(|p| p.map(|node| node.id)),
+            [g.0, g.1, g.2, g.3, g.4, g.5, g.6, g.7],
+            grads,
+        );
     }
 }
 
@@ -173,10 +173,23 @@ impl<B: PointOps> Backward<B, 3> for CausalConvBackward {
         let grad_out = grads.consume::<B>(&ops.node);
         let [x, weight, bias] = ops.state;
         let (gx, gw, gb) = B::causal_conv_silu_backward(x, weight, bias, grad_out);
-        for (parent, grad) in ops.parents.into_iter().zip([gx, gw, gb]) {
-            if let Some(node) = parent {
-                grads.register::<B>(node.id, grad);
-            }
+        register_parents::<B, 3>(
+            ops.parents.map(|p| p.map(|node| node.id)),
+            [gx, gw, gb],
+            grads,
+        );
+    }
+}
+
+/// Hands each tracked parent its gradient (untracked parents' gradients are dropped).
+fn register_parents<B: PointOps, const N: usize>(
+    parents: [Option<NodeId>; N],
+    gradients: [FloatTensor<B>; N],
+    grads: &mut Gradients,
+) {
+    for (parent, grad) in parents.into_iter().zip(gradients) {
+        if let Some(id) = parent {
+            grads.register::<B>(id, grad);
         }
     }
 }

@@ -5,7 +5,7 @@
 
 use rayon::prelude::*;
 
-use super::scan::fast_exp;
+use super::scan::sigmoid;
 
 /// Sizes: `s` sequences of `l` steps, `e` channels, kernel width `k`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -41,11 +41,6 @@ fn pre_activation(x: &[f32], weight: &[f32], bias: &[f32], dims: ConvDims) -> Ve
         }
     }
     pre
-}
-
-#[inline(always)]
-fn sigmoid(x: f32) -> f32 {
-    1.0 / (1.0 + fast_exp(-x))
 }
 
 /// The forward: `out [S, L, E]` from row-major `x [S, L, E]`, `weight [K, E]`, `bias [E]`.
