@@ -99,6 +99,15 @@ struct EncodedFrame {
 }
 
 impl CaoRonet {
+    /// The learnable loss log-variances `(w_t, w_q)` as numbers.
+    pub fn loss_weight_values(&self) -> (f32, f32) {
+        let w = &self.loss_weights;
+        (
+            w.w_t.val().into_scalar::<f32>(),
+            w.w_q.val().into_scalar::<f32>(),
+        )
+    }
+
     pub fn config(&self) -> &ModelConfig {
         &self.config
     }

@@ -120,6 +120,48 @@ fn every_parameter_of_tiny_gets_a_finite_non_zero_gradient() {
     assert!(check.problems.is_empty(), "{:#?}", check.problems);
 }
 
+/// Frames with fewer points than N are padded with whole-point duplicates (ronet_data::preprocess):
+/// neighbours at distance 0 and identical neighbourhoods must not make a gradient NaN (sqrt at 0).
+#[test]
+fn padded_frames_give_finite_gradients() {
+    let device = Device::flex().autodiff();
+    device.seed(5);
+    let config = ModelConfig::tiny();
+    let model = config.init(&device);
+    let (mut frames, targets) = common::sequence(&config, 5, 2);
+    let f = config.features.len();
+    for (k, frame) in frames.iter_mut().enumerate() {
+        // Frame k keeps 3 + k distinct points (as FPS padding does: cycling through them).
+        let distinct = 3 + k;
+        for i in distinct..frame.positions.len() {
+            frame.positions[i] = frame.positions[i % distinct];
+            for c in 0..f {
+                frame.features[i * f + c] = frame.features[(i % distinct) * f + c];
+            }
+        }
+        frame.valid_points = distinct;
+    }
+    let input = PairBatch::from_frames(frames.windows(2).map(|w| (&w[0], &w[1])), &config, &device)
+        .unwrap();
+    let targets = PoseTargets::from_poses(&targets, &device);
+    let out = model.forward_clips(&input, 5);
+    let loss = model.loss(&out, &targets, TranslationNorm::L2).total;
+    let grads = GradientsParams::from_grads(loss.backward(), &model);
+    let mut check = GradientCheck {
+        grads: &grads,
+        path: Vec::new(),
+        problems: Vec::new(),
+        checked: 0,
+    };
+    model.visit(&mut check);
+    let non_finite: Vec<_> = check
+        .problems
+        .iter()
+        .filter(|p| p.contains("non-finite"))
+        .collect();
+    assert!(non_finite.is_empty(), "{non_finite:#?}");
+}
+
 #[test]
 fn same_seed_gives_identical_outputs() {
     let run = |seed: u64| {

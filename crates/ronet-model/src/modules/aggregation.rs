@@ -67,9 +67,11 @@ impl Aggregation {
         let encoded = encoded.reshape([batch, points, len, d]);
 
         let neighbour_xyz = gather_groups(xyz.clone(), seq_idx); // [B, P, 3K, 3]
-        let dist = (neighbour_xyz - xyz.unsqueeze_dim::<4>(2))
+        // sqrt(d² + 1e-12): a padding duplicate sits at distance 0, where sqrt has no gradient.
+        let dist = ((neighbour_xyz - xyz.unsqueeze_dim::<4>(2))
             .powi_scalar(2)
             .sum_dim(3)
+            + 1e-12)
             .sqrt();
         let inv = (dist + self.weight_eps_m as f64).recip(); // [B, P, 3K, 1]
         let weights = inv.clone() / inv.sum_dim(2);

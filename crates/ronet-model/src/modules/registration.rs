@@ -97,7 +97,10 @@ impl Registration {
         let count = (p1 * self.k * q_dim) as f64;
         let mean = diff.clone().mean_dim(1);
         let var = (diff - mean).powi_scalar(2).sum_dim(1) / (count - 1.0).max(1.0);
-        let inv_sigma = (var.sqrt() + SIGMA_EPS).recip().reshape([batch, 1, 1]); // [B, 1, 1]
+        // var = 0 for identical neighbourhoods (padding): keep sqrt off 0 for a finite gradient.
+        let inv_sigma = ((var + SIGMA_EPS * SIGMA_EPS).sqrt() + SIGMA_EPS)
+            .recip()
+            .reshape([batch, 1, 1]); // [B, 1, 1]
 
         let first = &self.mlp.linears[0];
         let weight = first.weight.val(); // [3q, h1]
@@ -145,12 +148,8 @@ impl Registration {
         let c = self.local_channels;
         let unit = |f: Tensor<3>| {
             let f = f.narrow(2, 0, c);
-            let norm = f
-                .clone()
-                .powi_scalar(2)
-                .sum_dim(2)
-                .sqrt()
-                .clamp_min(COS_EPS);
+            // sqrt(|f|² + ε²) ≈ max(|f|, ε) but with a gradient at f = 0 (a ReLU can zero f).
+            let norm = (f.clone().powi_scalar(2).sum_dim(2) + COS_EPS * COS_EPS).sqrt();
             f / norm
         };
         let target = gather_groups(unit(target_f), idx); // [B, P1, K, C]
