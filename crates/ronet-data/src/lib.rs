@@ -15,6 +15,7 @@
 pub mod clips;
 pub mod cloud;
 pub mod error;
+pub mod experiment;
 pub mod geometry;
 pub mod inspect;
 
@@ -32,6 +33,7 @@ pub mod vod;
 pub use clips::{ClipSpec, ClipTable, Split};
 pub use cloud::{Field, PointCloud};
 pub use error::{DataError, Result};
+pub use experiment::{CropConfig, DataConfig, SplitSelection};
 pub use geometry::Pose;
 pub use preprocess::{PreprocessConfig, SampledFrame};
 pub use samples::{AugmentConfig, ClipRef, ClipSample, Dataset, PairSample};

@@ -86,6 +86,9 @@ pub enum EvalError {
     #[error("{0}")]
     NoSequences(String),
 
+    #[error("model on sequence `{sequence}`: {message}")]
+    Model { sequence: String, message: String },
+
     #[error("plot {path}: {message}")]
     Plot { path: PathBuf, message: String },
 }

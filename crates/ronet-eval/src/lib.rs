@@ -4,6 +4,7 @@
 //! * [`metric`]: the protocol (presets `vod` and `kitti`), segments, RTE/RAE, ATE;
 //! * [`align`]: Umeyama SE(3) alignment;
 //! * [`baselines`]: the classical radar odometry methods and their runner;
+//! * [`learned`]: a CAO-RONet checkpoint (the streaming odometer) as a method;
 //! * [`report`]: [`evaluate`] → [`Report`], tables, CSV, JSON;
 //! * [`plot`]: bird's-eye trajectories and error-vs-length plots (SVG and PNG);
 //! * [`output`]: the `--out` folder;
@@ -13,6 +14,7 @@ pub mod align;
 pub mod baselines;
 pub mod error;
 pub mod inputs;
+pub mod learned;
 pub mod metric;
 pub mod output;
 pub mod plot;

@@ -87,6 +87,10 @@ pub enum Method {
     Kiss,
     Doppler,
     DopplerIcp,
+    /// Predictor without a sensor: identity every step.
+    ZeroMotion,
+    /// Predictor without a sensor: the mean step of the training split every step.
+    ConstantVelocity,
 }
 
 impl Method {
@@ -100,6 +104,9 @@ impl Method {
         Method::DopplerIcp,
     ];
 
+    /// The sensorless predictors, the floor a learned model must beat.
+    pub const PREDICTORS: [Method; 2] = [Method::ZeroMotion, Method::ConstantVelocity];
+
     pub fn name(self) -> &'static str {
         match self {
             Method::IcpPo2po => "icp-po2po",
@@ -109,11 +116,16 @@ impl Method {
             Method::Kiss => "kiss",
             Method::Doppler => "doppler",
             Method::DopplerIcp => "doppler-icp",
+            Method::ZeroMotion => "zero-motion",
+            Method::ConstantVelocity => "constant-velocity",
         }
     }
 
     pub fn parse(name: &str) -> Option<Method> {
-        Method::ALL.into_iter().find(|m| m.name() == name)
+        Method::ALL
+            .into_iter()
+            .chain(Method::PREDICTORS)
+            .find(|m| m.name() == name)
     }
 
     /// True for the methods that need radial velocities.
@@ -148,6 +160,35 @@ pub struct BaselineConfig {
     pub kiss: KissConfig,
     pub doppler: DopplerConfig,
     pub doppler_icp: DopplerIcpConfig,
+    /// The step `constant-velocity` repeats: the mean step of the data's training split, filled in
+    /// by the runner ([`mean_step`]); not a parameter.
+    #[serde(skip)]
+    pub mean_step: Option<Pose>,
+}
+
+/// The mean relative pose over every pair of `sequences`: mean translation, and the rotation whose
+/// axis-angle vector is the mean of the pairs' (exact enough for the small steps between frames).
+pub fn mean_step(sequences: &[ronet_data::Sequence]) -> Option<Pose> {
+    let (mut t, mut w, mut n) = (Vector3::zeros(), Vector3::zeros(), 0usize);
+    for seq in sequences {
+        for k in 0..seq.pair_count() {
+            let step = seq.target(k);
+            t += ronet_data::geometry::translation(&step);
+            let r = nalgebra::Rotation3::from_matrix_unchecked(
+                step.fixed_view::<3, 3>(0, 0).into_owned(),
+            );
+            w += r.scaled_axis();
+            n += 1;
+        }
+    }
+    (n > 0).then(|| {
+        let (t, w) = (t / n as f64, w / n as f64);
+        let mut pose = Pose::identity();
+        pose.fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(nalgebra::Rotation3::new(w).matrix());
+        pose.fixed_view_mut::<3, 1>(0, 3).copy_from(&t);
+        pose
+    })
 }
 
 impl BaselineConfig {
@@ -309,7 +350,22 @@ impl Odometer for KissOdometer {
     }
 }
 
+/// A predictor: the same step every frame.
+struct Repeat {
+    step: Pose,
+    started: bool,
+}
+
+impl Odometer for Repeat {
+    fn push(&mut self, _frame: RadarFrame) -> Option<Step> {
+        std::mem::replace(&mut self.started, true).then(|| Step::registered(self.step))
+    }
+}
+
 /// A fresh odometer for one sequence.
+///
+/// # Panics
+/// For `constant-velocity` without `cfg.mean_step` (the runner fills it in or refuses first).
 pub fn odometer<'a>(method: Method, cfg: &'a BaselineConfig) -> Box<dyn Odometer + 'a> {
     fn geometric<'a>(
         f: impl Fn(&Cloud, &Cloud, &Pose) -> Result<Pose, BaselineError> + 'a,
@@ -327,6 +383,16 @@ pub fn odometer<'a>(method: Method, cfg: &'a BaselineConfig) -> Box<dyn Odometer
         Method::Gicp => Box::new(geometric(move |s, t, g| gicp(s, t, g, &cfg.gicp))),
         Method::Ndt => Box::new(geometric(move |s, t, g| ndt(s, t, g, &cfg.ndt))),
         Method::Kiss => Box::new(KissOdometer(Kiss::new(cfg.kiss.clone()))),
+        Method::ZeroMotion => Box::new(Repeat {
+            step: Pose::identity(),
+            started: false,
+        }),
+        Method::ConstantVelocity => Box::new(Repeat {
+            step: cfg
+                .mean_step
+                .expect("constant-velocity needs the mean training step"),
+            started: false,
+        }),
         Method::Doppler | Method::DopplerIcp => {
             let velocity = if method == Method::Doppler {
                 cfg.doppler.velocity.clone()

@@ -107,6 +107,11 @@ pub fn evaluate_methods(
     preprocess: &PreprocessConfig,
     protocol: &Protocol,
 ) -> Result<(Vec<MethodReport>, Vec<SequenceTracks>)> {
+    if methods.contains(&Method::ConstantVelocity) && cfg.mean_step.is_none() {
+        return Err(EvalError::NoSequences(
+            "constant-velocity repeats the mean step of the training split, and there is none here (no train sequences in the data)".into(),
+        ));
+    }
     for &m in methods {
         if m.needs_velocity()
             && let Some(seq) = sequences.iter().find(|s| !s.fields.contains(&Field::VR))

@@ -1,0 +1,240 @@
+//! The data part of an experiment: which root, which sequences train, validate and test, and the
+//! crop. `ronet-train` writes it into a run's `config.toml` (tables `[data]` and `[crop]`), and
+//! `ronet-eval --ckpt` reads those two tables back, so evaluation sees the data exactly as training did.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::clips::Split;
+use crate::cloud::Field;
+use crate::error::{DataError, Result};
+use crate::preprocess::PreprocessConfig;
+use crate::sequence::{Sequence, SequenceSet};
+
+/// Which sequences of a root a role takes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SplitSelection {
+    Train,
+    Test,
+    /// Sequences without a split (radar-sequence folders without a `split` key).
+    Unassigned,
+    /// Every sequence of the root.
+    All,
+    /// The sequences named in `[data] validation`.
+    Validation,
+}
+
+impl SplitSelection {
+    pub fn name(self) -> &'static str {
+        match self {
+            SplitSelection::Train => "train",
+            SplitSelection::Test => "test",
+            SplitSelection::Unassigned => "unassigned",
+            SplitSelection::All => "all",
+            SplitSelection::Validation => "validation",
+        }
+    }
+
+    fn admits(self, split: Split) -> bool {
+        match self {
+            SplitSelection::Train => split == Split::Train,
+            SplitSelection::Test => split == Split::Test,
+            SplitSelection::Unassigned => split == Split::Unassigned,
+            SplitSelection::All | SplitSelection::Validation => true,
+        }
+    }
+}
+
+/// `[data]`: the root and the three roles of its sequences.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DataConfig {
+    /// A VoD root, a synthetic VoD tree or a folder of radar-sequence folders (relative paths are
+    /// taken from the working directory).
+    pub root: PathBuf,
+    /// Where training sequences come from; the validation sequences are always left out.
+    pub train: SplitSelection,
+    /// Sequences held out of training and used for model selection, by name. Never test sequences.
+    pub validation: Vec<String>,
+    /// What `ronet-eval --ckpt` evaluates by default (never touched by training).
+    pub test: SplitSelection,
+}
+
+/// `[crop]`: the geometric part of preprocessing (the point count and features come from the model).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CropConfig {
+    pub fov_crop: bool,
+    pub z_min_m: f32,
+    pub z_max_m: f32,
+}
+
+impl Default for CropConfig {
+    fn default() -> Self {
+        let p = PreprocessConfig::default();
+        CropConfig {
+            fov_crop: p.fov_crop,
+            z_min_m: p.z_min_m,
+            z_max_m: p.z_max_m,
+        }
+    }
+}
+
+impl CropConfig {
+    /// The full preprocessing for a model of `num_points` points with `features`.
+    pub fn preprocess(&self, num_points: usize, features: &[Field]) -> PreprocessConfig {
+        PreprocessConfig {
+            num_points,
+            fov_crop: self.fov_crop,
+            z_min_m: self.z_min_m,
+            z_max_m: self.z_max_m,
+            features: features.to_vec(),
+        }
+    }
+}
+
+impl DataConfig {
+    /// The sequences of `set` that `selection` takes (train leaves the validation ones out). Fails
+    /// when a validation name is not in the root, when a validation sequence is a test sequence, or
+    /// when the selection is empty.
+    pub fn select(&self, set: &SequenceSet, selection: SplitSelection) -> Result<Vec<Sequence>> {
+        let invalid = |message: String| DataError::InvalidArgument {
+            path: self.root.clone(),
+            message,
+        };
+        for name in &self.validation {
+            match set.sequences.iter().find(|s| &s.name == name) {
+                None => {
+                    let known: Vec<&str> = set.sequences.iter().map(|s| s.name.as_str()).collect();
+                    return Err(invalid(format!(
+                        "validation sequence `{name}` is not in the root (it has: {})",
+                        known.join(", ")
+                    )));
+                }
+                Some(s) if s.split == Split::Test => {
+                    return Err(invalid(format!(
+                        "validation sequence `{name}` is a test sequence; model selection must never see the test split"
+                    )));
+                }
+                Some(_) => {}
+            }
+        }
+        let is_validation = |s: &Sequence| self.validation.contains(&s.name);
+        let chosen: Vec<Sequence> = set
+            .sequences
+            .iter()
+            .filter(|s| match selection {
+                SplitSelection::Validation => is_validation(s),
+                SplitSelection::Train => selection.admits(s.split) && !is_validation(s),
+                SplitSelection::All | SplitSelection::Unassigned => {
+                    selection.admits(s.split) && !is_validation(s)
+                }
+                SplitSelection::Test => selection.admits(s.split),
+            })
+            .cloned()
+            .collect();
+        if chosen.is_empty() {
+            let splits: Vec<String> = set
+                .sequences
+                .iter()
+                .map(|s| format!("{} ({})", s.name, s.split.name()))
+                .collect();
+            return Err(invalid(format!(
+                "no `{}` sequences (the root has: {})",
+                selection.name(),
+                splits.join(", ")
+            )));
+        }
+        Ok(chosen)
+    }
+
+    /// The root as given, for messages.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sequence::Sequence;
+
+    fn sequence(name: &str, split: Split) -> Sequence {
+        Sequence {
+            name: name.into(),
+            split,
+            frames: Vec::new(),
+            poses: Vec::new(),
+            fields: Vec::new(),
+        }
+    }
+
+    fn set() -> SequenceSet {
+        SequenceSet {
+            sequences: vec![
+                sequence("a", Split::Train),
+                sequence("b", Split::Train),
+                sequence("c", Split::Test),
+                sequence("d", Split::Unassigned),
+            ],
+            cuts: Vec::new(),
+            absent_clips: Vec::new(),
+        }
+    }
+
+    fn config(validation: &[&str]) -> DataConfig {
+        DataConfig {
+            root: "root".into(),
+            train: SplitSelection::Train,
+            validation: validation.iter().map(|s| s.to_string()).collect(),
+            test: SplitSelection::Test,
+        }
+    }
+
+    fn names(s: &[Sequence]) -> Vec<&str> {
+        s.iter().map(|s| s.name.as_str()).collect()
+    }
+
+    #[test]
+    fn roles_never_overlap() {
+        let cfg = config(&["b"]);
+        let set = set();
+        assert_eq!(
+            names(&cfg.select(&set, SplitSelection::Train).unwrap()),
+            ["a"]
+        );
+        assert_eq!(
+            names(&cfg.select(&set, SplitSelection::Validation).unwrap()),
+            ["b"]
+        );
+        assert_eq!(
+            names(&cfg.select(&set, SplitSelection::Test).unwrap()),
+            ["c"]
+        );
+        assert_eq!(
+            names(&cfg.select(&set, SplitSelection::All).unwrap()),
+            ["a", "c", "d"]
+        );
+    }
+
+    #[test]
+    fn bad_validation_names_are_refused() {
+        let err = config(&["zz"])
+            .select(&set(), SplitSelection::Train)
+            .unwrap_err();
+        assert!(err.to_string().contains("`zz` is not in the root"), "{err}");
+        let err = config(&["c"])
+            .select(&set(), SplitSelection::Train)
+            .unwrap_err();
+        assert!(err.to_string().contains("is a test sequence"), "{err}");
+        let err = config(&[])
+            .select(&set(), SplitSelection::Validation)
+            .unwrap_err();
+        assert!(
+            err.to_string().contains("no `validation` sequences"),
+            "{err}"
+        );
+    }
+}

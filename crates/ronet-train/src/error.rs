@@ -1,0 +1,61 @@
+//! Training errors: each names the file, the step or the setting that is wrong.
+
+use std::path::PathBuf;
+
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+
+    #[error("{path}: {message}")]
+    Config { path: PathBuf, message: String },
+
+    #[error(transparent)]
+    Data(#[from] ronet_data::DataError),
+
+    #[error(transparent)]
+    Model(#[from] ronet_model::ModelError),
+
+    #[error(transparent)]
+    Eval(#[from] ronet_eval::EvalError),
+
+    #[error(
+        "{run_dir} already holds a run (last checkpoint at epoch {epoch}); pass --resume to continue it, or choose another --run-dir"
+    )]
+    RunExists { run_dir: PathBuf, epoch: usize },
+
+    #[error("{run_dir}: nothing to resume (no `last/` checkpoint); start without --resume")]
+    NothingToResume { run_dir: PathBuf },
+
+    #[error(
+        "{run_dir}/config.toml differs from {config} in `{key}`; resume with the run's own config (or start a new run)"
+    )]
+    ResumeConfigMismatch {
+        run_dir: PathBuf,
+        config: PathBuf,
+        key: String,
+    },
+
+    #[error("{path}: corrupt or foreign checkpoint state: {message}")]
+    BadState { path: PathBuf, message: String },
+
+    #[error(
+        "non-finite loss ({value}) at epoch {epoch}, step {step}: stopped; the last good checkpoint is kept in {kept} (lower optimizer.lr or set optimizer.grad_clip_norm)"
+    )]
+    NonFiniteLoss {
+        value: f32,
+        epoch: usize,
+        step: usize,
+        kept: PathBuf,
+    },
+
+    #[error(
+        "validation gave no segments (sequences {sequences} are shorter than the protocol's shortest length); choose longer validation sequences"
+    )]
+    NoValidationSegments { sequences: String },
+}
+
+pub type Result<T, E = TrainError> = std::result::Result<T, E>;

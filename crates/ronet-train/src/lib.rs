@@ -1,0 +1,15 @@
+//! ronet-train: training CAO-RONet from one complete TOML config per experiment.
+//!
+//! * [`config`]: the experiment config ([`TrainConfig`]), model preset + overrides, Adam settings;
+//! * [`trainer`]: the training loop ([`train`]) and the backends;
+//! * [`run`]: the run directory (best and last checkpoints, resumable state, metrics, log).
+
+pub mod config;
+pub mod error;
+pub mod run;
+pub mod trainer;
+
+pub use config::TrainConfig;
+pub use error::{Result, TrainError};
+pub use run::RunDir;
+pub use trainer::{Backend, Outcome, TrainOptions, train};

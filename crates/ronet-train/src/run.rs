@@ -1,0 +1,229 @@
+//! The run directory:
+//!
+//! ```text
+//! runs/NAME/config.toml         the experiment config as run (read by `ronet-eval --ckpt`)
+//! runs/NAME/model.bpk, .toml    the best checkpoint on validation
+//! runs/NAME/last/               the resumable state: model.bpk + model.toml, optimizer.bpk, state.toml
+//! runs/NAME/metrics.csv         one row per epoch
+//! runs/NAME/train.log           what happened, in order
+//! ```
+//!
+//! Every file is written to a temporary name and renamed; `last/` is built beside itself and swapped
+//! in whole, so an interruption at any moment leaves either the previous or the new checkpoint, never
+//! a mix. (Between the two renames of the swap the previous one is `.last.old`, which resume accepts.)
+
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+use burn::optim::ModuleOptimizer;
+use ronet_data::output::{StagedDir, write_atomic};
+use ronet_model::{CaoRonet, checkpoint};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Result, TrainError};
+
+/// Sums over the steps of the epoch in progress (kept in the state, so a resumed epoch reports the
+/// same means as an uninterrupted one).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct EpochSums {
+    pub steps: usize,
+    pub pairs: usize,
+    pub loss: f64,
+    pub translation: f64,
+    pub rotation: f64,
+    /// Seconds spent loading and batching data, and in the model (forward, backward, step).
+    pub data_seconds: f64,
+    pub model_seconds: f64,
+}
+
+/// The best validation result so far.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Best {
+    pub epoch: usize,
+    pub t_rel: f64,
+    pub r_rel: f64,
+}
+
+impl Best {
+    /// What model selection minimises: t_rel (m/m) + r_rel (deg/m).
+    pub fn score(&self) -> f64 {
+        self.t_rel + self.r_rel
+    }
+}
+
+/// One `metrics.csv` row: an epoch's training means and its validation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpochRow {
+    /// 1-based.
+    pub epoch: usize,
+    /// Optimiser steps so far.
+    pub step: usize,
+    pub loss: f64,
+    pub loss_t: f64,
+    pub loss_q: f64,
+    pub lr: f64,
+    pub w_t: f64,
+    pub w_q: f64,
+    pub val_t_rel: Option<f64>,
+    pub val_r_rel: Option<f64>,
+    pub pairs_per_s: f64,
+    /// Fraction of the step time spent outside the model (loading, preprocessing, batching).
+    pub data_fraction: f64,
+    pub seconds: f64,
+}
+
+impl EpochRow {
+    pub const CSV_HEADER: &'static str = "epoch,step,loss,loss_t,loss_q,lr,w_t,w_q,val_t_rel,val_r_rel,pairs_per_s,data_fraction,seconds";
+
+    pub fn csv(&self) -> String {
+        let opt = |v: Option<f64>| v.map(|v| format!("{v:.6}")).unwrap_or_default();
+        format!(
+            "{},{},{:.6},{:.6},{:.6},{:.6e},{:.6},{:.6},{},{},{:.3},{:.4},{:.1}",
+            self.epoch,
+            self.step,
+            self.loss,
+            self.loss_t,
+            self.loss_q,
+            self.lr,
+            self.w_t,
+            self.w_q,
+            opt(self.val_t_rel),
+            opt(self.val_r_rel),
+            self.pairs_per_s,
+            self.data_fraction,
+            self.seconds
+        )
+    }
+}
+
+/// Where training stands: enough to continue exactly where a checkpoint was written.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TrainState {
+    /// The epoch in progress (0-based); `epochs` when training is complete.
+    pub epoch: usize,
+    /// Steps of `epoch` already done.
+    pub step_in_epoch: usize,
+    pub global_step: usize,
+    /// Seconds of training (for `training.max_minutes`), summed over resumed runs.
+    pub train_seconds: f64,
+    /// Set when `training.max_minutes` ended the run.
+    pub stopped_by_time: bool,
+    pub running: EpochSums,
+    pub best: Option<Best>,
+    pub history: Vec<EpochRow>,
+}
+
+#[derive(Debug, Clone)]
+pub struct RunDir {
+    pub path: PathBuf,
+}
+
+impl RunDir {
+    pub fn new(path: &Path) -> RunDir {
+        RunDir { path: path.into() }
+    }
+
+    pub fn config(&self) -> PathBuf {
+        self.path.join("config.toml")
+    }
+
+    /// The best checkpoint (what `ronet-eval --ckpt` takes).
+    pub fn best(&self) -> PathBuf {
+        self.path.join("model.bpk")
+    }
+
+    pub fn last(&self) -> PathBuf {
+        self.path.join("last")
+    }
+
+    pub fn metrics(&self) -> PathBuf {
+        self.path.join("metrics.csv")
+    }
+
+    pub fn log_file(&self) -> PathBuf {
+        self.path.join("train.log")
+    }
+
+    pub fn create(&self) -> Result<()> {
+        std::fs::create_dir_all(&self.path).map_err(|source| TrainError::Io {
+            path: self.path.clone(),
+            source,
+        })
+    }
+
+    /// The folder holding the latest complete `last/` checkpoint, if any.
+    pub fn last_complete(&self) -> Option<PathBuf> {
+        let last = self.last();
+        let old = self.path.join(".last.old");
+        [last, old]
+            .into_iter()
+            .find(|d| d.join("state.toml").is_file())
+    }
+
+    /// Reads the state of the latest complete checkpoint.
+    pub fn read_state(&self) -> Result<Option<(TrainState, PathBuf)>> {
+        let Some(dir) = self.last_complete() else {
+            return Ok(None);
+        };
+        let path = dir.join("state.toml");
+        let text = std::fs::read_to_string(&path).map_err(|source| TrainError::Io {
+            path: path.clone(),
+            source,
+        })?;
+        let state = toml::from_str(&text).map_err(|e| TrainError::BadState {
+            path,
+            message: e.to_string(),
+        })?;
+        Ok(Some((state, dir)))
+    }
+
+    /// Writes `last/` (model, optimizer state, training state) as one unit.
+    pub fn write_last(
+        &self,
+        model: &CaoRonet,
+        optim: &ModuleOptimizer,
+        state: &TrainState,
+    ) -> Result<()> {
+        let staged = StagedDir::new(&self.last())?;
+        checkpoint::save(model, &staged.path().join("model.bpk"))?;
+        let optim_path = staged.path().join("optimizer.bpk");
+        let bytes = optim.into_bytes().map_err(|e| TrainError::BadState {
+            path: optim_path.clone(),
+            message: e.to_string(),
+        })?;
+        write_atomic(&optim_path, &bytes)?;
+        let state_toml = toml::to_string(state).expect("train state serialises");
+        write_atomic(&staged.path().join("state.toml"), state_toml.as_bytes())?;
+        staged.publish()?;
+        Ok(())
+    }
+
+    pub fn write_best(&self, model: &CaoRonet) -> Result<()> {
+        Ok(checkpoint::save(model, &self.best())?)
+    }
+
+    pub fn write_metrics(&self, rows: &[EpochRow]) -> Result<()> {
+        let mut text = String::from(EpochRow::CSV_HEADER);
+        text.push('\n');
+        for row in rows {
+            text.push_str(&row.csv());
+            text.push('\n');
+        }
+        Ok(write_atomic(&self.metrics(), text.as_bytes())?)
+    }
+
+    /// Appends one line to `train.log`.
+    pub fn log(&self, line: &str) -> Result<()> {
+        let path = self.log_file();
+        let io = |source| TrainError::Io {
+            path: path.clone(),
+            source,
+        };
+        let mut file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&path)
+            .map_err(io)?;
+        writeln!(file, "{line}").map_err(io)
+    }
+}

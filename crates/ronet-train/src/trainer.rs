@@ -1,0 +1,504 @@
+//! The training loop (ARCHITECTURE §4): clips of L pairs batched through the per-pair network, the
+//! clip-window optimiser over each clip's prefix windows, the learnable-weight loss, one Adam step
+//! per batch of clips, the learning rate decayed per epoch, validation with the real metric, the
+//! best checkpoint chosen on validation.
+//!
+//! Reproducibility: parameters come from the device RNG seeded with `seed`; the clip order of epoch
+//! e and every augmentation draw of clip i come from ChaCha streams of `(seed, e)` and
+//! `(seed, e, i)`, so a resumed run replays exactly what an uninterrupted one does.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use burn::optim::{GradientsParams, ModuleOptimizer};
+use burn::prelude::*;
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
+use rayon::prelude::*;
+use ronet_data::samples::{ClipRef, ClipSample, clip_refs, clip_rng, epoch_order};
+use ronet_data::{Dataset, SplitSelection, load_sequences};
+use ronet_eval::Protocol;
+use ronet_eval::learned::evaluate_odometer;
+use ronet_model::loss::PoseTargets;
+use ronet_model::{CaoRonet, ModelConfig, Odometer, PairBatch, checkpoint};
+
+use crate::config::TrainConfig;
+use crate::error::{Result, TrainError};
+use crate::run::{Best, EpochRow, RunDir, TrainState};
+
+/// Where tensors live during training.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Backend {
+    /// Burn's default CPU backend (fastest on CPU).
+    Flex,
+    /// The ndarray CPU backend.
+    Ndarray,
+    /// The GPU through wgpu (needs the `wgpu` cargo feature).
+    Wgpu,
+}
+
+impl Backend {
+    /// The inference device of this backend (call `.autodiff()` to train).
+    pub fn device(self) -> Result<Device> {
+        match self {
+            Backend::Flex => Ok(Device::flex()),
+            // Deprecated upstream, kept because users asked for it.
+            #[allow(deprecated)]
+            Backend::Ndarray => Ok(Device::ndarray()),
+            Backend::Wgpu => Err(TrainError::Config {
+                path: PathBuf::from("--backend"),
+                message: "this binary was built without the `wgpu` feature; rebuild with `--features wgpu`".into(),
+            }),
+        }
+    }
+}
+
+/// How to run (everything that is not the experiment itself).
+#[derive(Debug, Clone)]
+pub struct TrainOptions {
+    pub run_dir: PathBuf,
+    pub backend: Backend,
+    pub resume: bool,
+    /// Draw progress bars on stderr (hidden when it is not a terminal).
+    pub progress: bool,
+    /// Testing aid: return after this many optimiser steps of this invocation without any of the
+    /// end-of-run work, as a crash there would.
+    pub stop_after_steps: Option<usize>,
+}
+
+/// What a finished (or time-bounded) run produced.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    pub run_dir: PathBuf,
+    pub state: TrainState,
+    /// Peak resident memory of the process, where the OS reports it.
+    pub peak_rss_mib: Option<f64>,
+}
+
+/// Everything the loop needs, prepared once.
+struct Setup {
+    model_config: ModelConfig,
+    train: Dataset,
+    validation: Dataset,
+    clips: Vec<ClipRef>,
+    protocol: Protocol,
+}
+
+fn setup(config: &TrainConfig, config_path: &Path) -> Result<Setup> {
+    let model_config = config.model_config(config_path)?;
+    let preprocess = config.preprocess(&model_config);
+    let set = load_sequences(&config.data.root)?;
+    let train = config.data.select(&set, config.data.train)?;
+    let validation = config.data.select(&set, SplitSelection::Validation)?;
+    let clips = clip_refs(
+        &train,
+        config.training.clip_len,
+        config.augment.sequence_flip,
+    );
+    if clips.is_empty() {
+        return Err(TrainError::Config {
+            path: config_path.into(),
+            message: format!(
+                "no clip of {} pairs fits in the training sequences of {}",
+                config.training.clip_len,
+                config.data.root.display()
+            ),
+        });
+    }
+    Ok(Setup {
+        model_config,
+        train: Dataset::new(train, preprocess.clone())?,
+        validation: Dataset::new(validation, preprocess)?,
+        clips,
+        protocol: Protocol::preset(config.validation.protocol),
+    })
+}
+
+/// The first top-level key (or `section.key`) where two configs differ.
+fn first_difference(a: &TrainConfig, b: &TrainConfig) -> Option<String> {
+    let (a, b): (toml::Table, toml::Table) = (
+        toml::from_str(&a.to_toml()).expect("parses"),
+        toml::from_str(&b.to_toml()).expect("parses"),
+    );
+    for (section, value) in &a {
+        match (value, b.get(section)) {
+            (toml::Value::Table(x), Some(toml::Value::Table(y))) => {
+                for (key, v) in x {
+                    if y.get(key) != Some(v) {
+                        return Some(format!("{section}.{key}"));
+                    }
+                }
+                if let Some(key) = y.keys().find(|k| !x.contains_key(*k)) {
+                    return Some(format!("{section}.{key}"));
+                }
+            }
+            (v, other) if other != Some(v) => return Some(section.clone()),
+            _ => {}
+        }
+    }
+    b.keys().find(|k| !a.contains_key(*k)).cloned()
+}
+
+/// Keys a resumed run may change: how long to train.
+fn with_resumable_keys(run: &TrainConfig, new: &TrainConfig) -> TrainConfig {
+    let mut run = run.clone();
+    run.training.epochs = new.training.epochs;
+    run.training.max_minutes = new.training.max_minutes;
+    run
+}
+
+/// Peak resident set size (Linux `VmHWM`).
+pub fn peak_rss_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
+}
+
+fn bars(progress: bool, epochs: usize) -> (MultiProgress, ProgressBar, ProgressBar) {
+    let multi = MultiProgress::with_draw_target(if progress {
+        ProgressDrawTarget::stderr()
+    } else {
+        ProgressDrawTarget::hidden()
+    });
+    let epoch_bar = multi.add(ProgressBar::new(epochs as u64));
+    epoch_bar.set_style(
+        ProgressStyle::with_template("epoch {pos}/{len} [{elapsed_precise} | eta {eta}] {msg}")
+            .expect("valid template"),
+    );
+    let step_bar = multi.add(ProgressBar::new(0));
+    step_bar.set_style(
+        ProgressStyle::with_template("  step {pos}/{len} {bar:30} [{elapsed} | eta {eta}] {msg}")
+            .expect("valid template"),
+    );
+    (multi, epoch_bar, step_bar)
+}
+
+/// Trains as configured; see the module docs. With `resume`, continues from `run_dir/last/`.
+pub fn train(config: &TrainConfig, config_path: &Path, options: &TrainOptions) -> Result<Outcome> {
+    let run = RunDir::new(&options.run_dir);
+    let existing = run.read_state()?;
+    let (mut state, resume_from) = match (options.resume, existing) {
+        (true, Some((state, dir))) => {
+            let text = std::fs::read_to_string(run.config()).map_err(|source| TrainError::Io {
+                path: run.config(),
+                source,
+            })?;
+            let recorded = TrainConfig::parse(&text, &run.config())?;
+            let recorded = with_resumable_keys(&recorded, config);
+            if let Some(key) = first_difference(&recorded, config) {
+                return Err(TrainError::ResumeConfigMismatch {
+                    run_dir: run.path.clone(),
+                    config: config_path.into(),
+                    key,
+                });
+            }
+            (state, Some(dir))
+        }
+        (true, None) => {
+            return Err(TrainError::NothingToResume {
+                run_dir: run.path.clone(),
+            });
+        }
+        (false, Some((state, _))) => {
+            return Err(TrainError::RunExists {
+                run_dir: run.path.clone(),
+                epoch: state.epoch,
+            });
+        }
+        (false, None) => (TrainState::default(), None),
+    };
+    let setup = setup(config, config_path)?;
+    run.create()?;
+    let header = format!(
+        "# ronet-train run config (from {}); `ronet-eval --ckpt {}` reads [data] and [crop]\n",
+        config_path.display(),
+        run.best().display()
+    );
+    ronet_data::output::write_atomic(
+        &run.config(),
+        format!("{header}{}", config.to_toml()).as_bytes(),
+    )?;
+
+    let device = options.backend.device()?.autodiff();
+    device.seed(config.seed);
+    let (mut model, mut optim): (CaoRonet, ModuleOptimizer) = match &resume_from {
+        Some(dir) => {
+            let model = checkpoint::load(&dir.join("model.bpk"), &device)?;
+            let optim_path = dir.join("optimizer.bpk");
+            let bytes = std::fs::read(&optim_path).map_err(|source| TrainError::Io {
+                path: optim_path.clone(),
+                source,
+            })?;
+            let optim = config
+                .adam()
+                .init()
+                .from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
+                .map_err(|e| TrainError::BadState {
+                    path: optim_path,
+                    message: e.to_string(),
+                })?;
+            (model, optim)
+        }
+        None => (setup.model_config.init(&device), config.adam().init()),
+    };
+    if model.config() != &setup.model_config {
+        return Err(TrainError::ResumeConfigMismatch {
+            run_dir: run.path.clone(),
+            config: config_path.into(),
+            key: "model".into(),
+        });
+    }
+    let t = &config.training;
+    let started_line = format!(
+        "{} run: {} train clips of {} pairs from {} sequences, {} validation sequences, batch {} clips, epochs {}, backend {:?}{}",
+        if resume_from.is_some() {
+            "resumed"
+        } else {
+            "started"
+        },
+        setup.clips.len(),
+        t.clip_len,
+        setup.train.sequences.len(),
+        setup.validation.sequences.len(),
+        t.batch_clips,
+        t.epochs,
+        options.backend,
+        if resume_from.is_some() {
+            format!(
+                " at epoch {}, step {}",
+                state.epoch + 1,
+                state.step_in_epoch
+            )
+        } else {
+            String::new()
+        }
+    );
+    run.log(&started_line)?;
+
+    let steps_per_epoch = {
+        let all = setup.clips.len().div_ceil(t.batch_clips);
+        if t.max_steps_per_epoch > 0 {
+            all.min(t.max_steps_per_epoch)
+        } else {
+            all
+        }
+    };
+    let (multi, epoch_bar, step_bar) = bars(options.progress, t.epochs);
+    let _ = multi.println(&started_line);
+    epoch_bar.set_position(state.epoch as u64);
+    let budget_s = t.max_minutes * 60.0;
+    let mut steps_this_call = 0usize;
+    let last_dir = run.last();
+
+    while state.epoch < t.epochs && !state.stopped_by_time {
+        let epoch = state.epoch;
+        let lr = config.learning_rate(epoch);
+        let order = epoch_order(setup.clips.len(), config.seed, epoch as u64);
+        step_bar.set_length(steps_per_epoch as u64);
+        step_bar.set_position(state.step_in_epoch as u64);
+        let epoch_started = Instant::now();
+        while state.step_in_epoch < steps_per_epoch {
+            let step = state.step_in_epoch;
+            let step_started = Instant::now();
+            let chosen =
+                &order[step * t.batch_clips..((step + 1) * t.batch_clips).min(order.len())];
+            let clips: Vec<ClipSample> = chosen
+                .par_iter()
+                .map(|&i| {
+                    let mut rng = clip_rng(config.seed, epoch as u64, i as u64);
+                    setup.train.clip(&setup.clips[i], &config.augment, &mut rng)
+                })
+                .collect::<ronet_data::Result<_>>()?;
+            let pairs: Vec<_> = clips.iter().flat_map(|c| &c.pairs).collect();
+            let batch =
+                PairBatch::from_samples(pairs.iter().copied(), &setup.model_config, &device)?;
+            let poses: Vec<_> = pairs.iter().map(|p| p.target_from_source).collect();
+            let targets = PoseTargets::from_poses(&poses, &device);
+            let data_seconds = step_started.elapsed().as_secs_f64();
+
+            let output = model.forward_clips(&batch, t.clip_len);
+            let parts = model.loss(&output, &targets, t.translation_norm);
+            let loss: f32 = parts.total.clone().into_scalar();
+            if !loss.is_finite() {
+                let message = TrainError::NonFiniteLoss {
+                    value: loss,
+                    epoch: epoch + 1,
+                    step: step + 1,
+                    kept: run.last_complete().unwrap_or(last_dir.clone()),
+                };
+                run.log(&format!("error: {message}"))?;
+                return Err(message);
+            }
+            let loss_t: f32 = parts.translation.clone().into_scalar();
+            let loss_q: f32 = parts.rotation.clone().into_scalar();
+            let grads = GradientsParams::from_grads(parts.total.backward(), &model);
+            model = optim.step(lr, model, grads);
+            let step_seconds = step_started.elapsed().as_secs_f64();
+
+            let sums = &mut state.running;
+            sums.steps += 1;
+            sums.pairs += pairs.len();
+            sums.loss += f64::from(loss);
+            sums.translation += f64::from(loss_t);
+            sums.rotation += f64::from(loss_q);
+            sums.data_seconds += data_seconds;
+            sums.model_seconds += step_seconds - data_seconds;
+            state.train_seconds += step_seconds;
+            state.step_in_epoch += 1;
+            state.global_step += 1;
+            steps_this_call += 1;
+            step_bar.set_position(state.step_in_epoch as u64);
+            step_bar.set_message(format!(
+                "loss {:.4} (mean {:.4}) lr {lr:.2e} {:.2} pairs/s",
+                loss,
+                sums.loss / sums.steps as f64,
+                sums.pairs as f64 / (sums.data_seconds + sums.model_seconds)
+            ));
+            if budget_s > 0.0 && state.train_seconds >= budget_s {
+                state.stopped_by_time = true;
+                break;
+            }
+            if options.stop_after_steps == Some(steps_this_call) {
+                return Ok(Outcome {
+                    run_dir: run.path.clone(),
+                    state,
+                    peak_rss_mib: peak_rss_mib(),
+                });
+            }
+            if t.checkpoint_every_steps > 0
+                && state.global_step.is_multiple_of(t.checkpoint_every_steps)
+                && state.step_in_epoch < steps_per_epoch
+            {
+                run.write_last(&model, &optim, &state)?;
+            }
+        }
+
+        // Epoch end (or the time budget): validate, record, checkpoint.
+        let last_epoch = epoch + 1 == t.epochs || state.stopped_by_time;
+        let validation = if (epoch + 1).is_multiple_of(config.validation.every_epochs) || last_epoch
+        {
+            let mut odometer = Odometer::new(model.clone(), &device);
+            let (row, _) = evaluate_odometer(
+                &mut odometer,
+                &setup.validation,
+                &setup.protocol,
+                config.validation.batch_pairs,
+            )?;
+            match (row.report.mean.t_rel, row.report.mean.r_rel) {
+                (Some(t_rel), Some(r_rel)) => Some(Best {
+                    epoch: epoch + 1,
+                    t_rel,
+                    r_rel,
+                }),
+                _ => {
+                    return Err(TrainError::NoValidationSegments {
+                        sequences: setup
+                            .validation
+                            .sequences
+                            .iter()
+                            .map(|s| s.name.as_str())
+                            .collect::<Vec<_>>()
+                            .join(", "),
+                    });
+                }
+            }
+        } else {
+            None
+        };
+        let sums = std::mem::take(&mut state.running);
+        let (w_t, w_q) = model.loss_weight_values();
+        let steps = sums.steps.max(1) as f64;
+        let busy = (sums.data_seconds + sums.model_seconds).max(1e-9);
+        let row = EpochRow {
+            epoch: epoch + 1,
+            step: state.global_step,
+            loss: sums.loss / steps,
+            loss_t: sums.translation / steps,
+            loss_q: sums.rotation / steps,
+            lr,
+            w_t: f64::from(w_t),
+            w_q: f64::from(w_q),
+            val_t_rel: validation.as_ref().map(|b| b.t_rel),
+            val_r_rel: validation.as_ref().map(|b| b.r_rel),
+            pairs_per_s: sums.pairs as f64 / busy,
+            data_fraction: sums.data_seconds / busy,
+            seconds: epoch_started.elapsed().as_secs_f64(),
+        };
+        let improved = match (&validation, &state.best) {
+            (Some(v), Some(best)) => v.score() < best.score(),
+            (Some(_), None) => true,
+            _ => false,
+        };
+        if improved {
+            run.write_best(&model)?;
+            state.best = validation.clone();
+        }
+        let line = format!(
+            "epoch {}/{}: loss {:.4} (t {:.4}, q {:.4}), lr {:.2e}, w_t {:.3}, w_q {:.3}, {:.2} pairs/s, data {:.1} %{}{}",
+            epoch + 1,
+            t.epochs,
+            row.loss,
+            row.loss_t,
+            row.loss_q,
+            lr,
+            w_t,
+            w_q,
+            row.pairs_per_s,
+            100.0 * row.data_fraction,
+            validation
+                .as_ref()
+                .map(|v| format!(", val t_rel {:.4} m/m, r_rel {:.4} deg/m", v.t_rel, v.r_rel))
+                .unwrap_or_default(),
+            if improved { " (best)" } else { "" }
+        );
+        state.history.push(row);
+        state.epoch += 1;
+        state.step_in_epoch = 0;
+        if state.stopped_by_time {
+            state.epoch = t.epochs;
+        }
+        run.write_last(&model, &optim, &state)?;
+        run.write_metrics(&state.history)?;
+        run.log(&line)?;
+        let _ = multi.println(&line);
+        epoch_bar.set_position(state.epoch as u64);
+        if state.stopped_by_time {
+            let line = format!(
+                "stopped after {:.1} min of training (training.max_minutes = {})",
+                state.train_seconds / 60.0,
+                t.max_minutes
+            );
+            run.log(&line)?;
+            let _ = multi.println(&line);
+        }
+    }
+    step_bar.finish_and_clear();
+    epoch_bar.finish();
+    let peak = peak_rss_mib();
+    let summary = format!(
+        "done: {} epochs, {} steps, {:.1} min of training; best {}; peak memory {}",
+        state.history.len(),
+        state.global_step,
+        state.train_seconds / 60.0,
+        state
+            .best
+            .as_ref()
+            .map(|b| format!(
+                "epoch {} (val t_rel {:.4} m/m, r_rel {:.4} deg/m) in {}",
+                b.epoch,
+                b.t_rel,
+                b.r_rel,
+                run.best().display()
+            ))
+            .unwrap_or_else(|| "none".into()),
+        peak.map(|m| format!("{m:.0} MiB"))
+            .unwrap_or_else(|| "n/a".into())
+    );
+    run.log(&summary)?;
+    let _ = multi.println(&summary);
+    Ok(Outcome {
+        run_dir: run.path.clone(),
+        state,
+        peak_rss_mib: peak,
+    })
+}
