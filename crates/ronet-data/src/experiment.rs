@@ -96,10 +96,24 @@ impl CropConfig {
 }
 
 impl DataConfig {
-    /// The sequences of `set` that `selection` takes (train leaves the validation ones out). Fails
+    /// The training sequences: those of `train`, the validation ones left out.
+    pub fn training(&self, set: &SequenceSet) -> Result<Vec<Sequence>> {
+        self.pick(set, self.train, true)
+    }
+
+    /// The sequences of `set` that `selection` takes (`all` includes the validation ones). Fails
     /// when a validation name is not in the root, when a validation sequence is a test sequence, or
     /// when the selection is empty.
     pub fn select(&self, set: &SequenceSet, selection: SplitSelection) -> Result<Vec<Sequence>> {
+        self.pick(set, selection, false)
+    }
+
+    fn pick(
+        &self,
+        set: &SequenceSet,
+        selection: SplitSelection,
+        without_validation: bool,
+    ) -> Result<Vec<Sequence>> {
         let invalid = |message: String| DataError::InvalidArgument {
             path: self.root.clone(),
             message,
@@ -127,11 +141,7 @@ impl DataConfig {
             .iter()
             .filter(|s| match selection {
                 SplitSelection::Validation => is_validation(s),
-                SplitSelection::Train => selection.admits(s.split) && !is_validation(s),
-                SplitSelection::All | SplitSelection::Unassigned => {
-                    selection.admits(s.split) && !is_validation(s)
-                }
-                SplitSelection::Test => selection.admits(s.split),
+                _ => selection.admits(s.split) && !(without_validation && is_validation(s)),
             })
             .cloned()
             .collect();
@@ -142,8 +152,13 @@ impl DataConfig {
                 .map(|s| format!("{} ({})", s.name, s.split.name()))
                 .collect();
             return Err(invalid(format!(
-                "no `{}` sequences (the root has: {})",
+                "no `{}` sequences{} (the root has: {})",
                 selection.name(),
+                if without_validation {
+                    " besides the validation ones"
+                } else {
+                    ""
+                },
                 splits.join(", ")
             )));
         }
@@ -201,10 +216,12 @@ mod tests {
     fn roles_never_overlap() {
         let cfg = config(&["b"]);
         let set = set();
-        assert_eq!(
-            names(&cfg.select(&set, SplitSelection::Train).unwrap()),
-            ["a"]
-        );
+        assert_eq!(names(&cfg.training(&set).unwrap()), ["a"]);
+        let all = DataConfig {
+            train: SplitSelection::All,
+            ..cfg.clone()
+        };
+        assert_eq!(names(&all.training(&set).unwrap()), ["a", "c", "d"]);
         assert_eq!(
             names(&cfg.select(&set, SplitSelection::Validation).unwrap()),
             ["b"]
@@ -215,15 +232,13 @@ mod tests {
         );
         assert_eq!(
             names(&cfg.select(&set, SplitSelection::All).unwrap()),
-            ["a", "c", "d"]
+            ["a", "b", "c", "d"]
         );
     }
 
     #[test]
     fn bad_validation_names_are_refused() {
-        let err = config(&["zz"])
-            .select(&set(), SplitSelection::Train)
-            .unwrap_err();
+        let err = config(&["zz"]).training(&set()).unwrap_err();
         assert!(err.to_string().contains("`zz` is not in the root"), "{err}");
         let err = config(&["c"])
             .select(&set(), SplitSelection::Train)

@@ -86,6 +86,9 @@ pub enum EvalError {
     #[error("{0}")]
     NoSequences(String),
 
+    #[error(transparent)]
+    Checkpoint(#[from] ronet_model::ModelError),
+
     #[error("model on sequence `{sequence}`: {message}")]
     Model { sequence: String, message: String },
 

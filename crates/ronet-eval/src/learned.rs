@@ -4,13 +4,19 @@
 
 use std::time::Instant;
 
+use std::path::Path;
+
+use burn::prelude::*;
 use rayon::prelude::*;
 use ronet_data::geometry::Pose;
-use ronet_data::{Dataset, SampledFrame};
+use ronet_data::{CropConfig, Dataset, SampledFrame, Sequence};
 use ronet_model::Odometer;
 
 use crate::Protocol;
+use crate::baselines::run::evaluate_methods;
+use crate::baselines::{BaselineConfig, Method};
 use crate::error::{EvalError, Result};
+use crate::output::SequenceTracks;
 use crate::report::{EvalOptions, MethodReport, SequenceInput, evaluate};
 use crate::trajectory::Trajectory;
 
@@ -69,4 +75,42 @@ pub fn evaluate_odometer(
         },
         trajectories,
     ))
+}
+
+/// A checkpoint (`model.bpk` + `model.toml`) over `sequences`, with `methods` run beside it on the
+/// same frames and crop: the report rows (`ronet` first) and the tracks for the plots.
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate_checkpoint(
+    ckpt: &Path,
+    device: &Device,
+    crop: &CropConfig,
+    sequences: &[Sequence],
+    methods: &[Method],
+    config: &BaselineConfig,
+    protocol: &Protocol,
+    batch: usize,
+) -> Result<(Vec<MethodReport>, Vec<SequenceTracks>)> {
+    let model = ronet_model::checkpoint::load(ckpt, device)?;
+    let preprocess = crop.preprocess(model.config().num_points, &model.config().features);
+    let dataset = Dataset::new(sequences.to_vec(), preprocess.clone())?;
+    let mut odometer = Odometer::new(model, device);
+    let (row, estimates) = evaluate_odometer(&mut odometer, &dataset, protocol, batch)?;
+    let (mut rows, mut tracks) = if methods.is_empty() {
+        let tracks = sequences
+            .iter()
+            .map(|s| SequenceTracks {
+                name: s.name.clone(),
+                gt: s.poses.clone(),
+                estimates: Vec::new(),
+            })
+            .collect();
+        (Vec::new(), tracks)
+    } else {
+        evaluate_methods(methods, config, sequences, &preprocess, protocol)?
+    };
+    for (track, poses) in tracks.iter_mut().zip(estimates) {
+        track.estimates.insert(0, (METHOD_NAME.to_owned(), poses));
+    }
+    rows.insert(0, row);
+    Ok((rows, tracks))
 }

@@ -29,8 +29,11 @@ pub fn save(model: &CaoRonet, path: &Path) -> Result<()> {
             .unwrap_or_default(),
         crate::summary::count_trainable(model)
     );
+    // `valid()` first: it folds the BatchNorm running statistics' pending update into their value
+    // (a `RunningState` records its value one update late), so a checkpoint written mid-training
+    // holds the statistics the model actually has.
     let bytes = model
-        .clone()
+        .valid()
         .into_record()
         .into_bytes()
         .map_err(|e| ModelError::BadWeights {

@@ -47,11 +47,11 @@ pub struct OptimizerConfig {
     pub lr: f64,
     pub lr_decay: f64,
     pub weight_decay: f64,
-    pub beta_1: f32,
-    pub beta_2: f32,
-    pub epsilon: f32,
+    pub beta_1: f64,
+    pub beta_2: f64,
+    pub epsilon: f64,
     /// Clip the gradient norm of each parameter to this (0 = off).
-    pub grad_clip_norm: f32,
+    pub grad_clip_norm: f64,
 }
 
 /// `[training]`: how long and how much per step.
@@ -174,14 +174,15 @@ impl TrainConfig {
     pub fn adam(&self) -> AdamConfig {
         let o = &self.optimizer;
         let mut adam = AdamConfig::new()
-            .with_beta_1(o.beta_1)
-            .with_beta_2(o.beta_2)
-            .with_epsilon(o.epsilon);
+            .with_beta_1(o.beta_1 as f32)
+            .with_beta_2(o.beta_2 as f32)
+            .with_epsilon(o.epsilon as f32);
         if o.weight_decay > 0.0 {
             adam = adam.with_weight_decay(Some(WeightDecayConfig::new(o.weight_decay as f32)));
         }
         if o.grad_clip_norm > 0.0 {
-            adam = adam.with_grad_clipping(Some(GradientClippingConfig::Norm(o.grad_clip_norm)));
+            adam = adam
+                .with_grad_clipping(Some(GradientClippingConfig::Norm(o.grad_clip_norm as f32)));
         }
         adam
     }

@@ -43,13 +43,14 @@ pub enum TrainError {
     BadState { path: PathBuf, message: String },
 
     #[error(
-        "non-finite loss ({value}) at epoch {epoch}, step {step}: stopped; the last good checkpoint is kept in {kept} (lower optimizer.lr or set optimizer.grad_clip_norm)"
+        "non-finite loss ({value}) at epoch {epoch}, step {step}: stopped; {} (lower optimizer.lr or set optimizer.grad_clip_norm)",
+        kept.as_ref().map_or("no checkpoint had been written yet".to_owned(), |k| format!("the last good checkpoint is kept in {}", k.display()))
     )]
     NonFiniteLoss {
         value: f32,
         epoch: usize,
         step: usize,
-        kept: PathBuf,
+        kept: Option<PathBuf>,
     },
 
     #[error(

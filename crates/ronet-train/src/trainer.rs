@@ -58,7 +58,10 @@ pub struct TrainOptions {
     pub run_dir: PathBuf,
     pub backend: Backend,
     pub resume: bool,
-    /// Draw progress bars on stderr (hidden when it is not a terminal).
+    /// Delete an existing run in `run_dir` first (only a folder that holds a run `config.toml`).
+    pub overwrite: bool,
+    /// Draw progress bars on stderr; without them (not a terminal) a progress line is printed
+    /// every tenth of an epoch.
     pub progress: bool,
     /// Testing aid: return after this many optimiser steps of this invocation without any of the
     /// end-of-run work, as a crash there would.
@@ -87,7 +90,7 @@ fn setup(config: &TrainConfig, config_path: &Path) -> Result<Setup> {
     let model_config = config.model_config(config_path)?;
     let preprocess = config.preprocess(&model_config);
     let set = load_sequences(&config.data.root)?;
-    let train = config.data.select(&set, config.data.train)?;
+    let train = config.data.training(&set)?;
     let validation = config.data.select(&set, SplitSelection::Validation)?;
     let clips = clip_refs(
         &train,
@@ -176,6 +179,20 @@ fn bars(progress: bool, epochs: usize) -> (MultiProgress, ProgressBar, ProgressB
 /// Trains as configured; see the module docs. With `resume`, continues from `run_dir/last/`.
 pub fn train(config: &TrainConfig, config_path: &Path, options: &TrainOptions) -> Result<Outcome> {
     let run = RunDir::new(&options.run_dir);
+    if options.overwrite && !options.resume && run.path.exists() {
+        if !run.config().is_file() {
+            return Err(TrainError::Config {
+                path: run.path.clone(),
+                message:
+                    "--overwrite only replaces a run directory (this folder has no config.toml)"
+                        .into(),
+            });
+        }
+        std::fs::remove_dir_all(&run.path).map_err(|source| TrainError::Io {
+            path: run.path.clone(),
+            source,
+        })?;
+    }
     let existing = run.read_state()?;
     let (mut state, resume_from) = match (options.resume, existing) {
         (true, Some((state, dir))) => {
@@ -288,7 +305,6 @@ pub fn train(config: &TrainConfig, config_path: &Path, options: &TrainOptions) -
     epoch_bar.set_position(state.epoch as u64);
     let budget_s = t.max_minutes * 60.0;
     let mut steps_this_call = 0usize;
-    let last_dir = run.last();
 
     while state.epoch < t.epochs && !state.stopped_by_time {
         let epoch = state.epoch;
@@ -324,7 +340,7 @@ pub fn train(config: &TrainConfig, config_path: &Path, options: &TrainOptions) -
                     value: loss,
                     epoch: epoch + 1,
                     step: step + 1,
-                    kept: run.last_complete().unwrap_or(last_dir.clone()),
+                    kept: run.last_complete(),
                 };
                 run.log(&format!("error: {message}"))?;
                 return Err(message);
@@ -354,6 +370,20 @@ pub fn train(config: &TrainConfig, config_path: &Path, options: &TrainOptions) -
                 sums.loss / sums.steps as f64,
                 sums.pairs as f64 / (sums.data_seconds + sums.model_seconds)
             ));
+            if !options.progress
+                && state
+                    .step_in_epoch
+                    .is_multiple_of(steps_per_epoch.div_ceil(10))
+            {
+                eprintln!(
+                    "epoch {}/{} step {}/{}: {}",
+                    epoch + 1,
+                    t.epochs,
+                    state.step_in_epoch,
+                    steps_per_epoch,
+                    step_bar.message()
+                );
+            }
             if budget_s > 0.0 && state.train_seconds >= budget_s {
                 state.stopped_by_time = true;
                 break;

@@ -4,11 +4,16 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{Context as _, bail};
+use burn::prelude::*;
 use clap::Parser;
-use ronet_data::{PreprocessConfig, Sequence, Split, load_sequences};
+use ronet_data::{
+    CropConfig, DataConfig, PreprocessConfig, Sequence, SequenceSet, Split, SplitSelection,
+    load_sequences,
+};
 use ronet_eval::baselines::run::evaluate_methods;
-use ronet_eval::baselines::{BaselineConfig, Method};
+use ronet_eval::baselines::{BaselineConfig, Method, mean_step};
 use ronet_eval::inputs::{pair_by_name, read_collection};
+use ronet_eval::learned::evaluate_checkpoint;
 use ronet_eval::output::{SequenceTracks, results_markdown, write_outputs};
 use ronet_eval::report::{methods_json, report_json};
 use ronet_eval::{
@@ -48,15 +53,28 @@ struct Cli {
     #[arg(long)]
     json: bool,
     /// Classical methods to run, comma-separated: icp-po2po, icp-po2pl, gicp, ndt, kiss, doppler,
-    /// doppler-icp (or `all`).
+    /// doppler-icp (or `all` for these seven), and the sensorless predictors zero-motion and
+    /// constant-velocity (the mean step of the data's training sequences).
     #[arg(long, value_delimiter = ',')]
     method: Vec<String>,
-    /// Data for --method: a VoD root, a synthetic VoD tree, or a folder of radar-sequence folders.
+    /// A CAO-RONet checkpoint (`runs/NAME/model.bpk`, with `model.toml` beside it): runs the
+    /// streaming odometer (method `ronet`). Data, crop and split default to the run's config.toml.
+    #[arg(long)]
+    ckpt: Option<PathBuf>,
+    /// Where the checkpoint runs.
+    #[arg(long, value_enum, default_value = "flex")]
+    backend: BackendArg,
+    /// Pairs per forward batch of the checkpoint.
+    #[arg(long, default_value_t = 16)]
+    batch: usize,
+    /// Data for --method/--ckpt: a VoD root, a synthetic VoD tree, or a folder of radar-sequence
+    /// folders.
     #[arg(long)]
     data: Option<PathBuf>,
-    /// Which sequences of --data: test, train or all.
-    #[arg(long, value_enum, default_value = "test")]
-    split: SplitArg,
+    /// Which sequences of --data: test, train, all, or (with --ckpt) validation, the run's
+    /// validation sequences. Default: test, or the run's `[data] test` with --ckpt.
+    #[arg(long, value_enum)]
+    split: Option<SplitArg>,
     /// Only these sequences (comma-separated names).
     #[arg(long, value_delimiter = ',')]
     seqs: Vec<String>,
@@ -70,6 +88,64 @@ enum SplitArg {
     Test,
     Train,
     All,
+    Validation,
+}
+
+impl SplitArg {
+    fn selection(self) -> SplitSelection {
+        match self {
+            SplitArg::Test => SplitSelection::Test,
+            SplitArg::Train => SplitSelection::Train,
+            SplitArg::All => SplitSelection::All,
+            SplitArg::Validation => SplitSelection::Validation,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum BackendArg {
+    Flex,
+    Ndarray,
+    Wgpu,
+}
+
+impl BackendArg {
+    fn device(self) -> anyhow::Result<Device> {
+        match self {
+            BackendArg::Flex => Ok(Device::flex()),
+            // Deprecated upstream, kept because users asked for it.
+            #[allow(deprecated)]
+            BackendArg::Ndarray => Ok(Device::ndarray()),
+            BackendArg::Wgpu => {
+                bail!(
+                    "this binary was built without the `wgpu` feature; rebuild with `--features wgpu`"
+                )
+            }
+        }
+    }
+}
+
+/// The `[data]` and `[crop]` tables of a run's config.toml (the rest is the trainer's).
+#[derive(Debug, serde::Deserialize)]
+struct RunData {
+    data: DataConfig,
+    crop: CropConfig,
+}
+
+/// The run config of a checkpoint: `config.toml` in its folder or the one above (for `last/`).
+fn run_data(ckpt: &Path) -> anyhow::Result<Option<(PathBuf, RunData)>> {
+    let dir = ckpt.parent().unwrap_or(Path::new("."));
+    for candidate in [dir.join("config.toml"), dir.join("../config.toml")] {
+        if candidate.is_file() {
+            let text = std::fs::read_to_string(&candidate)
+                .with_context(|| format!("reading {}", candidate.display()))?;
+            let parsed: RunData = toml::from_str(&text).map_err(|e| {
+                anyhow::anyhow!("{}: not a ronet-train run config: {e}", candidate.display())
+            })?;
+            return Ok(Some((candidate, parsed)));
+        }
+    }
+    Ok(None)
 }
 
 /// The rows of the table and the tracks to plot, with the JSON document to print.
@@ -129,20 +205,25 @@ fn from_files(
     })
 }
 
-fn select_sequences(cli: &Cli, data: &Path) -> anyhow::Result<Vec<Sequence>> {
-    let set = load_sequences(data).with_context(|| format!("reading {}", data.display()))?;
+/// The evaluated sequences of `data` and the training sequences (for `constant-velocity`).
+fn select_sequences(
+    cli: &Cli,
+    data: &DataConfig,
+    selection: SplitSelection,
+) -> anyhow::Result<(Vec<Sequence>, Vec<Sequence>)> {
+    let root = &data.root;
+    let set: SequenceSet =
+        load_sequences(root).with_context(|| format!("reading {}", root.display()))?;
     for cut in &set.cuts {
         eprintln!("note: {cut}");
     }
-    let all = set.sequences.len();
-    let chosen: Vec<Sequence> = set
-        .sequences
+    let chosen = data.select(&set, selection).map_err(|e| {
+        anyhow::anyhow!(
+            "{e} (radar-sequence folders without a split key are `unassigned`: use --split all)"
+        )
+    })?;
+    let chosen: Vec<Sequence> = chosen
         .into_iter()
-        .filter(|s| match cli.split {
-            SplitArg::All => true,
-            SplitArg::Test => s.split == Split::Test,
-            SplitArg::Train => s.split == Split::Train,
-        })
         .filter(|s| cli.seqs.is_empty() || cli.seqs.iter().any(|n| n == &s.name))
         .collect();
     if let Some(missing) = cli
@@ -151,35 +232,95 @@ fn select_sequences(cli: &Cli, data: &Path) -> anyhow::Result<Vec<Sequence>> {
         .find(|n| !chosen.iter().any(|s| &s.name == *n))
     {
         bail!(
-            "sequence `{missing}` is not among the {:?} sequences of {}",
-            cli.split,
-            data.display()
+            "sequence `{missing}` is not among the `{}` sequences of {}",
+            selection.name(),
+            root.display()
         );
     }
-    if chosen.is_empty() {
-        bail!(
-            "no {:?} sequences among the {all} of {} (radar-sequence folders without a split key are `unassigned`: use --split all)",
-            cli.split,
-            data.display()
-        );
-    }
-    Ok(chosen)
+    let training = data
+        .training(&set)
+        .unwrap_or_else(|_| set.by_split(Split::Train).cloned().collect());
+    Ok((chosen, training))
 }
 
-fn from_methods(cli: &Cli, data: &Path, protocol: &Protocol) -> anyhow::Result<Evaluated> {
-    let methods = if cli.method.iter().any(|m| m == "all") {
-        Method::ALL.to_vec()
-    } else {
-        cli.method
-            .iter()
-            .map(|m| Method::parse(m).ok_or_else(|| EvalError::UnknownMethod(m.clone())))
-            .collect::<Result<_, _>>()?
-    };
-    let config = match &cli.config {
+fn parse_methods(cli: &Cli) -> anyhow::Result<Vec<Method>> {
+    let mut methods = Vec::new();
+    for name in &cli.method {
+        if name == "all" {
+            methods.extend(Method::ALL);
+        } else {
+            methods
+                .push(Method::parse(name).ok_or_else(|| EvalError::UnknownMethod(name.clone()))?);
+        }
+    }
+    Ok(methods)
+}
+
+fn baseline_config(cli: &Cli, training: &[Sequence]) -> anyhow::Result<BaselineConfig> {
+    let mut config = match &cli.config {
         Some(path) => BaselineConfig::read(path)?,
         None => BaselineConfig::default(),
     };
-    let sequences = select_sequences(cli, data)?;
+    config.mean_step = mean_step(training);
+    Ok(config)
+}
+
+/// `--ckpt` (with any `--method` rows beside it).
+fn from_checkpoint(cli: &Cli, ckpt: &Path, protocol: &Protocol) -> anyhow::Result<Evaluated> {
+    let recorded = run_data(ckpt)?;
+    let (data, crop) = match (&recorded, &cli.data) {
+        (Some((_, run)), data) => {
+            let mut d = run.data.clone();
+            if let Some(root) = data {
+                d.root = root.clone();
+            }
+            (d, run.crop.clone())
+        }
+        (None, Some(root)) => (
+            DataConfig {
+                root: root.clone(),
+                train: SplitSelection::Train,
+                validation: Vec::new(),
+                test: SplitSelection::Test,
+            },
+            CropConfig::default(),
+        ),
+        (None, None) => bail!(
+            "{}: no run config.toml beside the checkpoint, so pass --data ROOT",
+            ckpt.display()
+        ),
+    };
+    if let Some((path, _)) = &recorded {
+        eprintln!("data and crop from {}", path.display());
+    }
+    let selection = cli.split.map(SplitArg::selection).unwrap_or(data.test);
+    let (sequences, training) = select_sequences(cli, &data, selection)?;
+    let device = cli.backend.device()?;
+    let methods = parse_methods(cli)?;
+    let config = baseline_config(cli, &training)?;
+    let (rows, tracks) = evaluate_checkpoint(
+        ckpt, &device, &crop, &sequences, &methods, &config, protocol, cli.batch,
+    )?;
+    let json = methods_json(&rows);
+    Ok(Evaluated { rows, tracks, json })
+}
+
+fn from_methods(cli: &Cli, root: &Path, protocol: &Protocol) -> anyhow::Result<Evaluated> {
+    let methods = parse_methods(cli)?;
+    let data = DataConfig {
+        root: root.to_owned(),
+        train: SplitSelection::Train,
+        validation: Vec::new(),
+        test: SplitSelection::Test,
+    };
+    let selection = match cli.split.unwrap_or(SplitArg::Test) {
+        SplitArg::Validation => {
+            bail!("--split validation needs --ckpt (a run's validation sequences)")
+        }
+        other => other.selection(),
+    };
+    let (sequences, training) = select_sequences(cli, &data, selection)?;
+    let config = baseline_config(cli, &training)?;
     let (rows, tracks) = evaluate_methods(
         &methods,
         &config,
@@ -197,13 +338,16 @@ fn run() -> anyhow::Result<()> {
         Some(path) => Protocol::read(path)?,
         None => Protocol::preset(cli.preset),
     };
-    let evaluated = match (&cli.est, &cli.gt, &cli.data) {
-        (Some(est), Some(gt), None) if cli.method.is_empty() => {
+    let evaluated = match (&cli.est, &cli.gt, &cli.data, &cli.ckpt) {
+        (Some(est), Some(gt), None, None) if cli.method.is_empty() => {
             from_files(&cli, est, gt, &protocol)?
         }
-        (None, None, Some(data)) if !cli.method.is_empty() => from_methods(&cli, data, &protocol)?,
+        (None, None, _, Some(ckpt)) => from_checkpoint(&cli, ckpt, &protocol)?,
+        (None, None, Some(data), None) if !cli.method.is_empty() => {
+            from_methods(&cli, data, &protocol)?
+        }
         _ => bail!(
-            "nothing to evaluate: pass --est EST and --gt GT, or --method NAME[,NAME...] and --data ROOT"
+            "nothing to evaluate: pass --est EST and --gt GT, --method NAME[,NAME...] and --data ROOT, or --ckpt runs/NAME/model.bpk"
         ),
     };
     let Evaluated { rows, tracks, json } = evaluated;

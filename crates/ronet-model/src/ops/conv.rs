@@ -5,7 +5,7 @@
 
 use rayon::prelude::*;
 
-use super::scan::sigmoid;
+use super::scan::{SUM_BLOCK, sigmoid, sum_in_order};
 
 /// Sizes: `s` sequences of `l` steps, `e` channels, kernel width `k`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -68,12 +68,13 @@ pub fn conv_backward(
 ) -> ConvGrads {
     let ConvDims { s, l, e, k } = dims;
     let mut gx = vec![0.0f32; s * l * e];
-    let shared = gx
-        .par_chunks_mut(l * e)
+    let parts: Vec<Vec<f32>> = gx
+        .par_chunks_mut(SUM_BLOCK * l * e)
         .enumerate()
-        .fold(
-            || vec![0.0f32; (k + 1) * e],
-            |mut shared, (seq, gx)| {
+        .map(|(block, gx)| {
+            let mut shared = vec![0.0f32; (k + 1) * e];
+            for (i, gx) in gx.chunks_mut(l * e).enumerate() {
+                let seq = block * SUM_BLOCK + i;
                 let x = &x[seq * l * e..][..l * e];
                 let mut g_pre = pre_activation(x, weight, bias, dims);
                 // SiLU'(p) = σ(p)(1 + p(1 − σ(p))).
@@ -101,16 +102,11 @@ pub fn conv_backward(
                         }
                     }
                 }
-                shared
-            },
-        )
-        .reduce(
-            || vec![0.0f32; (k + 1) * e],
-            |mut acc, part| {
-                acc.iter_mut().zip(part).for_each(|(a, p)| *a += p);
-                acc
-            },
-        );
+            }
+            shared
+        })
+        .collect();
+    let shared = sum_in_order(parts, (k + 1) * e);
     ConvGrads {
         x: gx,
         weight: shared[..k * e].to_vec(),

@@ -177,6 +177,20 @@ pub fn scan_forward(x: &ScanSlices<'_>, dims: ScanDims) -> Vec<f32> {
     out
 }
 
+/// Sequences per partial sum of the shared (per-channel) gradients. The partial sums are added in
+/// block order, so the result does not depend on how rayon schedules the blocks: training is
+/// bitwise reproducible, which `--resume` relies on.
+pub(crate) const SUM_BLOCK: usize = 8;
+
+/// Adds per-block partial sums in their order.
+pub(crate) fn sum_in_order(parts: Vec<Vec<f32>>, len: usize) -> Vec<f32> {
+    let mut total = vec![0.0f32; len];
+    for part in parts {
+        total.iter_mut().zip(part).for_each(|(t, p)| *t += p);
+    }
+    total
+}
+
 /// The backward for `grad_out [S, L, E]`.
 pub fn scan_backward(x: &ScanSlices<'_>, grad_out: &[f32], dims: ScanDims) -> ScanGrads {
     let ScanDims { s, l, e, n } = dims;
@@ -191,35 +205,36 @@ pub fn scan_backward(x: &ScanSlices<'_>, grad_out: &[f32], dims: ScanDims) -> Sc
     };
     // Per-channel gradients summed over sequences: [dA as [N, E] | dD (E) | d delta_bias (E)].
     let shared_len = e * n + 2 * e;
-    let per_seq =
-        g.u.par_chunks_mut(l * e)
-            .zip(g.delta.par_chunks_mut(l * e))
-            .zip(g.z.par_chunks_mut(l * e))
-            .zip(g.b.par_chunks_mut(l * n).zip(g.c.par_chunks_mut(l * n)))
-            .enumerate();
-    let shared = per_seq
-        .fold(
-            || vec![0.0f32; shared_len],
-            |mut shared, (seq, (((gu, gd), gz), (gb, gc)))| {
-                let out = SeqGrads {
-                    u: gu,
-                    delta: gd,
-                    z: gz,
-                    b: gb,
-                    c: gc,
-                    shared: &mut shared,
-                };
-                backward_one(x, &a_t, &grad_out[seq * l * e..][..l * e], dims, seq, out);
+    let (ble, bln) = (SUM_BLOCK * l * e, SUM_BLOCK * l * n);
+    let parts: Vec<Vec<f32>> =
+        g.u.par_chunks_mut(ble)
+            .zip(g.delta.par_chunks_mut(ble))
+            .zip(g.z.par_chunks_mut(ble))
+            .zip(g.b.par_chunks_mut(bln).zip(g.c.par_chunks_mut(bln)))
+            .enumerate()
+            .map(|(block, (((gu, gd), gz), (gb, gc)))| {
+                let mut shared = vec![0.0f32; shared_len];
+                let seqs = gu
+                    .chunks_mut(l * e)
+                    .zip(gd.chunks_mut(l * e))
+                    .zip(gz.chunks_mut(l * e))
+                    .zip(gb.chunks_mut(l * n).zip(gc.chunks_mut(l * n)));
+                for (i, (((gu, gd), gz), (gb, gc))) in seqs.enumerate() {
+                    let seq = block * SUM_BLOCK + i;
+                    let out = SeqGrads {
+                        u: gu,
+                        delta: gd,
+                        z: gz,
+                        b: gb,
+                        c: gc,
+                        shared: &mut shared,
+                    };
+                    backward_one(x, &a_t, &grad_out[seq * l * e..][..l * e], dims, seq, out);
+                }
                 shared
-            },
-        )
-        .reduce(
-            || vec![0.0f32; shared_len],
-            |mut acc, part| {
-                acc.iter_mut().zip(part).for_each(|(a, p)| *a += p);
-                acc
-            },
-        );
+            })
+            .collect();
+    let shared = sum_in_order(parts, shared_len);
     g.a = transpose(&shared[..e * n], n, e);
     g.d = shared[e * n..e * n + e].to_vec();
     g.delta_bias = shared[e * n + e..].to_vec();

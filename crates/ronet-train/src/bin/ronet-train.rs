@@ -26,8 +26,11 @@ struct Cli {
     #[arg(long, value_enum, default_value = "flex")]
     backend: Backend,
     /// Continue the run in --run-dir from its last checkpoint.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "overwrite")]
     resume: bool,
+    /// Replace an existing run in --run-dir (a folder holding a run's config.toml).
+    #[arg(long)]
+    overwrite: bool,
     /// Print the model summary (parameters per module, GFLOP per frame pair) and exit.
     #[arg(long)]
     summary: bool,
@@ -78,6 +81,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         run_dir,
         backend: cli.backend,
         resume: cli.resume,
+        overwrite: cli.overwrite,
         progress: std::io::stderr().is_terminal(),
         stop_after_steps: cli.stop_after_steps,
     };

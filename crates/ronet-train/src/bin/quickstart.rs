@@ -1,0 +1,122 @@
+//! The quickstart: `cargo run --release -p ronet-train --bin quickstart`.
+//!
+//! 1. generates synthetic VoD data in `data/synth-vod` if it is not there (seed 0, `vod-like`);
+//! 2. trains the `small` model with `configs/quickstart.toml` (time-bounded) into `runs/quickstart`;
+//! 3. evaluates its best checkpoint on the synthetic test split next to the zero-motion and
+//!    constant-velocity predictors and ICP point-to-point, prints the table and writes the report
+//!    and plots to `runs/quickstart/eval`.
+
+use std::io::IsTerminal as _;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::Context as _;
+use burn::prelude::*;
+use clap::Parser;
+use ronet_data::load_sequences;
+use ronet_data::synth::{ProfileName, SynthOptions, generate};
+use ronet_eval::Protocol;
+use ronet_eval::baselines::{BaselineConfig, Method, mean_step};
+use ronet_eval::learned::evaluate_checkpoint;
+use ronet_eval::output::{results_markdown, write_outputs};
+use ronet_eval::report::methods_json;
+use ronet_train::{Backend, TrainConfig, TrainOptions, train};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "quickstart",
+    about = "Synthetic data → train `small` for a bounded time → evaluate against the baselines"
+)]
+struct Cli {
+    #[arg(long, default_value = "configs/quickstart.toml")]
+    config: PathBuf,
+    #[arg(long, default_value = "runs/quickstart")]
+    run_dir: PathBuf,
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
+    let started = Instant::now();
+    let config = TrainConfig::read(&cli.config)?;
+    let root = &config.data.root;
+    if root.join("synth.toml").is_file() {
+        eprintln!("[1/3] synthetic data: using {}", root.display());
+    } else {
+        eprintln!("[1/3] synthetic data: generating {} ...", root.display());
+        let options = SynthOptions {
+            profile: ProfileName::VodLike,
+            custom: None,
+            sequences: 5,
+            frames: 300,
+            seed: 0,
+        };
+        let report = generate(root, &options, false)
+            .with_context(|| format!("generating {}", root.display()))?;
+        eprintln!(
+            "      wrote {} frames in {:.1} s",
+            report.frames, report.seconds
+        );
+    }
+
+    eprintln!(
+        "[2/3] training `{}` for at most {} min into {} ...",
+        config.model.preset,
+        config.training.max_minutes,
+        cli.run_dir.display()
+    );
+    let options = TrainOptions {
+        run_dir: cli.run_dir.clone(),
+        backend: Backend::Flex,
+        resume: false,
+        overwrite: true,
+        progress: std::io::stderr().is_terminal(),
+        stop_after_steps: None,
+    };
+    let outcome = train(&config, &cli.config, &options)?;
+    let ckpt = outcome.run_dir.join("model.bpk");
+
+    eprintln!("[3/3] evaluating {} on the test split ...", ckpt.display());
+    let set = load_sequences(root)?;
+    let test = config.data.select(&set, config.data.test)?;
+    let training = config.data.training(&set)?;
+    let mut baselines = BaselineConfig::default();
+    baselines.mean_step = mean_step(&training);
+    let methods = [
+        Method::ZeroMotion,
+        Method::ConstantVelocity,
+        Method::IcpPo2po,
+    ];
+    let protocol = Protocol::preset(config.validation.protocol);
+    let (rows, tracks) = evaluate_checkpoint(
+        &ckpt,
+        &Device::flex(),
+        &config.crop,
+        &test,
+        &methods,
+        &baselines,
+        &protocol,
+        config.validation.batch_pairs,
+    )?;
+    let out = outcome.run_dir.join("eval");
+    let json = methods_json(&rows);
+    let files = write_outputs(&out, &rows, &tracks, &json)?;
+    print!("{}", results_markdown(&rows));
+    println!(
+        "\nquickstart done in {:.1} min: {} files (report, trajectories, plots) in {}; plots: {}",
+        started.elapsed().as_secs_f64() / 60.0,
+        files.len(),
+        out.display(),
+        Path::new(&out).join("plots").display()
+    );
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(err) => {
+            eprintln!("error: {err:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

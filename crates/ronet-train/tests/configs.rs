@@ -1,0 +1,109 @@
+//! Every TOML file under `configs/` parses as what it is and round-trips key for key.
+
+use std::path::{Path, PathBuf};
+
+use ronet_data::synth::Profile;
+use ronet_eval::baselines::BaselineConfig;
+use ronet_model::ModelConfig;
+use ronet_train::TrainConfig;
+
+fn toml_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.is_dir() {
+            toml_files(&path, out);
+        } else if path.extension().is_some_and(|e| e == "toml") {
+            out.push(path);
+        }
+    }
+}
+
+/// Parses `text` as T, serialises it back and compares both as TOML values (every key, every value).
+fn round_trip<T: serde::de::DeserializeOwned + serde::Serialize>(path: &Path, text: &str) {
+    let parsed: T = toml::from_str(text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let original: toml::Value = toml::from_str(text).unwrap();
+    let again: toml::Value = toml::from_str(&toml::to_string(&parsed).unwrap()).unwrap();
+    assert_eq!(original, again, "{} does not round-trip", path.display());
+}
+
+#[test]
+fn every_config_parses_and_round_trips_key_for_key() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+    let mut files = Vec::new();
+    toml_files(&root, &mut files);
+    files.sort();
+    let mut checked = Vec::new();
+    for path in &files {
+        let text = std::fs::read_to_string(path).unwrap();
+        let kind = path
+            .parent()
+            .unwrap()
+            .file_name()
+            .unwrap()
+            .to_string_lossy();
+        let name = path.file_name().unwrap().to_string_lossy();
+        match (kind.as_ref(), name.as_ref()) {
+            ("model", _) => {
+                round_trip::<ModelConfig>(path, &text);
+                ModelConfig::from_toml(&text, &path.display().to_string()).unwrap();
+            }
+            ("synth", _) => round_trip::<Profile>(path, &text),
+            (_, "baselines.toml") => round_trip::<BaselineConfig>(path, &text),
+            _ => {
+                round_trip::<TrainConfig>(path, &text);
+                let config = TrainConfig::read(path).unwrap();
+                config.model_config(path).unwrap();
+            }
+        }
+        checked.push(path.strip_prefix(&root).unwrap().display().to_string());
+    }
+    eprintln!("{} configs checked: {}", checked.len(), checked.join(", "));
+    for required in [
+        "vod.toml",
+        "synth.toml",
+        "quickstart.toml",
+        "tiny.toml",
+        "vod-real-xyz.toml",
+    ] {
+        assert!(checked.iter().any(|c| c == required), "{required} missing");
+    }
+}
+
+#[test]
+fn shipped_experiments_are_what_they_say() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+    let vod = TrainConfig::read(&root.join("vod.toml")).unwrap();
+    assert_eq!(vod.model.preset, "paper");
+    assert_eq!(vod.training.epochs, 60);
+    assert_eq!(vod.training.batch_clips, 16);
+    assert_eq!(vod.optimizer.lr, 1e-3);
+    assert_eq!(vod.optimizer.lr_decay, 0.9);
+    let synth = TrainConfig::read(&root.join("synth.toml")).unwrap();
+    assert_eq!(synth.model.preset, "small");
+    assert!(synth.training.max_minutes <= 120.0);
+    let real = TrainConfig::read(&root.join("vod-real-xyz.toml")).unwrap();
+    let model = real.model_config(&root.join("vod-real-xyz.toml")).unwrap();
+    assert!(model.features.is_empty(), "the real clips are xyz only");
+}
+
+#[test]
+fn unknown_keys_and_bad_values_name_the_file() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+    let text = std::fs::read_to_string(root.join("tiny.toml")).unwrap();
+    let path = Path::new("bad.toml");
+    let err = TrainConfig::parse(&text.replace("[training]", "[training]\nepoch = 3"), path)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("bad.toml") && err.contains("epoch"), "{err}");
+    let err = TrainConfig::parse(&text.replace("lr = 0.003", "lr = -1.0"), path)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("optimizer.lr"), "{err}");
+    let err = TrainConfig::parse(
+        &text.replace("[model.overrides]", "[model.overrides]\nnum_pointz = 3"),
+        path,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("num_pointz"), "{err}");
+}

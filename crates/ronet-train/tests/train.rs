@@ -1,0 +1,316 @@
+//! `ronet-train` end to end on the `tiny` preset and a small synthetic tree: a run directory with
+//! best and last checkpoints, resume to the identical result, refusal to overwrite, a non-finite
+//! loss stopping with the last good checkpoint intact, and the summary.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use burn::module::{Module, ModuleVisitor, Param};
+use burn::prelude::*;
+use ronet_data::synth::{ProfileName, SynthOptions, generate};
+use ronet_train::{Backend, RunDir, TrainConfig, TrainError, TrainOptions, train};
+
+/// 5 synthetic sequences × 120 frames (synth_03 is the validation sequence, synth_04 test), made
+/// once per test binary.
+fn data() -> &'static Path {
+    static DATA: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
+    &DATA
+        .get_or_init(|| {
+            let dir = tempfile::tempdir().unwrap();
+            let root = dir.path().join("synth");
+            let options = SynthOptions {
+                profile: ProfileName::VodLike,
+                custom: None,
+                sequences: 5,
+                frames: 120,
+                seed: 3,
+            };
+            generate(&root, &options, false).unwrap();
+            (dir, root)
+        })
+        .1
+}
+
+/// The backend RNG that initialises parameters is process-wide: tests that compare runs must not
+/// initialise models concurrently, so every test here holds this lock.
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+fn tiny(edit: impl FnOnce(&mut TrainConfig)) -> (TrainConfig, PathBuf) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/tiny.toml");
+    let mut config = TrainConfig::read(&path).unwrap();
+    config.data.root = data().to_owned();
+    config.training.max_steps_per_epoch = 4;
+    config.training.checkpoint_every_steps = 3;
+    edit(&mut config);
+    (config, path)
+}
+
+fn options(run_dir: &Path) -> TrainOptions {
+    TrainOptions {
+        run_dir: run_dir.to_owned(),
+        backend: Backend::Flex,
+        resume: false,
+        overwrite: false,
+        progress: false,
+        stop_after_steps: None,
+    }
+}
+
+/// Every parameter and buffer value of a checkpoint, in visiting order (file bytes also hold the
+/// parameter ids, which differ between runs).
+fn weights(path: &Path) -> Vec<u32> {
+    struct Collect(Vec<u32>);
+    impl ModuleVisitor for Collect {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            let data = param.val().into_data().convert::<f32>();
+            self.0
+                .extend(data.as_slice::<f32>().unwrap().iter().map(|v| v.to_bits()));
+        }
+    }
+    let model = ronet_model::checkpoint::load(path, &Device::flex()).unwrap();
+    let mut collect = Collect(Vec::new());
+    model.visit(&mut collect);
+    collect.0
+}
+
+/// metrics.csv without the timing columns (pairs/s, data fraction, seconds).
+fn metrics_without_timing(run: &Path) -> Vec<String> {
+    std::fs::read_to_string(run.join("metrics.csv"))
+        .unwrap()
+        .lines()
+        .map(|l| l.split(',').take(10).collect::<Vec<_>>().join(","))
+        .collect()
+}
+
+#[test]
+fn tiny_run_writes_a_complete_run_directory() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let (config, path) = tiny(|_| {});
+    let outcome = train(&config, &path, &options(&run)).unwrap();
+    assert_eq!(outcome.state.history.len(), 2);
+    assert_eq!(outcome.state.global_step, 8);
+    for file in [
+        "config.toml",
+        "model.bpk",
+        "model.toml",
+        "metrics.csv",
+        "train.log",
+        "last/model.bpk",
+        "last/model.toml",
+        "last/optimizer.bpk",
+        "last/state.toml",
+    ] {
+        assert!(run.join(file).is_file(), "{file} missing");
+    }
+    let metrics = metrics_without_timing(&run);
+    assert_eq!(metrics.len(), 3, "header + one row per epoch: {metrics:?}");
+    assert!(metrics[0].starts_with("epoch,step,loss,loss_t,loss_q,lr,w_t,w_q,val_t_rel"));
+    let best = outcome.state.best.unwrap();
+    assert!(best.t_rel.is_finite() && best.r_rel.is_finite());
+    // The best checkpoint loads and is the model the validation row reports.
+    let model = ronet_model::checkpoint::load(&run.join("model.bpk"), &Device::flex()).unwrap();
+    assert_eq!(model.config().preset, "tiny");
+    // No stray temporary files.
+    let leftovers: Vec<_> = std::fs::read_dir(&run)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with('.'))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+
+    // The same run directory again without --resume is refused, nothing touched.
+    let before = std::fs::read(run.join("last/model.bpk")).unwrap();
+    let err = train(&config, &path, &options(&run)).unwrap_err();
+    assert!(matches!(err, TrainError::RunExists { .. }), "{err}");
+    assert_eq!(before, std::fs::read(run.join("last/model.bpk")).unwrap());
+    // --resume with a different experiment is refused and names the key.
+    let (other, _) = tiny(|c| c.optimizer.lr = 0.1);
+    let err = train(
+        &other,
+        &path,
+        &TrainOptions {
+            resume: true,
+            ..options(&run)
+        },
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("optimizer.lr"), "{err}");
+}
+
+#[test]
+fn resume_after_a_crash_gives_the_same_result_as_an_uninterrupted_run() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let (config, path) = tiny(|_| {});
+    let whole = dir.path().join("whole");
+    train(&config, &path, &options(&whole)).unwrap();
+
+    // Crash after 5 steps: epoch 1 ended at step 4 with a checkpoint (the step-3 one is older);
+    // step 5 is lost and redone.
+    let broken = dir.path().join("broken");
+    let crashed = train(
+        &config,
+        &path,
+        &TrainOptions {
+            stop_after_steps: Some(5),
+            ..options(&broken)
+        },
+    )
+    .unwrap();
+    assert_eq!(crashed.state.global_step, 5);
+    let (state, _) = RunDir::new(&broken).read_state().unwrap().unwrap();
+    assert_eq!(state.global_step, 4, "epoch 1 ended at step 4");
+    let resumed = train(
+        &config,
+        &path,
+        &TrainOptions {
+            resume: true,
+            ..options(&broken)
+        },
+    )
+    .unwrap();
+    assert_eq!(resumed.state.global_step, 8);
+    for file in ["last/model.bpk", "model.bpk"] {
+        assert!(
+            weights(&whole.join(file)) == weights(&broken.join(file)),
+            "{file} differs between the uninterrupted and the resumed run"
+        );
+    }
+    assert_eq!(
+        metrics_without_timing(&whole),
+        metrics_without_timing(&broken)
+    );
+}
+
+#[test]
+fn resume_from_a_mid_epoch_checkpoint_is_exact() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let (config, path) = tiny(|c| {
+        c.training.epochs = 1;
+        c.training.max_steps_per_epoch = 5;
+        c.training.checkpoint_every_steps = 2;
+    });
+    let whole = dir.path().join("whole");
+    train(&config, &path, &options(&whole)).unwrap();
+    let broken = dir.path().join("broken");
+    train(
+        &config,
+        &path,
+        &TrainOptions {
+            stop_after_steps: Some(3),
+            ..options(&broken)
+        },
+    )
+    .unwrap();
+    let (state, _) = RunDir::new(&broken).read_state().unwrap().unwrap();
+    assert_eq!(
+        (state.epoch, state.step_in_epoch),
+        (0, 2),
+        "mid-epoch checkpoint"
+    );
+    train(
+        &config,
+        &path,
+        &TrainOptions {
+            resume: true,
+            ..options(&broken)
+        },
+    )
+    .unwrap();
+    // (This caught BatchNorm running statistics saved one update late.)
+    assert!(weights(&whole.join("last/model.bpk")) == weights(&broken.join("last/model.bpk")));
+    assert_eq!(
+        metrics_without_timing(&whole),
+        metrics_without_timing(&broken)
+    );
+}
+
+#[test]
+fn non_finite_loss_stops_and_keeps_the_last_good_checkpoint() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let (config, path) = tiny(|c| {
+        c.training.epochs = 3;
+        c.training.max_steps_per_epoch = 2;
+        c.training.checkpoint_every_steps = 0;
+    });
+    train(&config, &path, &options(&run)).unwrap();
+    let good = std::fs::read(run.join("last/model.bpk")).unwrap();
+    // Continue with an absurd learning rate (epochs may change on resume; lr may not, so edit
+    // the recorded config as a user would to provoke it).
+    let (mut bad, _) = tiny(|c| {
+        c.training.epochs = 6;
+        c.training.max_steps_per_epoch = 2;
+        c.training.checkpoint_every_steps = 0;
+    });
+    bad.optimizer.lr = 1e30;
+    std::fs::write(run.join("config.toml"), bad.to_toml()).unwrap();
+    let err = train(
+        &bad,
+        &path,
+        &TrainOptions {
+            resume: true,
+            ..options(&run)
+        },
+    )
+    .unwrap_err();
+    assert!(
+        matches!(err, TrainError::NonFiniteLoss { .. }),
+        "expected a non-finite loss, got: {err}"
+    );
+    assert!(err.to_string().contains("last good checkpoint"), "{err}");
+    // The kept checkpoint is the last good one and loads.
+    let kept = std::fs::read(run.join("last/model.bpk")).unwrap();
+    assert!(kept == good, "the last checkpoint was overwritten");
+    ronet_model::checkpoint::load(&run.join("last/model.bpk"), &Device::flex()).unwrap();
+    let log = std::fs::read_to_string(run.join("train.log")).unwrap();
+    assert!(log.contains("non-finite loss"), "{log}");
+}
+
+#[test]
+fn summary_prints_parameters_and_gflop() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/synth.toml");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_ronet-train"))
+        .args(["--config", path.to_str().unwrap(), "--summary", "--json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(json["parameters"], 1_229_591);
+    let gflop = json["gflop_per_pair"].as_f64().unwrap();
+    assert!((3.0..3.5).contains(&gflop), "{gflop}");
+    assert!(json["modules"].as_array().unwrap().len() >= 7);
+}
+
+#[test]
+fn two_runs_with_one_seed_are_bitwise_identical() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let (config, path) = tiny(|c| {
+        c.training.epochs = 1;
+        c.training.max_steps_per_epoch = 2;
+        c.training.checkpoint_every_steps = 0;
+    });
+    let a = dir.path().join("a");
+    let b = dir.path().join("b");
+    train(&config, &path, &options(&a)).unwrap();
+    train(&config, &path, &options(&b)).unwrap();
+    assert_eq!(metrics_without_timing(&a), metrics_without_timing(&b));
+    let (wa, wb) = (
+        weights(&a.join("last/model.bpk")),
+        weights(&b.join("last/model.bpk")),
+    );
+    let diff = wa.iter().zip(&wb).filter(|(x, y)| x != y).count();
+    assert_eq!(diff, 0, "{diff} of {} weights differ", wa.len());
+}
