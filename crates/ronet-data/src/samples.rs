@@ -2,7 +2,8 @@
 //!
 //! A sample is a pair (frame k, frame k+1) with target `T = radar_{k+1}_from_radar_k`. A training item
 //! is a clip of L consecutive pairs, clips non-overlapping (stride L) inside a sequence; leftover pairs
-//! are dropped. Sequence flip adds every sequence reversed in time (pairs swapped, targets inverted).
+//! are dropped. Sequence flip adds every sequence reversed in time (pairs swapped, targets inverted,
+//! radial velocities negated).
 //! Random rigid offsets move one frame's points and update the target consistently. Everything random
 //! draws from a ChaCha8 stream derived from (seed, epoch, clip), so an epoch is reproducible on its own.
 
@@ -12,6 +13,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
+use crate::cloud::Field;
 use crate::error::Result;
 use crate::geometry::{Pose, inverse, pose_from_ypr, transform_point};
 use crate::preprocess::{PreprocessConfig, SampledFrame};
@@ -248,12 +250,36 @@ impl Dataset {
     ) -> Result<ClipSample> {
         let seq = &self.sequences[clip.sequence];
         let offset = augment.has_offset().then(|| augment.draw_offset(rng));
+        // Time runs backwards in a reversed clip, so every velocity does too.
+        let velocity_columns: Vec<usize> = if clip.reversed {
+            self.preprocess
+                .features
+                .iter()
+                .enumerate()
+                .filter(|(_, f)| matches!(f, Field::VR | Field::VRCompensated))
+                .map(|(i, _)| i)
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let reverse_velocities = |frame: &mut SampledFrame| {
+            let width = self.preprocess.features.len();
+            for point in frame.features.chunks_mut(width.max(1)) {
+                for &c in &velocity_columns {
+                    point[c] = -point[c];
+                }
+            }
+        };
         let mut pairs = Vec::with_capacity(clip.len);
         for j in 0..clip.len {
             let (s, t) = clip.frames(seq.len(), j);
             let random_start = augment.random_fps_start;
-            let source = self.frame(clip.sequence, s, random_start.then_some(&mut *rng))?;
-            let target = self.frame(clip.sequence, t, random_start.then_some(&mut *rng))?;
+            let mut source = self.frame(clip.sequence, s, random_start.then_some(&mut *rng))?;
+            let mut target = self.frame(clip.sequence, t, random_start.then_some(&mut *rng))?;
+            if !velocity_columns.is_empty() {
+                reverse_velocities(&mut source);
+                reverse_velocities(&mut target);
+            }
             // poses[k] = first_from_k, so target_from_source = inv(P_t) · P_s in either direction.
             let target_from_source = inverse(&seq.poses[t]) * seq.poses[s];
             let mut pair = PairSample {

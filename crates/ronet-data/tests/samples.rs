@@ -189,3 +189,53 @@ fn empty_frame_after_crop_is_reported_with_its_name() {
         "{err}"
     );
 }
+
+/// Time reversal reverses every velocity: a reversed clip's radial velocities are negated (else the
+/// Doppler feature says "forward" while the target says "backward"), other features are unchanged.
+#[test]
+fn flipped_clip_negates_radial_velocities() {
+    use ronet_data::Field;
+    use ronet_data::synth::{ProfileName, SynthOptions, generate};
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("synth");
+    let options = SynthOptions {
+        profile: ProfileName::VodLike,
+        custom: None,
+        sequences: 2,
+        frames: 30,
+        seed: 1,
+    };
+    generate(&root, &options, false).unwrap();
+    let preprocess = PreprocessConfig {
+        features: vec![Field::VR, Field::Rcs, Field::VRCompensated],
+        ..PreprocessConfig::default()
+    };
+    let data = Dataset::new(load_sequences(&root).unwrap().sequences, preprocess).unwrap();
+    let n = data.sequences[0].len();
+    let reversed = clip_refs(&data.sequences, 5, true)
+        .into_iter()
+        .find(|c| c.reversed && c.sequence == 0 && c.first_pair == 0)
+        .unwrap();
+    let clip = data
+        .clip(&reversed, &AugmentConfig::none(), &mut clip_rng(0, 0, 0))
+        .unwrap();
+    let forward = data.frame(0, n - 1, None).unwrap();
+    let flipped = &clip.pairs[0].source;
+    assert_eq!(flipped.positions, forward.positions);
+    let moving = forward.features.chunks(3).filter(|f| f[0] != 0.0).count();
+    assert!(moving > 10, "the synthetic frame has radial velocities");
+    for (f, b) in forward.features.chunks(3).zip(flipped.features.chunks(3)) {
+        assert_eq!(b[0], -f[0], "v_r negated");
+        assert_eq!(b[1], f[1], "rcs kept");
+        assert_eq!(b[2], -f[2], "v_r_compensated negated");
+    }
+    // Forward clips keep their velocities.
+    let ahead = clip_refs(&data.sequences, 5, false)[0];
+    let clip = data
+        .clip(&ahead, &AugmentConfig::none(), &mut clip_rng(0, 0, 0))
+        .unwrap();
+    assert_eq!(
+        clip.pairs[0].source.features,
+        data.frame(0, 0, None).unwrap().features
+    );
+}

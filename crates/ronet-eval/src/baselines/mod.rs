@@ -171,7 +171,7 @@ pub struct BaselineConfig {
 pub fn mean_step(sequences: &[ronet_data::Sequence]) -> Option<Pose> {
     let (mut t, mut w, mut n) = (Vector3::zeros(), Vector3::zeros(), 0usize);
     for seq in sequences {
-        for k in 0..seq.pair_count() {
+        for k in 0..seq.poses.len().saturating_sub(1) {
             let step = seq.target(k);
             t += ronet_data::geometry::translation(&step);
             let r = nalgebra::Rotation3::from_matrix_unchecked(
@@ -420,6 +420,60 @@ pub fn odometer<'a>(method: Method, cfg: &'a BaselineConfig) -> Box<dyn Odometer
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn sequence(steps: &[Pose]) -> ronet_data::Sequence {
+        let mut poses = vec![Pose::identity()];
+        for step in steps {
+            // poses[k+1] = poses[k] · inv(T_k) for T_k = radar_{k+1}_from_radar_k.
+            let next = poses.last().unwrap() * ronet_data::geometry::inverse(step);
+            poses.push(next);
+        }
+        ronet_data::Sequence {
+            name: "s".into(),
+            split: ronet_data::Split::Train,
+            fields: Vec::new(),
+            frames: Vec::new(),
+            poses,
+        }
+    }
+
+    #[test]
+    fn mean_step_averages_translation_and_rotation() {
+        let a = ronet_data::geometry::pose_from_ypr(Vector3::new(1.0, 0.0, 0.0), 0.02, 0.0, 0.0);
+        let b = ronet_data::geometry::pose_from_ypr(Vector3::new(3.0, 0.2, 0.0), 0.04, 0.0, 0.0);
+        let mean = mean_step(&[sequence(&[a, b])]).unwrap();
+        let t = ronet_data::geometry::translation(&mean);
+        assert!((t - Vector3::new(2.0, 0.1, 0.0)).norm() < 1e-9, "{t}");
+        let yaw = ronet_data::geometry::rotation_angle(&mean);
+        assert!((yaw - 0.03).abs() < 1e-9, "{yaw}");
+        assert!(mean_step(&[]).is_none());
+    }
+
+    #[test]
+    fn predictors_repeat_their_step_from_the_second_frame() {
+        let step = ronet_data::geometry::pose_from_ypr(Vector3::new(0.5, 0.0, 0.0), 0.0, 0.0, 0.0);
+        let cfg = BaselineConfig {
+            mean_step: Some(step),
+            ..BaselineConfig::default()
+        };
+        let frame = || RadarFrame {
+            cloud: Cloud::new(Vec::new()),
+            radial_velocity: None,
+        };
+        for (method, expected) in [
+            (Method::ZeroMotion, Pose::identity()),
+            (Method::ConstantVelocity, step),
+        ] {
+            let mut odo = odometer(method, &cfg);
+            assert!(odo.push(frame()).is_none(), "{method:?}: first frame");
+            for _ in 0..3 {
+                let got = odo.push(frame()).unwrap();
+                assert_eq!(got.target_from_source, expected, "{method:?}");
+                assert!(got.fallback.is_none());
+            }
+            assert_eq!(Method::parse(method.name()), Some(method));
+        }
+    }
 
     #[test]
     fn shipped_baselines_toml_equals_the_defaults() {
