@@ -304,6 +304,10 @@ pub fn train(config: &TrainConfig, config_path: &Path, options: &TrainOptions) -
     let _ = multi.println(&started_line);
     epoch_bar.set_position(state.epoch as u64);
     let budget_s = t.max_minutes * 60.0;
+    if state.stopped_by_time && (budget_s == 0.0 || state.train_seconds < budget_s) {
+        // Resumed with more time: the time-stopped epoch counts as done, training goes on.
+        state.stopped_by_time = false;
+    }
     let mut steps_this_call = 0usize;
 
     while state.epoch < t.epochs && !state.stopped_by_time {
@@ -484,9 +488,6 @@ pub fn train(config: &TrainConfig, config_path: &Path, options: &TrainOptions) -
         state.history.push(row);
         state.epoch += 1;
         state.step_in_epoch = 0;
-        if state.stopped_by_time {
-            state.epoch = t.epochs;
-        }
         run.write_last(&model, &optim, &state)?;
         run.write_metrics(&state.history)?;
         run.log(&line)?;

@@ -79,8 +79,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     let set = load_sequences(root)?;
     let test = config.data.select(&set, config.data.test)?;
     let training = config.data.training(&set)?;
-    let mut baselines = BaselineConfig::default();
-    baselines.mean_step = mean_step(&training);
+    let baselines = BaselineConfig {
+        mean_step: mean_step(&training),
+        ..BaselineConfig::default()
+    };
     let methods = [
         Method::ZeroMotion,
         Method::ConstantVelocity,
