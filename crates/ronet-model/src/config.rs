@@ -175,6 +175,11 @@ pub struct ClipWindowConfig {
 pub struct PoseHeadConfig {
     /// Hidden widths shared by the quaternion and the translation head.
     pub hidden: Vec<usize>,
+    /// `0` (the paper and the authors' code): `q = normalise(raw)`. `s > 0` (ours, off in every
+    /// preset): `q = normalise((1 + raw_w, s·raw_x, s·raw_y, s·raw_z))`, a rotation that starts at the
+    /// identity and whose axis part moves `s` times finer per optimiser step; absent = 0.
+    #[serde(default)]
+    pub rotation_residual_scale: f64,
 }
 
 impl ModelConfig {
@@ -264,6 +269,7 @@ impl ModelConfig {
             },
             head: PoseHeadConfig {
                 hidden: vec![256, 128],
+                rotation_residual_scale: 0.0,
             },
         }
     }
@@ -350,7 +356,10 @@ impl ModelConfig {
                 ffn_ratio: 2,
                 attention_heads: 2,
             },
-            head: PoseHeadConfig { hidden: vec![32] },
+            head: PoseHeadConfig {
+                hidden: vec![32],
+                rotation_residual_scale: 0.0,
+            },
         }
     }
 

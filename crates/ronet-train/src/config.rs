@@ -87,9 +87,9 @@ pub struct ValidationConfig {
 impl TrainConfig {
     /// Reads and checks a config file; errors name the file.
     pub fn read(path: &Path) -> Result<TrainConfig> {
-        let text = std::fs::read_to_string(path).map_err(|source| TrainError::Io {
+        let text = std::fs::read_to_string(path).map_err(|error| TrainError::Io {
             path: path.into(),
-            source,
+            error,
         })?;
         let config = Self::parse(&text, path)?;
         Ok(config)

@@ -145,9 +145,9 @@ impl RunDir {
     }
 
     pub fn create(&self) -> Result<()> {
-        std::fs::create_dir_all(&self.path).map_err(|source| TrainError::Io {
+        std::fs::create_dir_all(&self.path).map_err(|error| TrainError::Io {
             path: self.path.clone(),
-            source,
+            error,
         })
     }
 
@@ -166,9 +166,9 @@ impl RunDir {
             return Ok(None);
         };
         let path = dir.join("state.toml");
-        let text = std::fs::read_to_string(&path).map_err(|source| TrainError::Io {
+        let text = std::fs::read_to_string(&path).map_err(|error| TrainError::Io {
             path: path.clone(),
-            source,
+            error,
         })?;
         let state = toml::from_str(&text).map_err(|e| TrainError::BadState {
             path,
@@ -215,9 +215,9 @@ impl RunDir {
     /// Appends one line to `train.log`.
     pub fn log(&self, line: &str) -> Result<()> {
         let path = self.log_file();
-        let io = |source| TrainError::Io {
+        let io = |error| TrainError::Io {
             path: path.clone(),
-            source,
+            error,
         };
         let mut file = std::fs::OpenOptions::new()
             .create(true)

@@ -188,17 +188,17 @@ pub fn train(config: &TrainConfig, config_path: &Path, options: &TrainOptions) -
                         .into(),
             });
         }
-        std::fs::remove_dir_all(&run.path).map_err(|source| TrainError::Io {
+        std::fs::remove_dir_all(&run.path).map_err(|error| TrainError::Io {
             path: run.path.clone(),
-            source,
+            error,
         })?;
     }
     let existing = run.read_state()?;
     let (mut state, resume_from) = match (options.resume, existing) {
         (true, Some((state, dir))) => {
-            let text = std::fs::read_to_string(run.config()).map_err(|source| TrainError::Io {
+            let text = std::fs::read_to_string(run.config()).map_err(|error| TrainError::Io {
                 path: run.config(),
-                source,
+                error,
             })?;
             let recorded = TrainConfig::parse(&text, &run.config())?;
             let recorded = with_resumable_keys(&recorded, config);
@@ -224,6 +224,7 @@ pub fn train(config: &TrainConfig, config_path: &Path, options: &TrainOptions) -
         }
         (false, None) => (TrainState::default(), None),
     };
+    let device = options.backend.device()?.autodiff();
     let setup = setup(config, config_path)?;
     run.create()?;
     let header = format!(
@@ -236,15 +237,14 @@ pub fn train(config: &TrainConfig, config_path: &Path, options: &TrainOptions) -
         format!("{header}{}", config.to_toml()).as_bytes(),
     )?;
 
-    let device = options.backend.device()?.autodiff();
     device.seed(config.seed);
     let (mut model, mut optim): (CaoRonet, ModuleOptimizer) = match &resume_from {
         Some(dir) => {
             let model = checkpoint::load(&dir.join("model.bpk"), &device)?;
             let optim_path = dir.join("optimizer.bpk");
-            let bytes = std::fs::read(&optim_path).map_err(|source| TrainError::Io {
+            let bytes = std::fs::read(&optim_path).map_err(|error| TrainError::Io {
                 path: optim_path.clone(),
-                source,
+                error,
             })?;
             let optim = config
                 .adam()

@@ -13,6 +13,9 @@ const QUAT_EPS: f64 = 1e-10;
 pub struct PoseHead {
     rotation: Mlp,
     translation: Mlp,
+    /// See [`PoseHeadConfig::rotation_residual_scale`].
+    #[module(skip)]
+    residual_scale: f64,
 }
 
 impl PoseHeadConfig {
@@ -21,6 +24,7 @@ impl PoseHeadConfig {
         PoseHead {
             rotation: Mlp::new(input, &widths(4), Activation::LeakyRelu, false, device),
             translation: Mlp::new(input, &widths(3), Activation::LeakyRelu, false, device),
+            residual_scale: self.rotation_residual_scale,
         }
     }
 }
@@ -35,7 +39,14 @@ impl PoseHead {
             expected,
             "pose head input must be [B, {expected}]"
         );
-        let q = self.rotation.forward(x.clone());
+        let mut q = self.rotation.forward(x.clone());
+        if self.residual_scale > 0.0 {
+            let s = self.residual_scale as f32;
+            let device = q.device();
+            let scale = Tensor::<1>::from_floats([1.0, s, s, s], &device).unsqueeze_dim(0);
+            let identity = Tensor::<1>::from_floats([1.0, 0.0, 0.0, 0.0], &device).unsqueeze_dim(0);
+            q = q * scale + identity;
+        }
         let norm = (q.clone().powi_scalar(2).sum_dim(1) + QUAT_EPS).sqrt() + QUAT_EPS;
         (q / norm, self.translation.forward(x))
     }
