@@ -95,7 +95,7 @@ impl Trajectory {
                 .as_ref()
                 .map_or(k as f64 / frame_rate_hz, |ts| ts[k]);
             let p = translation(pose);
-            let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix(&rotation(pose)));
+            let q = UnitQuaternion::from_rotation_matrix(&nearest_rotation(&rotation(pose)));
             let v = [t, p.x, p.y, p.z, q.i, q.j, q.k, q.w];
             let words: Vec<String> = v.iter().map(|x| format!("{x:e}")).collect();
             let _ = writeln!(out, "{}", words.join(" "));
@@ -197,6 +197,14 @@ mod tests {
     }
 
     #[test]
+    fn tum_output_of_a_nan_pose_terminates() {
+        let mut pose = Pose::identity();
+        pose[(0, 1)] = f64::NAN;
+        let text = Trajectory::from_poses(vec![Pose::identity(), pose]).to_tum(13.0);
+        assert_eq!(text.lines().count(), 2);
+    }
+
+    #[test]
     fn kitti_and_tum_round_trip() {
         let dir = tempfile::tempdir().unwrap();
         let traj = Trajectory::from_poses(sample());
@@ -265,4 +273,10 @@ mod tests {
         let err = Trajectory::read(&write(&dir, "c.txt", "\n# nothing\n"), None).unwrap_err();
         assert!(matches!(err, EvalError::EmptyTrajectory { .. }), "{err}");
     }
+}
+
+/// The rotation nearest to `m` (nalgebra's iterative projection, bounded: its unbounded form never
+/// returns for a matrix with a NaN).
+pub fn nearest_rotation(m: &Matrix3<f64>) -> Rotation3<f64> {
+    Rotation3::from_matrix_eps(m, f64::EPSILON, 1000, Rotation3::identity())
 }

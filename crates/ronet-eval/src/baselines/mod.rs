@@ -174,9 +174,10 @@ pub fn mean_step(sequences: &[ronet_data::Sequence]) -> Option<Pose> {
         for k in 0..seq.poses.len().saturating_sub(1) {
             let step = seq.target(k);
             t += ronet_data::geometry::translation(&step);
-            let r = nalgebra::Rotation3::from_matrix_unchecked(
-                step.fixed_view::<3, 3>(0, 0).into_owned(),
-            );
+            // Project first: a pose read from a file is orthonormal only to its printed digits,
+            // and the log of a slightly non-orthonormal matrix can be NaN.
+            let r =
+                crate::trajectory::nearest_rotation(&step.fixed_view::<3, 3>(0, 0).into_owned());
             w += r.scaled_axis();
             n += 1;
         }
@@ -447,6 +448,13 @@ mod tests {
         let yaw = ronet_data::geometry::rotation_angle(&mean);
         assert!((yaw - 0.03).abs() < 1e-9, "{yaw}");
         assert!(mean_step(&[]).is_none());
+        // A rotation orthonormal only to ~1e-7 (as printed in a pose file) still gives a finite mean.
+        let mut c = ronet_data::geometry::pose_from_ypr(Vector3::zeros(), 0.0, 0.0, 0.0);
+        c[(0, 0)] += 2e-7;
+        c[(1, 1)] += 2e-7;
+        c[(2, 2)] += 2e-7;
+        let mean = mean_step(&[sequence(&[c, c])]).unwrap();
+        assert!(mean.iter().all(|v| v.is_finite()), "{mean}");
     }
 
     #[test]
