@@ -172,6 +172,12 @@ fn parse_tum(path: &Path, text: &str) -> Result<Trajectory> {
     })
 }
 
+/// The rotation nearest to `m` (nalgebra's iterative projection, bounded: its unbounded form never
+/// returns for a matrix with a NaN).
+pub fn nearest_rotation(m: &Matrix3<f64>) -> Rotation3<f64> {
+    Rotation3::from_matrix_eps(m, f64::EPSILON, 1000, Rotation3::identity())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -273,10 +279,4 @@ mod tests {
         let err = Trajectory::read(&write(&dir, "c.txt", "\n# nothing\n"), None).unwrap_err();
         assert!(matches!(err, EvalError::EmptyTrajectory { .. }), "{err}");
     }
-}
-
-/// The rotation nearest to `m` (nalgebra's iterative projection, bounded: its unbounded form never
-/// returns for a matrix with a NaN).
-pub fn nearest_rotation(m: &Matrix3<f64>) -> Rotation3<f64> {
-    Rotation3::from_matrix_eps(m, f64::EPSILON, 1000, Rotation3::identity())
 }
