@@ -4,6 +4,8 @@ use std::path::PathBuf;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {
+    #[error("--backend: {0}")]
+    BackendUnavailable(String),
     #[error("unknown model preset `{0}` (known: paper, small, tiny)")]
     UnknownPreset(String),
     #[error("invalid model config: {0}")]

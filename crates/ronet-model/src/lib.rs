@@ -1,5 +1,6 @@
 //! ronet-model: CAO-RONet (Li et al., ICRA 2025) on Burn 0.22.
 //!
+//! * [`backend`]: the `--backend` choice and its device;
 //! * [`ops`]: FPS, ball query, kNN, and Mamba's selective scan and causal convolution as a backend
 //!   extension (Flex, NdArray, Autodiff; the last two with hand-written backwards), with the plain-Rust
 //!   reference as oracle;
@@ -15,6 +16,7 @@
 //! Model code has no backend type parameter: the backend is the runtime [`Device`](burn::prelude::Device)
 //! (`Device::flex()`, `Device::ndarray()`, `.autodiff()` for training).
 
+pub mod backend;
 pub mod batch;
 pub mod checkpoint;
 pub mod config;
@@ -27,6 +29,7 @@ pub mod odometer;
 pub mod ops;
 pub mod summary;
 
+pub use backend::Backend;
 pub use batch::PairBatch;
 pub use config::ModelConfig;
 pub use error::{ModelError, Result};

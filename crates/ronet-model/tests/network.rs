@@ -3,6 +3,8 @@
 
 mod common;
 
+use std::sync::{Mutex, MutexGuard};
+
 use burn::module::{Module, ModuleVisitor, Param};
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
@@ -22,6 +24,16 @@ fn batch(
     (batch, PoseTargets::from_poses(&targets, device))
 }
 
+/// Seeding a device and drawing the initial parameters must not interleave with another test's
+/// draws (the flex RNG is shared by the whole process): every test that builds a model holds this.
+static DEVICE_RNG: Mutex<()> = Mutex::new(());
+
+fn rng_lock() -> MutexGuard<'static, ()> {
+    DEVICE_RNG
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
 fn floats<const D: usize>(t: Tensor<D>) -> Vec<f32> {
     t.into_data()
         .convert::<f32>()
@@ -31,6 +43,7 @@ fn floats<const D: usize>(t: Tensor<D>) -> Vec<f32> {
 
 #[test]
 fn output_shapes_for_each_preset_and_batch_size() {
+    let _rng = rng_lock();
     let device = Device::flex();
     for (preset, sizes) in [
         ("tiny", vec![1, 4]),
@@ -94,16 +107,10 @@ impl ModuleVisitor for GradientCheck<'_> {
     }
 }
 
-#[test]
-fn every_parameter_of_tiny_gets_a_finite_non_zero_gradient() {
-    let device = Device::flex().autodiff();
-    device.seed(5);
-    let config = ModelConfig::tiny();
-    let model = config.init(&device);
-    let (input, targets) = batch(&config, 5, 2, &device);
-    let out = model.forward_clips(&input, 5);
-    let loss = model.loss(&out, &targets, TranslationNorm::L2).total;
-    let grads = GradientsParams::from_grads(loss.backward(), &model);
+/// The gradient problems of every trainable parameter of `model` under `loss`, and how many
+/// parameter tensors were checked.
+fn gradient_problems(model: &CaoRonet, loss: Tensor<1>) -> (Vec<String>, usize) {
+    let grads = GradientsParams::from_grads(loss.backward(), model);
     let mut check = GradientCheck {
         grads: &grads,
         path: Vec::new(),
@@ -111,19 +118,30 @@ fn every_parameter_of_tiny_gets_a_finite_non_zero_gradient() {
         checked: 0,
     };
     model.visit(&mut check);
-    eprintln!("{} trainable parameter tensors checked", check.checked);
-    assert!(
-        check.checked > 50,
-        "only {} parameters visited",
-        check.checked
-    );
-    assert!(check.problems.is_empty(), "{:#?}", check.problems);
+    (check.problems, check.checked)
+}
+
+#[test]
+fn every_parameter_of_tiny_gets_a_finite_non_zero_gradient() {
+    let _rng = rng_lock();
+    let device = Device::flex().autodiff();
+    device.seed(5);
+    let config = ModelConfig::tiny();
+    let model = config.init(&device);
+    let (input, targets) = batch(&config, 5, 2, &device);
+    let out = model.forward_clips(&input, 5);
+    let loss = model.loss(&out, &targets, TranslationNorm::L2).total;
+    let (problems, checked) = gradient_problems(&model, loss);
+    eprintln!("{checked} trainable parameter tensors checked");
+    assert!(checked > 50, "only {checked} parameters visited");
+    assert!(problems.is_empty(), "{problems:#?}");
 }
 
 /// Frames with fewer points than N are padded with whole-point duplicates (ronet_data::preprocess):
 /// neighbours at distance 0 and identical neighbourhoods must not make a gradient NaN (sqrt at 0).
 #[test]
 fn padded_frames_give_finite_gradients() {
+    let _rng = rng_lock();
     let device = Device::flex().autodiff();
     device.seed(5);
     let config = ModelConfig::tiny();
@@ -146,16 +164,8 @@ fn padded_frames_give_finite_gradients() {
     let targets = PoseTargets::from_poses(&targets, &device);
     let out = model.forward_clips(&input, 5);
     let loss = model.loss(&out, &targets, TranslationNorm::L2).total;
-    let grads = GradientsParams::from_grads(loss.backward(), &model);
-    let mut check = GradientCheck {
-        grads: &grads,
-        path: Vec::new(),
-        problems: Vec::new(),
-        checked: 0,
-    };
-    model.visit(&mut check);
-    let non_finite: Vec<_> = check
-        .problems
+    let (problems, _) = gradient_problems(&model, loss);
+    let non_finite: Vec<_> = problems
         .iter()
         .filter(|p| p.contains("non-finite"))
         .collect();
@@ -164,6 +174,7 @@ fn padded_frames_give_finite_gradients() {
 
 #[test]
 fn same_seed_gives_identical_outputs() {
+    let _rng = rng_lock();
     let run = |seed: u64| {
         let device = Device::flex();
         device.seed(seed);
@@ -179,6 +190,7 @@ fn same_seed_gives_identical_outputs() {
 
 #[test]
 fn tiny_overfits_one_clip() {
+    let _rng = rng_lock();
     let device = Device::flex().autodiff();
     device.seed(1);
     let config = ModelConfig::tiny();
@@ -210,6 +222,7 @@ fn tiny_overfits_one_clip() {
 
 #[test]
 fn every_ablation_switch_builds_and_runs() {
+    let _rng = rng_lock();
     let device = Device::flex().autodiff();
     type Switch = (&'static str, fn(&mut ModelConfig));
     let switches: [Switch; 9] = [

@@ -11,5 +11,6 @@ pub mod trainer;
 
 pub use config::TrainConfig;
 pub use error::{Result, TrainError};
+pub use ronet_model::Backend;
 pub use run::RunDir;
-pub use trainer::{Backend, Outcome, TrainOptions, train};
+pub use trainer::{Outcome, TrainOptions, train};

@@ -11,7 +11,6 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use burn::optim::{GradientsParams, ModuleOptimizer};
-use burn::prelude::*;
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 use ronet_data::samples::{ClipRef, ClipSample, clip_refs, clip_rng, epoch_order};
@@ -19,38 +18,11 @@ use ronet_data::{Dataset, SplitSelection, load_sequences};
 use ronet_eval::Protocol;
 use ronet_eval::learned::evaluate_odometer;
 use ronet_model::loss::PoseTargets;
-use ronet_model::{CaoRonet, ModelConfig, Odometer, PairBatch, checkpoint};
+use ronet_model::{Backend, CaoRonet, ModelConfig, Odometer, PairBatch, checkpoint};
 
 use crate::config::TrainConfig;
 use crate::error::{Result, TrainError};
 use crate::run::{Best, EpochRow, RunDir, TrainState};
-
-/// Where tensors live during training.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Backend {
-    /// Burn's default CPU backend (fastest on CPU).
-    Flex,
-    /// The ndarray CPU backend.
-    Ndarray,
-    /// The GPU through wgpu (needs the `wgpu` cargo feature).
-    Wgpu,
-}
-
-impl Backend {
-    /// The inference device of this backend (call `.autodiff()` to train).
-    pub fn device(self) -> Result<Device> {
-        match self {
-            Backend::Flex => Ok(Device::flex()),
-            // Deprecated upstream, kept because users asked for it.
-            #[allow(deprecated)]
-            Backend::Ndarray => Ok(Device::ndarray()),
-            Backend::Wgpu => Err(TrainError::Config {
-                path: PathBuf::from("--backend"),
-                message: "this binary was built without the `wgpu` feature; rebuild with `--features wgpu`".into(),
-            }),
-        }
-    }
-}
 
 /// How to run (everything that is not the experiment itself).
 #[derive(Debug, Clone)]

@@ -4,7 +4,6 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{Context as _, bail};
-use burn::prelude::*;
 use clap::Parser;
 use ronet_data::{
     CropConfig, DataConfig, PreprocessConfig, Sequence, SequenceSet, Split, SplitSelection,
@@ -20,6 +19,7 @@ use ronet_eval::{
     EvalError, EvalOptions, MethodReport, Preset, Protocol, SequenceInput, TrajectoryFormat,
     evaluate,
 };
+use ronet_model::Backend;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -63,7 +63,7 @@ struct Cli {
     ckpt: Option<PathBuf>,
     /// Where the checkpoint runs.
     #[arg(long, value_enum, default_value = "flex")]
-    backend: BackendArg,
+    backend: Backend,
     /// Pairs per forward batch of the checkpoint.
     #[arg(long, default_value_t = 16)]
     batch: usize,
@@ -98,29 +98,6 @@ impl SplitArg {
             SplitArg::Train => SplitSelection::Train,
             SplitArg::All => SplitSelection::All,
             SplitArg::Validation => SplitSelection::Validation,
-        }
-    }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-enum BackendArg {
-    Flex,
-    Ndarray,
-    Wgpu,
-}
-
-impl BackendArg {
-    fn device(self) -> anyhow::Result<Device> {
-        match self {
-            BackendArg::Flex => Ok(Device::flex()),
-            // Deprecated upstream, kept because users asked for it.
-            #[allow(deprecated)]
-            BackendArg::Ndarray => Ok(Device::ndarray()),
-            BackendArg::Wgpu => {
-                bail!(
-                    "this binary was built without the `wgpu` feature; rebuild with `--features wgpu`"
-                )
-            }
         }
     }
 }
