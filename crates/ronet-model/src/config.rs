@@ -177,7 +177,8 @@ pub struct PoseHeadConfig {
     pub hidden: Vec<usize>,
     /// `0` (the paper and the authors' code): `q = normalise(raw)`. `s > 0` (ours, off in every
     /// preset): `q = normalise((1 + raw_w, s·raw_x, s·raw_y, s·raw_z))`, a rotation that starts at the
-    /// identity and whose axis part moves `s` times finer per optimiser step; absent = 0.
+    /// identity (the quaternion layer is initialised to zero) and whose axis part moves `s` times
+    /// finer per optimiser step; absent = 0.
     #[serde(default)]
     pub rotation_residual_scale: f64,
 }

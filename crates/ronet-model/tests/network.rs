@@ -189,6 +189,45 @@ fn same_seed_gives_identical_outputs() {
 }
 
 #[test]
+fn a_residual_rotation_head_starts_at_the_identity() {
+    let _rng = rng_lock();
+    let device = Device::flex();
+    device.seed(4);
+    let mut config = ModelConfig::tiny();
+    config.head.rotation_residual_scale = 0.01;
+    let model = config.init(&device);
+    let (input, _) = batch(&config, 5, 2, &device);
+    let out = model.forward_clips(&input, 5);
+    let q = floats(out.rotation);
+    assert!(!q.is_empty());
+    for row in q.chunks(4) {
+        assert_eq!(row, [1.0, 0.0, 0.0, 0.0]);
+    }
+    // The translation head is not affected.
+    assert!(floats(out.translation).iter().any(|&t| t != 0.0));
+}
+
+#[test]
+fn a_residual_rotation_head_learns() {
+    let _rng = rng_lock();
+    let device = Device::flex().autodiff();
+    device.seed(4);
+    let mut config = ModelConfig::tiny();
+    config.head.rotation_residual_scale = 0.01;
+    let mut model = config.init(&device);
+    let (input, targets) = batch(&config, 5, 2, &device);
+    let out = model.forward_clips(&input, 5);
+    let loss = model.loss(&out, &targets, TranslationNorm::L2).total;
+    let grads = GradientsParams::from_grads(loss.backward(), &model);
+    model = AdamConfig::new().init().step(1e-3, model, grads);
+    let q = floats(model.forward_clips(&input, 5).rotation);
+    assert!(
+        q.chunks(4).all(|row| row != [1.0, 0.0, 0.0, 0.0]),
+        "one step left the rotation at the identity"
+    );
+}
+
+#[test]
 fn tiny_overfits_one_clip() {
     let _rng = rng_lock();
     let device = Device::flex().autodiff();

@@ -1,6 +1,7 @@
 //! Pose heads (ARCHITECTURE §3.10): `[mean over points of the propagation output; ĝ_t]` →
 //! hidden layers (LeakyReLU 0.1) → a unit quaternion (w, x, y, z) and a translation.
 
+use burn::nn::{Initializer, LinearConfig};
 use burn::prelude::*;
 
 use super::layers::{Activation, Mlp};
@@ -21,8 +22,21 @@ pub struct PoseHead {
 impl PoseHeadConfig {
     pub fn init(&self, input: usize, device: &Device) -> PoseHead {
         let widths = |out: usize| self.hidden.iter().copied().chain([out]).collect::<Vec<_>>();
+        let mut rotation = Mlp::new(input, &widths(4), Activation::LeakyRelu, false, device);
+        if self.rotation_residual_scale > 0.0 {
+            // The residual starts at zero: the untrained head predicts the identity, not a random
+            // rotation of about a degree that the first steps would have to unlearn.
+            let last = rotation
+                .linears
+                .last_mut()
+                .expect("the head has an output layer");
+            let [d_in, d_out] = last.weight.dims();
+            *last = LinearConfig::new(d_in, d_out)
+                .with_initializer(Initializer::Zeros)
+                .init(device);
+        }
         PoseHead {
-            rotation: Mlp::new(input, &widths(4), Activation::LeakyRelu, false, device),
+            rotation,
             translation: Mlp::new(input, &widths(3), Activation::LeakyRelu, false, device),
             residual_scale: self.rotation_residual_scale,
         }
