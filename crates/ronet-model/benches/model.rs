@@ -5,23 +5,18 @@
 //!
 //! `RONET_BENCH_QUICK=1` runs fewer repetitions.
 
+mod common;
+
 use std::time::{Duration, Instant};
 
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
 use burn::tensor::Distribution;
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
-use ronet_data::preprocess::SampledFrame;
+use common::{median, pairs};
 use ronet_model::loss::{PoseTargets, TranslationNorm};
 use ronet_model::ops::naive::selective_scan_naive;
 use ronet_model::ops::{ScanInput, selective_scan};
-use ronet_model::{ModelConfig, PairBatch, Summary};
-
-fn median(mut v: Vec<Duration>) -> Duration {
-    v.sort();
-    v[v.len() / 2]
-}
+use ronet_model::{ModelConfig, Summary};
 
 fn time<T>(reps: usize, mut f: impl FnMut() -> T) -> Duration {
     f(); // warm-up
@@ -34,32 +29,6 @@ fn time<T>(reps: usize, mut f: impl FnMut() -> T) -> Duration {
             })
             .collect(),
     )
-}
-
-fn frame(rng: &mut ChaCha8Rng, config: &ModelConfig) -> SampledFrame {
-    let n = config.num_points;
-    SampledFrame {
-        positions: (0..n)
-            .map(|_| {
-                [
-                    rng.random_range(2.0..60.0),
-                    rng.random_range(-30.0..30.0),
-                    rng.random_range(-2.0..2.0),
-                ]
-            })
-            .collect(),
-        features: (0..n * config.features.len())
-            .map(|_| rng.random_range(-1.0..1.0))
-            .collect(),
-        valid_points: n,
-        indices: (0..n).collect(),
-    }
-}
-
-fn pairs(config: &ModelConfig, count: usize, device: &Device) -> PairBatch {
-    let mut rng = ChaCha8Rng::seed_from_u64(1);
-    let frames: Vec<SampledFrame> = (0..count + 1).map(|_| frame(&mut rng, config)).collect();
-    PairBatch::from_frames(frames.windows(2).map(|w| (&w[0], &w[1])), config, device).unwrap()
 }
 
 fn sync<const D: usize>(t: Tensor<D>) -> f32 {

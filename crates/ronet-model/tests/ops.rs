@@ -1,5 +1,5 @@
 //! The custom ops against the plain-Rust reference (`ronet_data::neighbors`, `ops::host`) on every
-//! CPU backend, gathers backpropagating on autodiff, and the scan's backward against finite
+//! CPU backend (and on wgpu with `--features wgpu`), gathers backpropagating on autodiff, and the scan's backward against finite
 //! differences and the autodiff of the naive loop.
 
 use burn::prelude::*;
@@ -13,10 +13,20 @@ use ronet_model::ops::{
     knn_excluding_self, selective_scan,
 };
 
+/// The CPU backends, and wgpu's CubeCL kernels with `--features wgpu`.
 fn devices() -> Vec<(&'static str, Device)> {
     #[allow(deprecated)]
     let ndarray = Device::ndarray();
-    vec![("flex", Device::flex()), ("ndarray", ndarray)]
+    #[allow(unused_mut)]
+    let mut devices = vec![("flex", Device::flex()), ("ndarray", ndarray)];
+    #[cfg(feature = "wgpu")]
+    devices.push((
+        "wgpu",
+        ronet_model::Backend::Wgpu
+            .device()
+            .expect("the wgpu tests need a Vulkan adapter (apt-get install mesa-vulkan-drivers)"),
+    ));
+    devices
 }
 
 fn cloud(rng: &mut ChaCha8Rng, n: usize, scale: f32) -> Vec<[f32; 3]> {

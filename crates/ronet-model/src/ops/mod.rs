@@ -5,14 +5,17 @@
 //! (the specification and the test oracle), the backend-extension trait [`PointOps`] whose default
 //! bodies run that reference on the host for any backend (Flex, NdArray, via [`host`]), and an
 //! `Autodiff` implementation (indices carry no gradient; the scan and the convolution have
-//! hand-written backwards). [`naive`] holds the plain tensor versions. A GPU backend adds its kernels by
-//! implementing the trait for `Cube` and listing it in the macro; callers only use the `Tensor`-level
-//! functions below, so nothing else changes.
+//! hand-written backwards). [`naive`] holds the plain tensor versions. With the `wgpu` feature the CubeCL
+//! backend implements every op as a GPU kernel (module `cube`), and the macro generates the lazy
+//! `Fusion` implementation from each op's output metadata; callers only use the `Tensor`-level
+//! functions below, whatever the backend.
 //!
-//! Index outputs use the device's default int dtype (I32 on Flex, I64 on NdArray).
+//! Index outputs use the device's default int dtype (I32 on Flex and CubeCL, I64 on NdArray).
 
 mod autodiff;
 pub mod conv;
+#[cfg(feature = "wgpu")]
+mod cube;
 pub mod host;
 pub mod naive;
 pub mod scan;
@@ -25,15 +28,23 @@ use burn::prelude::*;
 ///
 /// Every default body reads the inputs to the host and runs the reference, which is exact for the
 /// index ops and the fastest option on the CPU backends (the data is already in host memory).
-#[backend_extension(Flex: cfg(feature = "flex"), NdArray: cfg(feature = "ndarray"), Autodiff)]
+#[backend_extension(
+    Flex: cfg(feature = "flex"),
+    NdArray: cfg(feature = "ndarray"),
+    Cube: cfg(feature = "wgpu"),
+    Fusion: cfg(feature = "wgpu"),
+    Autodiff
+)]
 pub trait PointOps: Backend {
     /// `points [B, N, 3]` → `[B, m]` FPS indices starting at point 0 (cycled when `m > N`).
+    #[fusion(meta = crate::ops::cube::fps_meta)]
     fn farthest_point_sample(points: FloatTensor<Self>, m: usize) -> IntTensor<Self> {
         host::farthest_point_sample::<Self>(points, m)
     }
 
     /// `points [B, N, 3]`, `queries [B, Q, 3]` → `[B, Q, k]` nearest points, nearest first.
     /// With `exclude_self` the queries are the points themselves and query i never returns i.
+    #[fusion(meta = crate::ops::cube::knn_meta)]
     fn knn(
         points: FloatTensor<Self>,
         queries: FloatTensor<Self>,
@@ -45,6 +56,7 @@ pub trait PointOps: Backend {
 
     /// `points [B, N, 3]`, `queries [B, Q, 3]` → `[B, Q, k]`: the k nearest with `d² < radius²`,
     /// padded with the nearest (see `ronet_data::neighbors::ball_query`).
+    #[fusion(meta = crate::ops::cube::ball_query_meta)]
     fn ball_query(
         points: FloatTensor<Self>,
         queries: FloatTensor<Self>,
@@ -55,6 +67,7 @@ pub trait PointOps: Backend {
     }
 
     /// Causal depthwise conv + SiLU (see [`causal_conv_silu`] and [`conv`]).
+    #[fusion(dtype = x, shape = x)]
     fn causal_conv_silu(
         x: FloatTensor<Self>,
         weight: FloatTensor<Self>,
@@ -64,6 +77,7 @@ pub trait PointOps: Backend {
     }
 
     /// Gradients of [`causal_conv_silu`] for `grad_out`: `(dx, dweight, dbias)`.
+    #[fusion(meta = crate::ops::cube::conv_backward_meta)]
     fn causal_conv_silu_backward(
         x: FloatTensor<Self>,
         weight: FloatTensor<Self>,
@@ -76,6 +90,7 @@ pub trait PointOps: Backend {
 
     /// The fused selective scan (see [`selective_scan`] and [`scan`]).
     #[allow(clippy::too_many_arguments)]
+    #[fusion(dtype = u, shape = u)]
     fn selective_scan(
         u: FloatTensor<Self>,
         delta: FloatTensor<Self>,
@@ -92,6 +107,7 @@ pub trait PointOps: Backend {
     /// Gradients of [`selective_scan`] for `grad_out`, in input order. The hidden states are
     /// recomputed, never stored, so memory stays at the size of the inputs.
     #[allow(clippy::too_many_arguments, clippy::type_complexity)]
+    #[fusion(meta = crate::ops::cube::scan_backward_meta)]
     fn selective_scan_backward(
         u: FloatTensor<Self>,
         delta: FloatTensor<Self>,
