@@ -35,32 +35,36 @@ impl Backend {
     }
 }
 
-/// wgpu's default adapter, checked by one tiny round trip: wgpu panics deep inside when no adapter
-/// exists, which becomes an error that says what to install.
+/// wgpu's default adapter, checked once per process by a tiny round trip: wgpu panics deep inside
+/// when no adapter exists, which becomes an error that says what to install. (Once, because the probe
+/// silences the process-wide panic hook while it runs; concurrent probes would leave it silenced.)
 #[cfg(feature = "wgpu")]
 fn wgpu_device() -> Result<Device> {
+    static PROBE: std::sync::OnceLock<std::result::Result<(), String>> = std::sync::OnceLock::new();
     let device = Device::wgpu(burn::tensor::DeviceKind::DefaultDevice);
     let probe = device.clone();
-    let quiet = std::panic::take_hook();
-    std::panic::set_hook(Box::new(|_| {}));
-    let result = std::panic::catch_unwind(move || {
-        Tensor::<1>::from_floats([1.0], &probe)
-            .add_scalar(1.0)
-            .into_data()
-    });
-    std::panic::set_hook(quiet);
-    match result {
-        Ok(_) => Ok(device),
-        Err(panic) => {
-            let why = panic
+    let outcome = PROBE.get_or_init(move || {
+        let hook = std::panic::take_hook();
+        std::panic::set_hook(Box::new(|_| {}));
+        let result = std::panic::catch_unwind(move || {
+            Tensor::<1>::from_floats([1.0], &probe)
+                .add_scalar(1.0)
+                .into_data()
+        });
+        std::panic::set_hook(hook);
+        result.map(|_| ()).map_err(|panic| {
+            panic
                 .downcast_ref::<String>()
                 .cloned()
                 .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
-                .unwrap_or_else(|| "unknown failure".into());
-            Err(ModelError::BackendUnavailable(format!(
-                "wgpu found no usable GPU adapter ({why}); install a Vulkan driver (a GPU's, or \
-                 Mesa's software one: `apt-get install mesa-vulkan-drivers libvulkan1`)"
-            )))
-        }
+                .unwrap_or_else(|| "unknown failure".into())
+        })
+    });
+    match outcome {
+        Ok(()) => Ok(device),
+        Err(why) => Err(ModelError::BackendUnavailable(format!(
+            "wgpu found no usable GPU adapter ({why}); install a Vulkan driver (a GPU's, or Mesa's \
+             software one: `apt-get install mesa-vulkan-drivers libvulkan1`)"
+        ))),
     }
 }

@@ -1,6 +1,6 @@
 //! The custom ops against the plain-Rust reference (`ronet_data::neighbors`, `ops::host`) on every
-//! CPU backend (and on wgpu with `--features wgpu`), gathers backpropagating on autodiff, and the scan's backward against finite
-//! differences and the autodiff of the naive loop.
+//! CPU backend (and on wgpu with `--features wgpu`), gathers backpropagating on autodiff, and the
+//! scan's backward against finite differences and the autodiff of the naive loop.
 
 use burn::prelude::*;
 use rand::{Rng, SeedableRng};
