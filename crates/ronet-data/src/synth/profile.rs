@@ -69,9 +69,16 @@ pub struct Profile {
     pub detection_softness_db: f64,
     /// Antenna gain loss at the edge of the azimuth FoV (dB, quadratic in azimuth).
     pub edge_gain_loss_db: f64,
+    /// Per-frame (white) measurement noise.
     pub range_noise_m: f64,
     pub azimuth_noise_deg: f64,
     pub elevation_noise_deg: f64,
+    /// Measurement errors that stay with a scatterer while its speckle cell (2° of aspect, 1.5 m of
+    /// range) does: consecutive frames see it at the same wrong place, as a real radar does (glint
+    /// from other scatterers in the resolution cell, ground multipath in elevation).
+    pub range_bias_m: f64,
+    pub azimuth_bias_deg: f64,
+    pub elevation_bias_deg: f64,
     pub velocity_noise_mps: f64,
     /// Speckle: std of a scatterer's RCS fluctuation (dB), fixed per 2° of aspect and 1.5 m of range.
     pub rcs_fluctuation_db: f64,
@@ -135,7 +142,13 @@ impl Profile {
             edge_gain_loss_db: 35.0,
             range_noise_m: 0.08,
             azimuth_noise_deg: 0.2,
-            elevation_noise_deg: 1.0,
+            elevation_noise_deg: 0.3,
+            // Calibrated against icp-po2po and kiss on the real clips (README, "Results"): white
+            // elevation noise alone (1°) made frame-to-frame ICP rotation twice as bad as on real
+            // data, and kiss translation three times too good.
+            range_bias_m: 0.0,
+            azimuth_bias_deg: 1.0,
+            elevation_bias_deg: 1.0,
             velocity_noise_mps: 0.04,
             rcs_fluctuation_db: 1.5,
             facade_ghost_prob: 0.25,
@@ -158,6 +171,8 @@ impl Profile {
                 range_noise_m: 0.03,
                 azimuth_noise_deg: 0.1,
                 elevation_noise_deg: 0.5,
+                azimuth_bias_deg: 0.0,
+                elevation_bias_deg: 0.0,
                 facade_ghost_prob: 0.0,
                 ground_ghost_prob: 0.0,
                 clutter_per_frame: 2.0,

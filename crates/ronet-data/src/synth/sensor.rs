@@ -33,6 +33,8 @@ struct Return {
     point: Vector3<f64>,
     velocity: Vector3<f64>,
     rcs: f64,
+    /// The part of the measurement error that stays with the scatterer while its speckle cell does.
+    bias: MeasurementBias,
     is_static: bool,
     /// Off a vehicle or person: bright, curved bodies whose returns bounce off walls.
     road_user: bool,
@@ -76,21 +78,51 @@ pub struct Scan<'a> {
 const SPECKLE_ASPECT_RAD: f64 = 0.035; // 2 degrees
 const SPECKLE_RANGE_M: f64 = 1.5;
 
+/// Range, azimuth and elevation errors that stay with a scatterer while its speckle cell does.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct MeasurementBias {
+    range_m: f64,
+    azimuth_rad: f64,
+    elevation_rad: f64,
+}
+
+/// What a scatterer's speckle cell fixes: all of it is a function of the geometry, not of time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Speckle {
+    /// Standard-normal RCS fluctuation.
+    fluctuation: f64,
+    /// Uniform draw against the detection probability.
+    draw: f64,
+    /// Standard-normal range, azimuth and elevation errors: the estimates are biased by the other
+    /// scatterers in the same resolution cell (glint), ground multipath and the antenna pattern, all
+    /// of which change with the geometry, not from frame to frame.
+    range: f64,
+    azimuth: f64,
+    elevation: f64,
+}
+
 /// A scatterer's speckle seen from `aspect` (world angle from the scatterer to the radar) at
-/// `range`: `(standard-normal RCS fluctuation, uniform detection draw)`. Real speckle is a fixed
-/// function of the geometry, not of time: a radar standing still sees the same returns frame after
-/// frame, and a moving one sees them change as the aspect and range change. Each scatterer's grid of
-/// cells is offset by its own seed, so cells do not switch for every scatterer at once.
-fn speckle(seed: u64, aspect: f64, range: f64) -> (f64, f64) {
+/// `range`. Real speckle is a fixed function of the geometry, not of time: a radar standing still
+/// sees the same returns frame after frame, and a moving one sees them change as the aspect and
+/// range change. Each scatterer's grid of cells is offset by its own seed, so cells do not switch
+/// for every scatterer at once.
+fn speckle(seed: u64, aspect: f64, range: f64) -> Speckle {
     let offset = |k: u64| (splitmix(seed ^ k) >> 11) as f64 / (1u64 << 53) as f64;
     let a = (aspect / SPECKLE_ASPECT_RAD + offset(1)).floor() as i64;
     let r = (range / SPECKLE_RANGE_M + offset(2)).floor() as i64;
     let key =
         splitmix(seed ^ splitmix(a as u64 ^ 0x9e37_79b9_7f4a_7c15) ^ splitmix((r as u64) << 1));
     let unit = |k: u64| ((splitmix(key ^ k) >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
-    // Box–Muller for the fluctuation.
-    let gauss = (-2.0 * unit(3).ln()).sqrt() * (std::f64::consts::TAU * unit(4)).cos();
-    (gauss, unit(5))
+    // Box–Muller for the two normals.
+    let gauss =
+        |a: u64, b: u64| (-2.0 * unit(a).ln()).sqrt() * (std::f64::consts::TAU * unit(b)).cos();
+    Speckle {
+        fluctuation: gauss(3, 4),
+        draw: unit(5),
+        range: gauss(6, 7),
+        azimuth: gauss(8, 9),
+        elevation: gauss(10, 11),
+    }
 }
 
 /// SplitMix64 finaliser: a well-mixed 64-bit hash.
@@ -274,14 +306,19 @@ impl Scan<'_> {
                 let d = self.origin().xy() - c.pos;
                 d.y.atan2(d.x)
             };
-            let (fluctuation, draw) = speckle(c.speckle_seed, aspect, c.range);
-            let rcs = c.rcs_dbsm + fluctuation * p.rcs_fluctuation_db;
-            if draw < self.detection_probability(rcs, c.range, az, strength) {
+            let speckle = speckle(c.speckle_seed, aspect, c.range);
+            let rcs = c.rcs_dbsm + speckle.fluctuation * p.rcs_fluctuation_db;
+            if speckle.draw < self.detection_probability(rcs, c.range, az, strength) {
                 let is_static = o.velocity.norm() == 0.0;
                 out.push(Return {
                     point: Vector3::new(c.pos.x, c.pos.y, c.z),
                     velocity: Vector3::new(o.velocity.x, o.velocity.y, 0.0),
                     rcs,
+                    bias: MeasurementBias {
+                        range_m: speckle.range * p.range_bias_m,
+                        azimuth_rad: speckle.azimuth * p.azimuth_bias_deg.to_radians(),
+                        elevation_rad: speckle.elevation * p.elevation_bias_deg.to_radians(),
+                    },
                     is_static,
                     road_user: o.material.is_road_user(),
                 });
@@ -297,6 +334,7 @@ impl Scan<'_> {
                     point: Vector3::new(g.x, g.y, 0.0),
                     velocity: Vector3::zeros(),
                     rcs,
+                    bias: MeasurementBias::default(),
                     is_static: true,
                     road_user: false,
                 });
@@ -332,6 +370,7 @@ impl Scan<'_> {
                 point: Vector3::new(m.x, m.y, r.point.z),
                 velocity: Vector3::new(vel.x, vel.y, 0.0),
                 rcs: r.rcs - 8.0 + normal(rng, 3.0),
+                bias: r.bias,
                 is_static: r.is_static,
                 road_user: false,
             });
@@ -371,6 +410,7 @@ impl Scan<'_> {
                 point,
                 velocity,
                 rcs: -37.0 + normal(rng, 6.0),
+                bias: MeasurementBias::default(),
                 is_static: false,
                 road_user: false,
             });
@@ -382,12 +422,16 @@ impl Scan<'_> {
         let p = self.profile;
         let radar_from_odom = inverse(&self.odom_from_radar);
         let local = (radar_from_odom * r.point.push(1.0)).xyz();
-        let range = local.norm() + normal(rng, p.range_noise_m);
+        let range = local.norm() + r.bias.range_m + normal(rng, p.range_noise_m);
         if range < MIN_RANGE_M {
             return None;
         }
-        let az = local.y.atan2(local.x) + normal(rng, p.azimuth_noise_deg.to_radians());
-        let el = (local.z / local.norm()).asin() + normal(rng, p.elevation_noise_deg.to_radians());
+        let az = local.y.atan2(local.x)
+            + r.bias.azimuth_rad
+            + normal(rng, p.azimuth_noise_deg.to_radians());
+        let el = (local.z / local.norm()).asin()
+            + r.bias.elevation_rad
+            + normal(rng, p.elevation_noise_deg.to_radians());
         let unit = Vector3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
         let xyz = range * unit;
         // Radial velocity of the true point relative to the radar (positive = receding).
@@ -440,6 +484,106 @@ fn nearest_facade(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::synth::ego::{EgoSample, odom_from_radar};
+    use rand::SeedableRng;
+
+    /// One scan 30 m down a generated street, standing still, with only the measurement error of
+    /// `profile` (no clutter, ghosts, ground returns or traffic, all of which draw from the RNG).
+    fn standing_scan(profile: &Profile, rng_seed: u64) -> Vec<Detection> {
+        let p = Profile {
+            moving_cars_per_100m: 0.0,
+            cyclists_per_100m: 0.0,
+            pedestrians_per_100m: 0.0,
+            facade_ghost_prob: 0.0,
+            ground_ghost_prob: 0.0,
+            ground_return_prob: 0.0,
+            clutter_per_frame: 0.0,
+            ..profile.clone()
+        };
+        let world = World::generate(&p, 200.0, 10.0, &mut ChaCha8Rng::seed_from_u64(3));
+        let e = EgoSample {
+            time_s: 0.0,
+            s: 30.0,
+            speed_mps: 0.0,
+            pitch: 0.0,
+            roll: 0.0,
+        };
+        let scan = Scan {
+            profile: &p,
+            odom_from_radar: odom_from_radar(&world.route, &e),
+            radar_velocity: Vector3::zeros(),
+            degraded: false,
+        };
+        scan.run(
+            &world,
+            &world.at_time(0.0),
+            &mut ChaCha8Rng::seed_from_u64(rng_seed),
+        )
+    }
+
+    fn angles(d: &Detection) -> (f64, f64) {
+        let [x, y, z] = d.xyz.map(f64::from);
+        (y.atan2(x), (z / (x * x + y * y + z * z).sqrt()).asin())
+    }
+
+    #[test]
+    fn measurement_biases_stay_with_the_scatterer_and_white_noise_does_not() {
+        let exact = Profile {
+            range_noise_m: 0.0,
+            azimuth_noise_deg: 0.0,
+            elevation_noise_deg: 0.0,
+            range_bias_m: 0.0,
+            azimuth_bias_deg: 0.0,
+            elevation_bias_deg: 0.0,
+            ..Profile::preset(super::super::profile::ProfileName::VodLike)
+        };
+        let biased = Profile {
+            azimuth_bias_deg: 1.0,
+            elevation_bias_deg: 1.0,
+            ..exact.clone()
+        };
+        let truth = standing_scan(&exact, 1);
+        assert!(truth.len() > 100, "{} detections", truth.len());
+        // Two frames of a radar standing still (another RNG for the second): the biased points are
+        // where they were, so frame-to-frame they look noise-free ... (The RNG still decides which
+        // returns pass through foliage, so compare the points both frames have.)
+        let sorted = |d: &[Detection]| {
+            let mut xyz: Vec<[u32; 3]> = d.iter().map(|d| d.xyz.map(f32::to_bits)).collect();
+            xyz.sort_unstable();
+            xyz
+        };
+        let common = |a: &[[u32; 3]], b: &[[u32; 3]]| {
+            a.iter().filter(|p| b.binary_search(p).is_ok()).count() as f64 / a.len() as f64
+        };
+        let (first, second) = (standing_scan(&biased, 1), standing_scan(&biased, 2));
+        assert_eq!(first.len(), truth.len());
+        let same = common(&sorted(&first), &sorted(&second));
+        assert!(same > 0.8, "only {same} of the points are where they were");
+        // ... but they are off the truth by about the bias in each angle.
+        let n = truth.len() as f64;
+        let (mut az2, mut el2) = (0.0, 0.0);
+        for (t, b) in truth.iter().zip(&first) {
+            let ((at, et), (ab, eb)) = (angles(t), angles(b));
+            az2 += (ab - at).powi(2) / n;
+            el2 += (eb - et).powi(2) / n;
+        }
+        let (az_std, el_std) = (az2.sqrt().to_degrees(), el2.sqrt().to_degrees());
+        assert!((0.8..1.2).contains(&az_std), "azimuth error std {az_std}°");
+        assert!(
+            (0.8..1.2).contains(&el_std),
+            "elevation error std {el_std}°"
+        );
+        // White noise is drawn anew each frame.
+        let white = Profile {
+            elevation_noise_deg: 1.0,
+            ..exact
+        };
+        let (a, b) = (
+            sorted(&standing_scan(&white, 1)),
+            sorted(&standing_scan(&white, 2)),
+        );
+        assert_eq!(common(&a, &b), 0.0);
+    }
 
     #[test]
     fn speckle_is_fixed_by_the_geometry_and_well_distributed() {
@@ -452,17 +596,37 @@ mod tests {
         );
         assert_ne!(speckle(7, 0.3, 20.0), speckle(8, 0.3, 20.0));
         let n = 20_000;
-        let draws: Vec<(f64, f64)> = (0..n).map(|i| speckle(i, 0.1 * i as f64, 30.0)).collect();
-        let below_half = draws.iter().filter(|d| d.1 < 0.5).count() as f64 / n as f64;
-        let mean = draws.iter().map(|d| d.0).sum::<f64>() / n as f64;
-        let var = draws.iter().map(|d| (d.0 - mean).powi(2)).sum::<f64>() / n as f64;
+        let draws: Vec<Speckle> = (0..n).map(|i| speckle(i, 0.1 * i as f64, 30.0)).collect();
+        let below_half = draws.iter().filter(|d| d.draw < 0.5).count() as f64 / n as f64;
         assert!(
             (below_half - 0.5).abs() < 0.02,
             "uniform draw: {below_half}"
         );
+        let moments = |x: &dyn Fn(&Speckle) -> f64| {
+            let mean = draws.iter().map(x).sum::<f64>() / n as f64;
+            let var = draws.iter().map(|d| (x(d) - mean).powi(2)).sum::<f64>() / n as f64;
+            (mean, var)
+        };
+        for (name, (mean, var)) in [
+            ("fluctuation", moments(&|d| d.fluctuation)),
+            ("range", moments(&|d| d.range)),
+            ("azimuth", moments(&|d| d.azimuth)),
+            ("elevation", moments(&|d| d.elevation)),
+        ] {
+            assert!(
+                mean.abs() < 0.03 && (var - 1.0).abs() < 0.05,
+                "{name} not standard normal: mean {mean}, var {var}"
+            );
+        }
+        // The two normals are independent draws, not one reused.
+        let cov = draws
+            .iter()
+            .map(|d| d.fluctuation * d.elevation)
+            .sum::<f64>()
+            / n as f64;
         assert!(
-            mean.abs() < 0.03 && (var - 1.0).abs() < 0.05,
-            "normal: mean {mean}, var {var}"
+            cov.abs() < 0.03,
+            "fluctuation and elevation correlate: {cov}"
         );
     }
 }
