@@ -6,7 +6,7 @@ use std::path::Path;
 
 use nalgebra::{DMatrix, DVector, Vector3};
 use ronet_data::geometry::{inverse, translation};
-use ronet_data::synth::{FRAME_RATE_HZ, ProfileName, SynthOptions, generate};
+use ronet_data::synth::{FRAME_RATE_HZ, ProfileName, SynthOptions, generate, is_current};
 use ronet_data::{Field, Split, load_sequences};
 
 fn options(profile: ProfileName, sequences: usize, frames: usize, seed: u64) -> SynthOptions {
@@ -60,6 +60,29 @@ fn same_seed_gives_byte_identical_trees() {
         ta.get("radar/training/velodyne/00000.bin"),
         tc.get("radar/training/velodyne/00000.bin")
     );
+}
+
+#[test]
+fn a_tree_is_current_only_for_the_options_and_simulator_that_wrote_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("t");
+    let written = options(ProfileName::VodLike, 1, 3, 0);
+    assert!(!is_current(&root, &written), "no tree yet");
+    generate(&root, &written, false).unwrap();
+    assert!(is_current(&root, &written));
+    assert!(!is_current(&root, &options(ProfileName::VodLike, 1, 3, 1)));
+    assert!(!is_current(&root, &options(ProfileName::Easy, 1, 3, 0)));
+    // A tree from before the simulator version was recorded (or from another version).
+    let meta = root.join("synth.toml");
+    let text = std::fs::read_to_string(&meta).unwrap();
+    let older: String = text
+        .lines()
+        .filter(|l| !l.starts_with("simulator ="))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    assert_ne!(older, text, "synth.toml records the simulator version");
+    std::fs::write(&meta, older).unwrap();
+    assert!(!is_current(&root, &written));
 }
 
 #[test]

@@ -268,20 +268,39 @@ fn write_tree(
         &root.join(crate::clips::CLIPS_FILE),
         table.to_toml().as_bytes(),
     )?;
-    let meta = toml::to_string(&SynthMeta {
-        options: options.clone(),
-        profile: options.profile(),
-    })
-    .expect("synth settings serialise");
-    write_file(&root.join("synth.toml"), meta.as_bytes())?;
+    write_file(&root.join(META_FILE), SynthMeta::of(options).as_bytes())?;
     Ok(acc.finish())
 }
+
+/// The simulator's behaviour version, written into every tree's `synth.toml`: bump it whenever the
+/// same options would produce different data (2: measurement biases fixed per speckle cell).
+pub const SIMULATOR_VERSION: u32 = 2;
+
+const META_FILE: &str = "synth.toml";
 
 /// `synth.toml`: the exact settings a tree was generated with.
 #[derive(Debug, Serialize)]
 struct SynthMeta {
+    simulator: u32,
     options: SynthOptions,
     profile: Profile,
+}
+
+impl SynthMeta {
+    fn of(options: &SynthOptions) -> String {
+        toml::to_string(&SynthMeta {
+            simulator: SIMULATOR_VERSION,
+            options: options.clone(),
+            profile: options.profile(),
+        })
+        .expect("synth settings serialise")
+    }
+}
+
+/// Whether the tree at `root` is what `generate(root, options, ..)` would write now: false when it
+/// has no `synth.toml`, or one from other options, another profile or an older simulator.
+pub fn is_current(root: &Path, options: &SynthOptions) -> bool {
+    std::fs::read_to_string(root.join(META_FILE)).is_ok_and(|text| text == SynthMeta::of(options))
 }
 
 fn to_cloud(detections: &[Detection]) -> PointCloud {

@@ -1,6 +1,7 @@
 //! The quickstart: `cargo run --release -p ronet-train --bin quickstart`.
 //!
-//! 1. generates synthetic VoD data in `data/synth-vod` if it is not there (seed 0, `vod-like`);
+//! 1. generates synthetic VoD data in `data/synth-vod` if it is not there, or replaces it when its
+//!    `synth.toml` is from another simulator version or other settings (seed 0, `vod-like`);
 //! 2. trains the `small` model with `configs/quickstart.toml` (time-bounded) into `runs/quickstart`;
 //! 3. evaluates its best checkpoint on the synthetic test split next to the zero-motion and
 //!    constant-velocity predictors and ICP point-to-point, prints the table and writes the report
@@ -15,7 +16,7 @@ use anyhow::Context as _;
 use burn::prelude::*;
 use clap::Parser;
 use ronet_data::load_sequences;
-use ronet_data::synth::{ProfileName, SynthOptions, generate};
+use ronet_data::synth::{ProfileName, SynthOptions, generate, is_current};
 use ronet_eval::Protocol;
 use ronet_eval::baselines::{BaselineConfig, Method, mean_step};
 use ronet_eval::learned::evaluate_checkpoint;
@@ -39,18 +40,26 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     let started = Instant::now();
     let config = TrainConfig::read(&cli.config)?;
     let root = &config.data.root;
-    if root.join("synth.toml").is_file() {
+    let options = SynthOptions {
+        profile: ProfileName::VodLike,
+        custom: None,
+        sequences: 5,
+        frames: 300,
+        seed: 0,
+    };
+    if is_current(root, &options) {
         eprintln!("[1/3] synthetic data: using {}", root.display());
     } else {
-        eprintln!("[1/3] synthetic data: generating {} ...", root.display());
-        let options = SynthOptions {
-            profile: ProfileName::VodLike,
-            custom: None,
-            sequences: 5,
-            frames: 300,
-            seed: 0,
+        // A tree from an older simulator (or other settings) is replaced: the results below are
+        // only comparable to the README's on the data the current simulator writes.
+        let replace = root.join("synth.toml").is_file();
+        let verb = if replace {
+            "regenerating (it is from another simulator version or other settings)"
+        } else {
+            "generating"
         };
-        let report = generate(root, &options, false)
+        eprintln!("[1/3] synthetic data: {verb} {} ...", root.display());
+        let report = generate(root, &options, replace)
             .with_context(|| format!("generating {}", root.display()))?;
         eprintln!(
             "      wrote {} frames in {:.1} s",
