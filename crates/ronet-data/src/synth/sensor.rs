@@ -1,5 +1,6 @@
 //! The radar model: ray casting with occlusion, detection probability from RCS and range, noise in
-//! range/azimuth/elevation, speckle (RCS fluctuation and detection fixed by the viewing geometry),
+//! range/azimuth/elevation, speckle (RCS fluctuation, detection and angle/range biases fixed by the
+//! viewing geometry),
 //! Doppler, multipath ghosts and clutter.
 
 use nalgebra::{Vector2, Vector3};
@@ -113,7 +114,7 @@ fn speckle(seed: u64, aspect: f64, range: f64) -> Speckle {
     let key =
         splitmix(seed ^ splitmix(a as u64 ^ 0x9e37_79b9_7f4a_7c15) ^ splitmix((r as u64) << 1));
     let unit = |k: u64| ((splitmix(key ^ k) >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
-    // Box–Muller for the two normals.
+    // Box–Muller, one pair of uniforms per normal.
     let gauss =
         |a: u64, b: u64| (-2.0 * unit(a).ln()).sqrt() * (std::f64::consts::TAU * unit(b)).cos();
     Speckle {
