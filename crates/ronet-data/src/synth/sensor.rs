@@ -1,7 +1,6 @@
 //! The radar model: ray casting with occlusion, detection probability from RCS and range, noise in
 //! range/azimuth/elevation, speckle (RCS fluctuation, detection and angle/range biases fixed by the
-//! viewing geometry),
-//! Doppler, multipath ghosts and clutter.
+//! viewing geometry), Doppler, multipath ghosts and clutter.
 
 use nalgebra::{Vector2, Vector3};
 use rand::Rng;
