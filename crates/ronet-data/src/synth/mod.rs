@@ -276,7 +276,8 @@ fn write_tree(
 /// same options would produce different data (2: measurement biases fixed per speckle cell).
 pub const SIMULATOR_VERSION: u32 = 2;
 
-const META_FILE: &str = "synth.toml";
+/// The file in a tree's root that records how it was generated.
+pub const META_FILE: &str = "synth.toml";
 
 /// `synth.toml`: the exact settings a tree was generated with.
 #[derive(Debug, Serialize)]

@@ -16,7 +16,7 @@ use anyhow::Context as _;
 use burn::prelude::*;
 use clap::Parser;
 use ronet_data::load_sequences;
-use ronet_data::synth::{ProfileName, SynthOptions, generate, is_current};
+use ronet_data::synth::{META_FILE, ProfileName, SynthOptions, generate, is_current};
 use ronet_eval::Protocol;
 use ronet_eval::baselines::{BaselineConfig, Method, mean_step};
 use ronet_eval::learned::evaluate_checkpoint;
@@ -52,7 +52,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     } else {
         // A tree from an older simulator (or other settings) is replaced: the results below are
         // only comparable to the README's on the data the current simulator writes.
-        let replace = root.join("synth.toml").is_file();
+        let replace = root.join(META_FILE).is_file();
         let verb = if replace {
             "regenerating (it is from another simulator version or other settings)"
         } else {
