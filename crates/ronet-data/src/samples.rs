@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::cloud::Field;
 use crate::error::Result;
-use crate::geometry::{Pose, inverse, pose_from_ypr, transform_point};
+use crate::geometry::{Pose, inverse, pose_from_ypr, rotation_angle, transform_point};
 use crate::preprocess::{PreprocessConfig, SampledFrame};
 use crate::sequence::Sequence;
 
@@ -56,6 +56,13 @@ impl ClipRef {
         } else {
             (k, k + 1)
         }
+    }
+
+    /// `target_from_source` of the clip's j-th pair in `sequence` (the clip's own sequence):
+    /// `poses[k] = first_from_k`, so it is `inv(P_t) · P_s` in either direction.
+    pub fn target_from_source(&self, sequence: &Sequence, j: usize) -> Pose {
+        let (s, t) = self.frames(sequence.len(), j);
+        inverse(&sequence.poses[t]) * sequence.poses[s]
     }
 }
 
@@ -192,6 +199,39 @@ pub fn epoch_order(n: usize, seed: u64, epoch: u64) -> Vec<usize> {
     order
 }
 
+/// A seeded order of `0..weights.len()` for one epoch in which index i comes early with odds
+/// proportional to `weights[i]` (weighted sampling without replacement, Efraimidis–Spirakis: sort by
+/// `ln(u) / w` for uniform u), so the first clips of an epoch over-represent the heavy ones and a full
+/// epoch still visits every clip once. Equal weights give a uniform random order (not the one of
+/// [`epoch_order`]).
+///
+/// # Panics
+/// If a weight is not finite and positive.
+pub fn weighted_epoch_order(weights: &[f64], seed: u64, epoch: u64) -> Vec<usize> {
+    let mut rng = clip_rng(seed, epoch, u64::MAX);
+    let mut keyed: Vec<(f64, usize)> = weights
+        .iter()
+        .enumerate()
+        .map(|(i, &w)| {
+            assert!(w.is_finite() && w > 0.0, "clip weight {w} of clip {i}");
+            // u in (0, 1]: ln(u) is finite and ≤ 0.
+            let u = 1.0 - rng.random::<f64>();
+            (u.ln() / w, i)
+        })
+        .collect();
+    keyed.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    keyed.into_iter().map(|(_, i)| i).collect()
+}
+
+/// Mean rotation angle per pair of a clip, in degrees (the same for a clip and its reversal).
+pub fn clip_rotation_deg(sequences: &[Sequence], clip: &ClipRef) -> f64 {
+    let seq = &sequences[clip.sequence];
+    let total: f64 = (0..clip.len)
+        .map(|j| rotation_angle(&clip.target_from_source(seq, j)).to_degrees())
+        .sum();
+    total / clip.len as f64
+}
+
 /// Sequences plus the preprocessing that turns their frames into samples.
 #[derive(Debug, Clone)]
 pub struct Dataset {
@@ -280,12 +320,10 @@ impl Dataset {
                 reverse_velocities(&mut source);
                 reverse_velocities(&mut target);
             }
-            // poses[k] = first_from_k, so target_from_source = inv(P_t) · P_s in either direction.
-            let target_from_source = inverse(&seq.poses[t]) * seq.poses[s];
             let mut pair = PairSample {
                 source,
                 target,
-                target_from_source,
+                target_from_source: clip.target_from_source(seq, j),
             };
             if let Some(a) = &offset {
                 let which = if rng.random::<bool>() {

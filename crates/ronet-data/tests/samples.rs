@@ -5,7 +5,10 @@ mod common;
 use common::write_folder;
 use nalgebra::Vector3;
 use ronet_data::geometry::{Pose, inverse, pose_from_ypr, transform_point};
-use ronet_data::samples::{PairFrame, apply_offset, clip_refs, clip_rng, epoch_order};
+use ronet_data::samples::{
+    PairFrame, apply_offset, clip_refs, clip_rng, clip_rotation_deg, epoch_order,
+    weighted_epoch_order,
+};
 use ronet_data::{AugmentConfig, Dataset, PairSample, PreprocessConfig, load_sequences};
 
 /// A static scene seen from a car that drives and turns: frame k holds the world points in radar k.
@@ -238,4 +241,46 @@ fn flipped_clip_negates_radial_velocities() {
         clip.pairs[0].source.features,
         data.frame(0, 0, None).unwrap().features
     );
+}
+
+#[test]
+fn a_weighted_epoch_order_visits_every_clip_once_and_heavy_clips_first() {
+    // Clip 0..10 weigh 10, the other 90 weigh 1: a tenth of the clips, half of the weight.
+    let weights: Vec<f64> = (0..100).map(|i| if i < 10 { 10.0 } else { 1.0 }).collect();
+    let mut heavy_in_first_ten = 0;
+    for epoch in 0..200 {
+        let order = weighted_epoch_order(&weights, 7, epoch);
+        let mut sorted = order.clone();
+        sorted.sort_unstable();
+        assert_eq!(sorted, (0..100).collect::<Vec<_>>(), "not a permutation");
+        heavy_in_first_ten += order[..10].iter().filter(|&&i| i < 10).count();
+    }
+    // Uniform order: 1 heavy clip among the first ten on average; weighted: about five.
+    let mean = heavy_in_first_ten as f64 / 200.0;
+    assert!(
+        (4.0..7.0).contains(&mean),
+        "{mean} heavy clips among the first ten"
+    );
+    assert_eq!(
+        weighted_epoch_order(&weights, 7, 3),
+        weighted_epoch_order(&weights, 7, 3)
+    );
+    assert_ne!(
+        weighted_epoch_order(&weights, 7, 3),
+        weighted_epoch_order(&weights, 7, 4)
+    );
+}
+
+#[test]
+fn a_clip_rotation_is_its_mean_angle_per_pair_in_either_direction() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = moving_sequence(dir.path(), 12);
+    // The car turns 0.02 rad per frame.
+    for clip in clip_refs(&data.sequences, 5, true) {
+        let deg = clip_rotation_deg(&data.sequences, &clip);
+        assert!(
+            (deg - 0.02f64.to_degrees()).abs() < 1e-9,
+            "{deg} for {clip:?}"
+        );
+    }
 }

@@ -71,6 +71,11 @@ pub struct TrainingConfig {
     pub max_minutes: f64,
     /// Also write the resumable `last/` checkpoint every this many steps (0 = at epoch ends only).
     pub checkpoint_every_steps: usize,
+    /// Draw each epoch's clips with odds `1 + turn_weight_per_deg × (the clip's mean rotation per
+    /// pair in degrees)` instead of uniformly (0, the default); with `max_steps_per_epoch` an epoch
+    /// then sees the turns more often than the straight stretches that make most of a drive.
+    #[serde(default)]
+    pub turn_weight_per_deg: f64,
 }
 
 /// `[validation]`: the real metric on the validation sequences after every `every_epochs` epochs
@@ -120,6 +125,10 @@ impl TrainConfig {
             (t.batch_clips > 0, "training.batch_clips must be at least 1"),
             (t.clip_len > 0, "training.clip_len must be at least 1"),
             (t.max_minutes >= 0.0, "training.max_minutes must be >= 0"),
+            (
+                t.turn_weight_per_deg >= 0.0 && t.turn_weight_per_deg.is_finite(),
+                "training.turn_weight_per_deg must be >= 0",
+            ),
             (o.lr > 0.0 && o.lr.is_finite(), "optimizer.lr must be > 0"),
             (
                 o.lr_decay > 0.0 && o.lr_decay <= 1.0,

@@ -13,7 +13,9 @@ use std::time::Instant;
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
-use ronet_data::samples::{ClipRef, ClipSample, clip_refs, clip_rng, epoch_order};
+use ronet_data::samples::{
+    ClipRef, ClipSample, clip_refs, clip_rng, clip_rotation_deg, epoch_order, weighted_epoch_order,
+};
 use ronet_data::{Dataset, SplitSelection, load_sequences};
 use ronet_eval::Protocol;
 use ronet_eval::learned::evaluate_odometer;
@@ -55,6 +57,8 @@ struct Setup {
     train: Dataset,
     validation: Dataset,
     clips: Vec<ClipRef>,
+    /// Sampling odds of the clips (`training.turn_weight_per_deg`); `None` = uniform.
+    clip_weights: Option<Vec<f64>>,
     protocol: Protocol,
 }
 
@@ -79,8 +83,16 @@ fn setup(config: &TrainConfig, config_path: &Path) -> Result<Setup> {
             ),
         });
     }
+    let per_deg = config.training.turn_weight_per_deg;
+    let clip_weights = (per_deg > 0.0).then(|| {
+        clips
+            .iter()
+            .map(|clip| 1.0 + per_deg * clip_rotation_deg(&train, clip))
+            .collect()
+    });
     Ok(Setup {
         model_config,
+        clip_weights,
         train: Dataset::new(train, preprocess.clone())?,
         validation: Dataset::new(validation, preprocess)?,
         clips,
@@ -285,7 +297,10 @@ pub fn train(config: &TrainConfig, config_path: &Path, options: &TrainOptions) -
     while state.epoch < t.epochs && !state.stopped_by_time {
         let epoch = state.epoch;
         let lr = config.learning_rate(epoch);
-        let order = epoch_order(setup.clips.len(), config.seed, epoch as u64);
+        let order = match &setup.clip_weights {
+            Some(weights) => weighted_epoch_order(weights, config.seed, epoch as u64),
+            None => epoch_order(setup.clips.len(), config.seed, epoch as u64),
+        };
         step_bar.set_length(steps_per_epoch as u64);
         step_bar.set_position(state.step_in_epoch as u64);
         let epoch_started = Instant::now();

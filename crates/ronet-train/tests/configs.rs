@@ -99,6 +99,12 @@ fn unknown_keys_and_bad_values_name_the_file() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("optimizer.lr"), "{err}");
+    let bad_weight = text.replace("turn_weight_per_deg = 0.0", "turn_weight_per_deg = -2.0");
+    assert_ne!(bad_weight, text);
+    let err = TrainConfig::parse(&bad_weight, path)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("training.turn_weight_per_deg"), "{err}");
     let err = TrainConfig::parse(
         &text.replace("[model.overrides]", "[model.overrides]\nnum_pointz = 3"),
         path,

@@ -195,6 +195,8 @@ fn resume_from_a_mid_epoch_checkpoint_is_exact() {
         c.training.epochs = 1;
         c.training.max_steps_per_epoch = 5;
         c.training.checkpoint_every_steps = 2;
+        // The turn-weighted clip order must be as reproducible as the uniform one.
+        c.training.turn_weight_per_deg = 2.0;
     });
     let whole = dir.path().join("whole");
     train(&config, &path, &options(&whole)).unwrap();
