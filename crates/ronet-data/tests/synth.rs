@@ -7,7 +7,7 @@ use std::path::Path;
 use nalgebra::{DMatrix, DVector, Vector3};
 use ronet_data::geometry::{inverse, translation};
 use ronet_data::synth::{FRAME_RATE_HZ, ProfileName, SynthOptions, generate, is_current};
-use ronet_data::{Field, Split, load_sequences};
+use ronet_data::{Field, Sequence, Split, load_sequences};
 
 fn options(profile: ProfileName, sequences: usize, frames: usize, seed: u64) -> SynthOptions {
     SynthOptions {
@@ -111,6 +111,23 @@ fn synthetic_tree_reads_back_as_vod_with_its_clips() {
     );
 }
 
+/// The radar velocity of frame k solved from its points: `v_r − v_r_compensated = −r̂ · v_radar`.
+fn doppler_velocity(seq: &Sequence, k: usize) -> Vector3<f64> {
+    let column = |field| seq.fields.iter().position(|&f| f == field).unwrap();
+    let (vr, vc) = (column(Field::VR), column(Field::VRCompensated));
+    let cloud = seq.read_frame(k).unwrap();
+    let n = cloud.len();
+    let mut a = DMatrix::zeros(n, 3);
+    let mut b = DVector::zeros(n);
+    for i in 0..n {
+        let p = Vector3::from(cloud.xyz(i).map(f64::from));
+        a.set_row(i, &(-p / p.norm()).transpose());
+        b[i] = (cloud.point(i)[vr] - cloud.point(i)[vc]) as f64;
+    }
+    let x = a.svd(true, true).solve(&b, 1e-9).unwrap();
+    Vector3::new(x[0], x[1], x[2])
+}
+
 #[test]
 fn doppler_agrees_with_the_ground_truth_motion() {
     // v_r − v_r_compensated = −r̂ · v_radar for every point: solving for v_radar must give the motion
@@ -119,21 +136,9 @@ fn doppler_agrees_with_the_ground_truth_motion() {
     let out = dir.path().join("s");
     generate(&out, &options(ProfileName::VodLike, 1, 60, 3), false).unwrap();
     let seq = &load_sequences(&out).unwrap().sequences[0];
-    let (vr, vc) = (seq.fields.iter().position(|&f| f == Field::VR).unwrap(), 5);
     let mut checked = 0;
     for k in 10..50 {
-        let cloud = seq.read_frame(k).unwrap();
-        let n = cloud.len();
-        let mut a = DMatrix::zeros(n, 3);
-        let mut b = DVector::zeros(n);
-        for i in 0..n {
-            let p = Vector3::from(cloud.xyz(i).map(f64::from));
-            let unit = p / p.norm();
-            a.set_row(i, &(-unit).transpose());
-            b[i] = (cloud.point(i)[vr] - cloud.point(i)[vc]) as f64;
-        }
-        let x = a.svd(true, true).solve(&b, 1e-9).unwrap();
-        let v = Vector3::new(x[0], x[1], x[2]);
+        let v = doppler_velocity(seq, k);
         let step = inverse(&seq.poses[k]) * seq.poses[k + 1];
         let v_gt = translation(&step) * FRAME_RATE_HZ;
         assert!(
@@ -143,6 +148,73 @@ fn doppler_agrees_with_the_ground_truth_motion() {
         checked += 1;
     }
     assert_eq!(checked, 40);
+}
+
+/// The sideways step of the radar in turns (|yaw| > 0.5° per frame), as the distance ahead of the
+/// turning centre it implies: `(t_y − t_x·tan(yaw/2)) / sin(yaw)` (the real clips give 3.25 m), with
+/// the frames it used.
+fn lever_arms(root: &Path) -> Vec<(f64, usize, usize)> {
+    let mut out = Vec::new();
+    for (s, seq) in load_sequences(root).unwrap().sequences.iter().enumerate() {
+        for k in 0..seq.len() - 1 {
+            let step = inverse(&seq.poses[k]) * seq.poses[k + 1];
+            let yaw = step[(1, 0)].atan2(step[(0, 0)]);
+            let (tx, ty) = (step[(0, 3)], step[(1, 3)]);
+            if yaw.abs().to_degrees() > 0.5 && tx > 0.1 {
+                out.push(((ty - tx * (yaw / 2.0).tan()) / yaw.sin(), s, k));
+            }
+        }
+    }
+    out
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+#[test]
+fn the_radar_sits_ahead_of_the_turning_centre_and_its_doppler_slides_sideways() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s");
+    generate(&out, &options(ProfileName::VodLike, 3, 200, 5), false).unwrap();
+    let arms = lever_arms(&out);
+    assert!(arms.len() > 30, "only {} turning frames", arms.len());
+    let arm = median(arms.iter().map(|a| a.0).collect());
+    assert!((arm - 3.25).abs() < 0.1, "lever arm {arm} m");
+
+    // In the turns the Doppler velocity has the sideways component of the poses.
+    let set = load_sequences(&out).unwrap();
+    let (mut sideways, mut agree) = (Vec::new(), 0);
+    for &(_, s, k) in &arms {
+        let seq = &set.sequences[s];
+        let v = doppler_velocity(seq, k);
+        let v_gt = translation(&(inverse(&seq.poses[k]) * seq.poses[k + 1])) * FRAME_RATE_HZ;
+        agree += usize::from((v.y - v_gt.y).abs() < 0.2);
+        sideways.push(v_gt.y.abs() / v_gt.x);
+    }
+    // Doppler is instantaneous, a pose step is over one frame: they differ where a turn begins or ends.
+    assert!(
+        agree * 10 >= arms.len() * 9,
+        "sideways Doppler velocity agrees with the poses in {agree} of {} turning frames",
+        arms.len()
+    );
+    // A point on the rear axle would slide by half the yaw of a frame (tan ≈ 0.004–0.02); the real
+    // clips' radar slides 18–24° sideways in their turns.
+    let slide = median(sideways);
+    assert!(slide > 0.1, "median sideways/forward {slide}");
+
+    // Without the lever arm the radar turns about itself.
+    let mut profile = options(ProfileName::VodLike, 1, 1, 0).profile();
+    profile.radar_lever_arm_m = 0.0;
+    let out = dir.path().join("at-the-axle");
+    let options = SynthOptions {
+        custom: Some(profile),
+        ..options(ProfileName::VodLike, 3, 200, 5)
+    };
+    generate(&out, &options, false).unwrap();
+    let arm = median(lever_arms(&out).iter().map(|a| a.0).collect());
+    assert!(arm.abs() < 0.1, "lever arm {arm} m without one");
 }
 
 #[test]

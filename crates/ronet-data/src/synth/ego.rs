@@ -1,7 +1,7 @@
 //! Ego motion along the route: cruise speeds with stops and starts, curve speed limits, accel limits,
 //! and small pitch/roll jitter on top of the VoD radar mounting.
 
-use nalgebra::Vector3;
+use nalgebra::{Vector2, Vector3};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
@@ -150,13 +150,29 @@ impl Jitter {
     }
 }
 
-/// `odom_from_radar` at an ego sample.
-pub fn odom_from_radar(route: &Route, e: &EgoSample) -> Pose {
+/// `odom_from_radar` at an ego sample: the route is the path of the rear axle, the point the car
+/// turns about; the radar sits `lever_arm_m` ahead of it on the car's axis.
+pub fn odom_from_radar(route: &Route, e: &EgoSample, lever_arm_m: f64) -> Pose {
     let p = route.at(e.s);
+    let radar = p.pos + lever_arm_m * Vector2::new(p.heading.cos(), p.heading.sin());
     pose_from_ypr(
-        Vector3::new(p.pos.x, p.pos.y, RADAR_HEIGHT_M),
+        Vector3::new(radar.x, radar.y, RADAR_HEIGHT_M),
         p.heading,
         MOUNT_PITCH_DEG.to_radians() + e.pitch,
         MOUNT_ROLL_DEG.to_radians() + e.roll,
     )
+}
+
+/// The radar's velocity in odom at an ego sample (the time derivative of [`odom_from_radar`]'s
+/// position): the speed along the heading plus, in a turn, yaw rate × lever arm to the side.
+pub fn radar_velocity(route: &Route, e: &EgoSample, lever_arm_m: f64) -> Vector3<f64> {
+    // The route's heading is piecewise linear in arc length: a short central difference is exact
+    // inside a piece.
+    const DS: f64 = 0.01;
+    let heading = route.at(e.s).heading;
+    let heading_per_m = (route.at(e.s + DS).heading - route.at(e.s - DS).heading) / (2.0 * DS);
+    let yaw_rate = e.speed_mps * heading_per_m;
+    let forward = Vector3::new(heading.cos(), heading.sin(), 0.0);
+    let left = Vector3::new(-heading.sin(), heading.cos(), 0.0);
+    e.speed_mps * forward + yaw_rate * lever_arm_m * left
 }

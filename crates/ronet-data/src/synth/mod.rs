@@ -82,9 +82,8 @@ pub fn simulate_sequence(profile: &Profile, frames: usize, seed: u64, index: u64
         .iter()
         .zip(degraded)
         .map(|(e, degraded)| {
-            let odom_from_radar = ego::odom_from_radar(&world.route, e);
-            let heading = world.route.at(e.s).heading;
-            let radar_velocity = e.speed_mps * Vector3::new(heading.cos(), heading.sin(), 0.0);
+            let odom_from_radar = ego::odom_from_radar(&world.route, e, profile.radar_lever_arm_m);
+            let radar_velocity = ego::radar_velocity(&world.route, e, profile.radar_lever_arm_m);
             let scan = Scan {
                 profile,
                 odom_from_radar,
@@ -273,8 +272,9 @@ fn write_tree(
 }
 
 /// The simulator's behaviour version, written into every tree's `synth.toml`: bump it whenever the
-/// same options would produce different data (2: measurement biases fixed per speckle cell).
-pub const SIMULATOR_VERSION: u32 = 2;
+/// same options would produce different data (2: measurement biases fixed per speckle cell; 3: the
+/// radar ahead of the rear axle, `radar_lever_arm_m`).
+pub const SIMULATOR_VERSION: u32 = 3;
 
 /// The file in a tree's root that records how it was generated.
 pub const META_FILE: &str = "synth.toml";

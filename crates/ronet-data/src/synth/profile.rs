@@ -38,6 +38,9 @@ pub struct Profile {
     pub stops_per_min: f64,
     pub stop_duration_s: [f64; 2],
     pub pitch_roll_jitter_deg: f64,
+    /// How far ahead of the point the car turns about (the rear axle, which follows the lane) the
+    /// radar sits, so that in a turn the radar also slides sideways by yaw rate × this.
+    pub radar_lever_arm_m: f64,
     // Route and world.
     pub straight_length_m: [f64; 2],
     /// Radius of the gentle bend of "straight" pieces.
@@ -119,6 +122,10 @@ impl Profile {
             stops_per_min: 1.5,
             stop_duration_s: [2.0, 10.0],
             pitch_roll_jitter_deg: 0.15,
+            // Fitted to the real clips' ground truth: in their turns (|yaw| > 0.5° per frame) the
+            // radar's sideways step is that of a point 3.25 m ahead of the turning centre
+            // (delft_19 3.23, delft_23 3.54, delft_26 3.15 m; VoD's radar is in the front bumper).
+            radar_lever_arm_m: 3.25,
             straight_length_m: [15.0, 80.0],
             straight_radius_m: [60.0, 250.0],
             curve_radius_m: [12.0, 50.0],

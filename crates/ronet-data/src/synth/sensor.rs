@@ -510,7 +510,7 @@ mod tests {
         };
         let scan = Scan {
             profile: &p,
-            odom_from_radar: odom_from_radar(&world.route, &e),
+            odom_from_radar: odom_from_radar(&world.route, &e, p.radar_lever_arm_m),
             radar_velocity: Vector3::zeros(),
             degraded: false,
         };
