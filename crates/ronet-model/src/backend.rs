@@ -35,6 +35,39 @@ impl Backend {
     }
 }
 
+/// Makes this thread and rayon's worker threads (the CPU backends compute on them) flush subnormal
+/// floats to zero: x86 FTZ + DAZ, aarch64 FZ, as PyTorch's `set_flush_denormal(True)`. Training
+/// drives some activations and gradients (the scan's decaying states, small Adam moments) into the
+/// subnormal range, where every operation on them takes ~100 cycles: a `synth.toml` run fell from
+/// 2.1 to 1.0 pairs/s within an hour, and a fresh process resumed from its checkpoint ran at 1.0 too.
+/// Values below 1.2e-38 become 0, which changes no result measurably. Call it first in `main`,
+/// before anything uses rayon (the worker threads get it when the global pool starts; returns false
+/// when the pool had already started, in which case only this thread flushes).
+pub fn flush_denormals() -> bool {
+    set_flush_to_zero();
+    rayon::ThreadPoolBuilder::new()
+        .start_handler(|_| set_flush_to_zero())
+        .build_global()
+        .is_ok()
+}
+
+#[allow(unsafe_code, deprecated)]
+fn set_flush_to_zero() {
+    // SAFETY: only the flush-to-zero / denormals-are-zero modes change, on this thread; Rust code
+    // compiled for IEEE arithmetic then sees 0 where it would have seen a subnormal value.
+    #[cfg(target_arch = "x86_64")]
+    unsafe {
+        use std::arch::x86_64::{_mm_getcsr, _mm_setcsr};
+        _mm_setcsr(_mm_getcsr() | 0x8040);
+    }
+    #[cfg(target_arch = "aarch64")]
+    unsafe {
+        let mut fpcr: u64;
+        std::arch::asm!("mrs {}, fpcr", out(reg) fpcr);
+        std::arch::asm!("msr fpcr, {}", in(reg) fpcr | (1 << 24));
+    }
+}
+
 /// wgpu's default adapter, checked once per process by a tiny round trip: wgpu panics deep inside
 /// when no adapter exists, which becomes an error that says what to install. (Once, because the probe
 /// silences the process-wide panic hook while it runs; concurrent probes would leave it silenced.)

@@ -342,6 +342,7 @@ fn run() -> anyhow::Result<()> {
 }
 
 fn main() -> ExitCode {
+    ronet_model::backend::flush_denormals();
     match run() {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => {

@@ -1,0 +1,26 @@
+//! `flush_denormals` in a process of its own (it configures rayon's global pool once).
+
+use std::hint::black_box;
+
+use rayon::prelude::*;
+use ronet_model::backend::flush_denormals;
+
+/// 1e-30 × 1e-10 = 1e-40, below f32's smallest normal number (1.2e-38).
+fn subnormal_product() -> f32 {
+    black_box(1e-30f32) * black_box(1e-10f32)
+}
+
+#[test]
+#[cfg(any(target_arch = "x86_64", target_arch = "aarch64"))]
+fn subnormals_flush_to_zero_here_and_on_the_rayon_workers() {
+    assert!(subnormal_product() > 0.0, "subnormals already flushed");
+    assert!(flush_denormals(), "the global pool had already started");
+    assert_eq!(subnormal_product(), 0.0);
+    let on_workers: Vec<f32> = (0..64)
+        .into_par_iter()
+        .map(|_| subnormal_product())
+        .collect();
+    assert!(on_workers.iter().all(|&v| v == 0.0), "{on_workers:?}");
+    // Normal numbers are untouched.
+    assert_eq!(black_box(1e-20f32) * black_box(1e-10f32), 1e-30);
+}
