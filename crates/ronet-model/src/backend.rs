@@ -37,9 +37,9 @@ impl Backend {
 
 /// Makes this thread and rayon's worker threads (the CPU backends compute on them) flush subnormal
 /// floats to zero: x86 FTZ + DAZ, aarch64 FZ, as PyTorch's `set_flush_denormal(True)`. Training
-/// drives some activations and gradients (the scan's decaying states, small Adam moments) into the
-/// subnormal range, where every operation on them takes ~100 cycles: a `synth.toml` run fell from
-/// 2.1 to 1.0 pairs/s within an hour, and a fresh process resumed from its checkpoint ran at 1.0 too.
+/// drives some values into the subnormal range (which ones was not isolated), where arithmetic on
+/// them is many times slower: a `synth.toml` run fell from 2.3 to 1.0 pairs/s within an hour, and a
+/// fresh process resumed from its checkpoint ran at 1.06 too (2.0–2.1 with the flush).
 /// Values below 1.2e-38 become 0, which changes no result measurably. Call it first in `main`,
 /// before anything uses rayon (the worker threads get it when the global pool starts; returns false
 /// when the pool had already started, in which case only this thread flushes).
