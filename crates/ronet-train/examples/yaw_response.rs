@@ -1,0 +1,91 @@
+//! How much of the true yaw a checkpoint predicts, pair by pair, on one sequence.
+//!
+//! ```text
+//! cargo build --release --workspace --examples
+//! ./target/release/examples/yaw_response RUN/config.toml RUN/last/model.bpk synth_07
+//! ```
+//!
+//! Every pair `(k, k+1)` of the sequence, without augmentation, goes through the network as
+//! inference runs it (BatchNorm's running statistics). Printed: the least-squares slope of predicted
+//! on true yaw (1 = the turns are predicted, 0 = a constant), the mean error (a yaw bias turns the
+//! heading on straight roads too) and the RMS error, beside the RMS of the true yaw (the error of
+//! predicting none). The metric's r_rel says how far the heading drifts; this says why.
+
+use std::path::Path;
+
+use anyhow::bail;
+use burn::module::Module;
+use ronet_data::geometry::Pose;
+use ronet_data::{Dataset, SplitSelection, load_sequences};
+use ronet_model::loss::output_poses;
+use ronet_model::{Backend, PairBatch, checkpoint};
+use ronet_train::TrainConfig;
+
+/// Pairs per forward pass (running statistics: the batch does not change the result).
+const BATCH: usize = 16;
+
+fn yaw_deg(pose: &Pose) -> f64 {
+    pose[(1, 0)].atan2(pose[(0, 0)]).to_degrees()
+}
+
+fn main() {
+    if let Err(e) = run() {
+        eprintln!("yaw_response: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn run() -> anyhow::Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let [config_path, weights, sequence] = args.as_slice() else {
+        bail!("usage: yaw_response RUN/config.toml MODEL.bpk SEQUENCE");
+    };
+    let config_path = Path::new(config_path);
+    let config = TrainConfig::read(config_path)?;
+    let model_config = config.model_config(config_path)?;
+    let set = load_sequences(&config.data.root)?;
+    let chosen: Vec<_> = config
+        .data
+        .select(&set, SplitSelection::All)?
+        .into_iter()
+        .filter(|s| &s.name == sequence)
+        .collect();
+    if chosen.is_empty() {
+        bail!("{}: no sequence {sequence}", config.data.root.display());
+    }
+    let data = Dataset::new(chosen, config.preprocess(&model_config))?;
+    let device = Backend::Flex.device()?;
+    let model = checkpoint::load(Path::new(weights), &device)?.valid();
+
+    let pairs = data.sequences[0].len().saturating_sub(1);
+    if pairs == 0 {
+        bail!("{sequence}: fewer than two frames");
+    }
+    let (mut truth, mut predicted) = (Vec::new(), Vec::new());
+    for first in (0..pairs).step_by(BATCH) {
+        let samples = (first..(first + BATCH).min(pairs))
+            .map(|k| data.pair(0, k))
+            .collect::<Result<Vec<_>, _>>()?;
+        truth.extend(samples.iter().map(|p| yaw_deg(&p.target_from_source)));
+        let batch = PairBatch::from_samples(samples.iter(), &model_config, &device)?;
+        predicted.extend(
+            output_poses(&model.forward_clips(&batch, 1))
+                .iter()
+                .map(yaw_deg),
+        );
+    }
+    let n = truth.len() as f64;
+    let true_sq: f64 = truth.iter().map(|t| t * t).sum();
+    let cross: f64 = predicted.iter().zip(&truth).map(|(p, t)| p * t).sum();
+    let errors: Vec<f64> = predicted.iter().zip(&truth).map(|(p, t)| p - t).collect();
+    let bias = errors.iter().sum::<f64>() / n;
+    let rms = (errors.iter().map(|e| e * e).sum::<f64>() / n).sqrt();
+    println!(
+        "{sequence}: {} pairs, true yaw RMS {:.3} deg; predicted on true: slope {:.3}, \
+         mean error {bias:+.3} deg, RMS error {rms:.3} deg",
+        truth.len(),
+        (true_sq / n).sqrt(),
+        cross / true_sq
+    );
+    Ok(())
+}
