@@ -99,6 +99,37 @@ pub fn ball_query(
     nearest.first().map(|&n| vec![n; k]).unwrap_or_default()
 }
 
+/// Ball query as pointnet2's CUDA op (the authors' code): the first `k` points in index order with
+/// squared distance `< radius²`, padded with the first one found. With none inside the ball, the
+/// single nearest point is repeated `k` times, as in [`ball_query`] (pointnet2 returns index 0;
+/// every query of the network is itself a point of the cloud, so this case does not arise there).
+pub fn ball_query_first(
+    points: &[[f32; 3]],
+    query: [f32; 3],
+    radius: f32,
+    k: usize,
+) -> Vec<(usize, f32)> {
+    let max_d2 = radius * radius;
+    let mut found: Vec<(usize, f32)> = points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (i, squared_distance(*p, query)))
+        .filter(|&(_, d)| d < max_d2)
+        .take(k)
+        .collect();
+    match found.first() {
+        Some(&first) => found.resize(k, first),
+        None if k > 0 => {
+            return knn(points, query, 1)
+                .first()
+                .map(|&n| vec![n; k])
+                .unwrap_or_default();
+        }
+        None => {}
+    }
+    found
+}
+
 fn nearest_within(
     points: &[[f32; 3]],
     query: [f32; 3],
@@ -262,5 +293,29 @@ mod tests {
             .map(|p| p.0)
             .collect();
         assert_eq!(bq, vec![2, 2]);
+    }
+
+    #[test]
+    fn ball_query_first_takes_point_order_and_pads_with_the_first() {
+        let pts = [
+            [3.0, 0.0, 0.0],
+            [1.5, 0.0, 0.0],
+            [0.0, 0.0, 0.0],
+            [0.5, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+        ];
+        let first = |q: [f32; 3], r: f32, k: usize| -> Vec<usize> {
+            ball_query_first(&pts, q, r, k)
+                .into_iter()
+                .map(|p| p.0)
+                .collect()
+        };
+        // In index order, not by distance: 1 (1.5 m) comes before 2 (0 m).
+        assert_eq!(first([0.0; 3], 2.0, 3), vec![1, 2, 3]);
+        assert_eq!(first([0.0; 3], 2.0, 6), vec![1, 2, 3, 4, 1, 1]);
+        // Strictly inside, as the nearest variant.
+        assert_eq!(first([0.0; 3], 1.0, 3), vec![2, 3, 2]);
+        // None inside: the nearest point repeated.
+        assert_eq!(first([10.0, 0.0, 0.0], 1.0, 2), vec![0, 0]);
     }
 }

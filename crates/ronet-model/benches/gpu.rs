@@ -18,7 +18,7 @@ use common::{median, pairs};
 use ronet_model::ModelConfig;
 use ronet_model::loss::{PoseTargets, TranslationNorm};
 use ronet_model::ops::{
-    ScanInput, ball_query, causal_conv_silu, farthest_point_sample, knn, selective_scan,
+    Grouping, ScanInput, ball_query, causal_conv_silu, farthest_point_sample, knn, selective_scan,
 };
 
 /// Median time of `f(input)` over `reps` fresh inputs (Fusion may cache a repeated graph), after one
@@ -121,7 +121,7 @@ fn main() {
                         let p = uniform([frames, n, 3], -40.0, 40.0, d);
                         (p.clone(), p.slice([0..frames, 0..m, 0..3]))
                     },
-                    |(p, q)| ints(ball_query(p, q, 4.0, k)),
+                    |(p, q)| ints(ball_query(p, q, 4.0, k, Grouping::Nearest)),
                 )
             }),
         ),

@@ -17,6 +17,18 @@ pub struct ModelConfig {
     pub num_points: usize,
     /// Per-point input features, in order (default `[v_r, rcs]`); empty = geometry only.
     pub features: Vec<Field>,
+    /// The normalisation in every PointNet MLP (backbone, propagation, aggregation read-out);
+    /// absent = `batch`.
+    #[serde(default)]
+    pub norm: NormKind,
+    /// Which K points every ball query returns (backbone, LCM, propagation); absent = `nearest`.
+    #[serde(default)]
+    pub grouping: Grouping,
+    /// `(shift, scale)` per input feature: the network sees `(f − shift) / scale`. Computed from
+    /// the training split by `ronet-train` (`training.normalize_features`) and stored here, so a
+    /// checkpoint carries it; absent = the raw values (the paper and the authors' code).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub feature_scaling: Option<Vec<FeatureScaling>>,
     pub backbone: SetAbstractionConfig,
     pub completion: LocalCompletionConfig,
     /// Large-scale points W sampled from Q for hierarchical matching; `0` = hierarchy off (B1/B3).
@@ -26,6 +38,42 @@ pub struct ModelConfig {
     pub propagation: PropagationConfig,
     pub clip_window: ClipWindowConfig,
     pub head: PoseHeadConfig,
+}
+
+/// The normalisation layer of the PointNet MLPs.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum NormKind {
+    /// BatchNorm: statistics over every frame and point of the batch in training, running
+    /// statistics at inference (the paper and the authors' code).
+    #[default]
+    Batch,
+    /// GroupNorm per frame: statistics over the frame's points (and neighbours) and a group of
+    /// channels (8, 4, 2 or 1 groups, the largest that divides the width); the same in training
+    /// and inference, and no frame's statistics depend on the rest of the batch.
+    Group,
+    /// LayerNorm per point over its channels.
+    Layer,
+}
+
+/// Which neighbours a ball query returns.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Grouping {
+    /// The K nearest within the radius, padded with the nearest.
+    #[default]
+    Nearest,
+    /// pointnet2's CUDA op (the authors' code): the first K in point order within the radius,
+    /// padded with the first. Points arrive in FPS order, so the K spread over the whole ball.
+    First,
+}
+
+/// Affine scaling of one input feature: the network sees `(f − shift) / scale`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FeatureScaling {
+    pub shift: f32,
+    pub scale: f32,
 }
 
 /// Multi-scale set abstraction (PointNet++ MSG without down-sampling), ARCHITECTURE §3.1 and §3.7.
@@ -218,6 +266,9 @@ impl ModelConfig {
             preset: "paper".into(),
             num_points: 256,
             features: vec![Field::VR, Field::Rcs],
+            norm: NormKind::Batch,
+            grouping: Grouping::First,
+            feature_scaling: None,
             backbone: SetAbstractionConfig {
                 scales: scales.clone(),
                 group_mlp: vec![32, 32, 64],
@@ -279,6 +330,8 @@ impl ModelConfig {
     pub fn small() -> ModelConfig {
         let mut c = Self::paper();
         c.preset = "small".into();
+        // Every `small` run so far grouped by nearest; `first` is an ablation row (docs/training.md).
+        c.grouping = Grouping::Nearest;
         c.backbone.group_mlp = vec![16, 16, 32];
         c.backbone.point_mlp = vec![32, 32];
         c.registration.mlp = vec![128, 128, 128];
@@ -307,6 +360,9 @@ impl ModelConfig {
             preset: "tiny".into(),
             num_points: 48,
             features: vec![Field::VR, Field::Rcs],
+            norm: NormKind::Batch,
+            grouping: Grouping::Nearest,
+            feature_scaling: None,
             backbone: SetAbstractionConfig {
                 scales: scales.clone(),
                 group_mlp: vec![8, 16],
@@ -423,6 +479,21 @@ impl ModelConfig {
                 .any(|s| s.k == 0 || s.radius_m.is_nan() || s.radius_m <= 0.0)
             {
                 return bad(format!("{name}: every scale needs k >= 1 and radius_m > 0"));
+            }
+        }
+        if let Some(scaling) = &self.feature_scaling {
+            if scaling.len() != self.features.len() {
+                return bad(format!(
+                    "feature_scaling has {} entries for {} features",
+                    scaling.len(),
+                    self.features.len()
+                ));
+            }
+            if scaling
+                .iter()
+                .any(|s| !(s.shift.is_finite() && s.scale.is_finite() && s.scale > 0.0))
+            {
+                return bad("feature_scaling needs finite shifts and finite scales > 0".into());
             }
         }
         let completion = &self.completion;

@@ -65,14 +65,18 @@ impl ModelConfig {
         let frame = self.frame_channels();
         let d_e = self.registration.out_channels();
         let large = self.large_scale_points > 0;
-        let aggregation =
-            |on: bool| (self.aggregation.enabled && on).then(|| self.aggregation.init(d_e, device));
+        let (norm, grouping) = (self.norm, self.grouping);
+        let aggregation = |on: bool| {
+            (self.aggregation.enabled && on).then(|| self.aggregation.init(d_e, norm, device))
+        };
         CaoRonet {
-            backbone: self.backbone.init(self.features.len(), device),
+            backbone: self
+                .backbone
+                .init(self.features.len(), norm, grouping, device),
             completion: self
                 .completion
                 .enabled
-                .then(|| self.completion.init(c, device)),
+                .then(|| self.completion.init(c, grouping, device)),
             registration_dense: self.registration.init(frame, c, device),
             registration_large: large.then(|| self.registration.init(frame, c, device)),
             aggregation_dense: aggregation(true),
@@ -80,7 +84,7 @@ impl ModelConfig {
             propagation: self
                 .propagation
                 .enabled
-                .then(|| self.propagation.init(frame, d_e, device)),
+                .then(|| self.propagation.init(frame, d_e, norm, grouping, device)),
             clip_window: self.clip_window.init(self.state_channels(), device),
             head: self.head.init(2 * self.state_channels(), device),
             loss_weights: LossWeights::new(device),
@@ -174,6 +178,7 @@ impl CaoRonet {
     }
 
     fn encode_frames(&self, xyz: Tensor<3>, features: Tensor<3>) -> EncodedFrame {
+        let features = self.scale_features(features);
         let local = self.backbone.forward(xyz.clone(), features); // [2B, N, C]
         let (dense_xyz, dense_local) = match &self.completion {
             Some(lcm) => lcm.forward(xyz, local),
@@ -195,6 +200,19 @@ impl CaoRonet {
             dense_f,
             large,
         }
+    }
+
+    /// `(f − shift) / scale` per feature ([`ModelConfig::feature_scaling`]), `[B, N, F]`.
+    fn scale_features(&self, features: Tensor<3>) -> Tensor<3> {
+        let Some(scaling) = &self.config.feature_scaling else {
+            return features;
+        };
+        let device = features.device();
+        let f = scaling.len();
+        let shift: Vec<f32> = scaling.iter().map(|s| s.shift).collect();
+        let inverse: Vec<f32> = scaling.iter().map(|s| 1.0 / s.scale).collect();
+        let row = |v: Vec<f32>| Tensor::<3>::from_data(TensorData::new(v, [1, 1, f]), &device);
+        (features - row(shift)) * row(inverse)
     }
 
     /// COM over a window of raw states, `[B, T, D_s]` chronological → ĝ `[B, D_s]`.

@@ -8,7 +8,7 @@ use std::sync::{Mutex, MutexGuard};
 use burn::module::{Module, ModuleVisitor, Param};
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
-use ronet_model::config::{ClipWindowMode, WindowKind};
+use ronet_model::config::{ClipWindowMode, FeatureScaling, NormKind, WindowKind};
 use ronet_model::loss::{PoseTargets, TranslationNorm};
 use ronet_model::{CaoRonet, ModelConfig, PairBatch};
 
@@ -264,7 +264,9 @@ fn every_ablation_switch_builds_and_runs() {
     let _rng = rng_lock();
     let device = Device::flex().autodiff();
     type Switch = (&'static str, fn(&mut ModelConfig));
-    let switches: [Switch; 9] = [
+    let switches: [Switch; 11] = [
+        ("GroupNorm", |c| c.norm = NormKind::Group),
+        ("LayerNorm", |c| c.norm = NormKind::Layer),
         ("LCM off", |c| c.completion.enabled = false),
         ("LCM as in the code", |c| c.completion.feature_mlp = false),
         ("hierarchy off", |c| c.large_scale_points = 0),
@@ -295,4 +297,88 @@ fn every_ablation_switch_builds_and_runs() {
         assert!(value.is_finite(), "{name}: loss {value}");
         let _ = loss.backward();
     }
+}
+
+/// In training mode a BatchNorm's output for a pair depends on the rest of the batch; a per-frame
+/// GroupNorm's and a per-point LayerNorm's do not.
+#[test]
+fn only_batch_norm_mixes_the_pairs_of_a_batch() {
+    let _rng = rng_lock();
+    let device = Device::flex().autodiff();
+    for (norm, mixes) in [
+        (NormKind::Batch, true),
+        (NormKind::Group, false),
+        (NormKind::Layer, false),
+    ] {
+        let mut config = ModelConfig::tiny();
+        config.norm = norm;
+        device.seed(3);
+        let model = config.init(&device);
+        let (frames, _) = common::sequence(&config, 4, 11);
+        let (other, _) = common::sequence(&config, 4, 12);
+        let first_pair = |mates: &[ronet_data::SampledFrame]| {
+            let pairs = std::iter::once((&frames[0], &frames[1]))
+                .chain(mates.windows(2).map(|w| (&w[0], &w[1])));
+            let batch = PairBatch::from_frames(pairs, &config, &device).unwrap();
+            floats(model.forward_clips(&batch, 1).translation.narrow(0, 0, 1))
+        };
+        let (a, b) = (first_pair(&frames[1..]), first_pair(&other));
+        let differs = a.iter().zip(&b).any(|(x, y)| (x - y).abs() > 1e-5);
+        assert_eq!(differs, mixes, "{norm:?}: {a:?} vs {b:?}");
+    }
+}
+
+/// `feature_scaling` is `(f − shift) / scale` in front of the network: the same as an unscaled
+/// network fed the scaled features.
+#[test]
+fn feature_scaling_scales_the_inputs() {
+    let _rng = rng_lock();
+    let device = Device::flex();
+    let mut config = ModelConfig::tiny();
+    let plain = config.init(&device);
+    let scaling = [(0.5f32, 2.0f32), (-10.0, 4.0)];
+    config.feature_scaling = Some(
+        scaling
+            .iter()
+            .map(|&(shift, scale)| FeatureScaling { shift, scale })
+            .collect(),
+    );
+    config.validate().unwrap();
+    // The same weights with the scaling in the config, as a checkpoint carries it.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("model.bpk");
+    ronet_model::checkpoint::save(&plain, &path).unwrap();
+    std::fs::write(dir.path().join("model.toml"), config.to_toml()).unwrap();
+    let scaled = ronet_model::checkpoint::load(&path, &device).unwrap();
+    assert_eq!(scaled.config(), &config);
+    let (frames, _) = common::sequence(&config, 3, 21);
+    let mut by_hand = frames.clone();
+    for frame in &mut by_hand {
+        for row in frame.features.chunks_exact_mut(2) {
+            for (v, &(shift, scale)) in row.iter_mut().zip(&scaling) {
+                *v = (*v - shift) / scale;
+            }
+        }
+    }
+    let run = |model: &CaoRonet, frames: &[ronet_data::SampledFrame]| {
+        let batch =
+            PairBatch::from_frames(frames.windows(2).map(|w| (&w[0], &w[1])), &config, &device)
+                .unwrap();
+        floats(model.forward_clips(&batch, 1).translation)
+    };
+    let (a, b) = (run(&scaled, &frames), run(&plain, &by_hand));
+    for (x, y) in a.iter().zip(&b) {
+        assert!((x - y).abs() <= 1e-5 * (1.0 + y.abs()), "{a:?} vs {b:?}");
+    }
+    let mut bad = config.clone();
+    bad.feature_scaling = Some(vec![FeatureScaling {
+        shift: 0.0,
+        scale: 1.0,
+    }]);
+    assert!(
+        bad.validate()
+            .unwrap_err()
+            .to_string()
+            .contains("feature_scaling")
+    );
 }

@@ -9,7 +9,7 @@ use ronet_data::neighbors;
 use ronet_model::ops::naive::{causal_conv_silu_naive, selective_scan_naive};
 use ronet_model::ops::scan::{ScanDims, ScanSlices, scan_backward, scan_forward};
 use ronet_model::ops::{
-    ScanInput, ball_query, causal_conv_silu, farthest_point_sample, gather_points, knn,
+    Grouping, ScanInput, ball_query, causal_conv_silu, farthest_point_sample, gather_points, knn,
     knn_excluding_self, selective_scan,
 };
 
@@ -77,7 +77,14 @@ fn index_ops_equal_the_reference_on_random_clouds() {
             let fps = ints(farthest_point_sample(pts.clone(), m));
             let knn_idx = ints(knn(pts.clone(), qs.clone(), 5));
             let self_idx = ints(knn_excluding_self(pts.clone(), 4));
-            let ball = ints(ball_query(pts.clone(), qs.clone(), 4.0, 6));
+            let ball = ints(ball_query(
+                pts.clone(),
+                qs.clone(),
+                4.0,
+                6,
+                Grouping::Nearest,
+            ));
+            let first = ints(ball_query(pts.clone(), qs.clone(), 4.0, 6, Grouping::First));
             for (b, c) in clouds.iter().enumerate() {
                 let expect: Vec<i64> = neighbors::fps_cycled(c, m, 0)
                     .iter()
@@ -101,6 +108,11 @@ fn index_ops_equal_the_reference_on_random_clouds() {
                         row(&ball, 6),
                         ids(neighbors::ball_query(c, *q, 4.0, 6)),
                         "{name} ball"
+                    );
+                    assert_eq!(
+                        row(&first, 6),
+                        ids(neighbors::ball_query_first(c, *q, 4.0, 6)),
+                        "{name} ball, first in order"
                     );
                 }
                 for (i, p) in c.iter().enumerate() {

@@ -14,7 +14,7 @@ use rand_chacha::ChaCha8Rng;
 use ronet_data::neighbors;
 use ronet_model::checkpoint::{load, save};
 use ronet_model::loss::{PoseTargets, TranslationNorm};
-use ronet_model::ops::{ball_query, farthest_point_sample, knn};
+use ronet_model::ops::{Grouping, ball_query, farthest_point_sample, knn};
 use ronet_model::{CaoRonet, ModelConfig, PairBatch};
 
 fn wgpu() -> Device {
@@ -70,9 +70,22 @@ fn index_ops_at_the_real_sizes_equal_the_reference() {
         let queries = farthest_point_sample(points.clone(), m);
         let queries = ronet_model::ops::gather_points(points.clone(), queries);
         let got_knn = ints(knn(points.clone(), queries.clone(), k));
-        let got_ball = ints(ball_query(points.clone(), queries.clone(), 4.0, k));
+        let got_ball = ints(ball_query(
+            points.clone(),
+            queries.clone(),
+            4.0,
+            k,
+            Grouping::Nearest,
+        ));
+        let got_first = ints(ball_query(
+            points.clone(),
+            queries.clone(),
+            4.0,
+            k,
+            Grouping::First,
+        ));
         let q = floats(queries);
-        let (mut want_knn, mut want_ball) = (Vec::new(), Vec::new());
+        let (mut want_knn, mut want_ball, mut want_first) = (Vec::new(), Vec::new(), Vec::new());
         for (b, cloud) in clouds.iter().enumerate() {
             for query in q[b * m * 3..(b + 1) * m * 3].chunks(3) {
                 let query = [query[0], query[1], query[2]];
@@ -82,10 +95,19 @@ fn index_ops_at_the_real_sizes_equal_the_reference() {
                         .iter()
                         .map(|p| p.0 as i64),
                 );
+                want_first.extend(
+                    neighbors::ball_query_first(cloud, query, 4.0, k)
+                        .iter()
+                        .map(|p| p.0 as i64),
+                );
             }
         }
         assert_eq!(got_knn, want_knn, "kNN [{batch}, {n}], k = {k}");
         assert_eq!(got_ball, want_ball, "ball query [{batch}, {n}], k = {k}");
+        assert_eq!(
+            got_first, want_first,
+            "ball query, first in order [{batch}, {n}], k = {k}"
+        );
     }
 }
 

@@ -15,7 +15,7 @@ use burn::prelude::*;
 
 use super::layers::PointMlp;
 use super::mamba::{Mamba, MambaConfig};
-use crate::config::AggregationConfig;
+use crate::config::{AggregationConfig, NormKind};
 use crate::ops::{gather_groups, knn_excluding_self};
 
 #[derive(Module, Debug)]
@@ -30,12 +30,12 @@ pub struct Aggregation {
 
 impl AggregationConfig {
     /// `channels` = D_e, the registration embedding width.
-    pub fn init(&self, channels: usize, device: &Device) -> Aggregation {
+    pub fn init(&self, channels: usize, norm: NormKind, device: &Device) -> Aggregation {
         Aggregation {
             norm: LayerNormConfig::new(channels).init(device),
             mamba: MambaConfig::new(channels, self.mamba).init(device),
             norm_out: LayerNormConfig::new(channels).init(device),
-            mlp: PointMlp::new(2 * channels, &[channels], device),
+            mlp: PointMlp::new(2 * channels, &[channels], norm, device),
             k: self.k,
             weight_eps_m: self.weight_eps_m,
         }

@@ -1,11 +1,14 @@
-//! Small building blocks shared by the modules: channel-last BatchNorm, the PointNet shared MLP
-//! (linear without bias + BatchNorm + ReLU, OFFICIAL_CODE_NOTES §2.1), and plain MLPs with
+//! Small building blocks shared by the modules: channel-last BatchNorm (or a per-frame GroupNorm
+//! or per-point LayerNorm), the PointNet shared MLP (linear without bias + norm + ReLU,
+//! OFFICIAL_CODE_NOTES §2.1), and plain MLPs with
 //! LeakyReLU(0.1) (CAM and heads) or ReLU (weight nets).
 
 use burn::module::{Param, RunningState};
 use burn::nn::{Linear, LinearConfig};
 use burn::prelude::*;
 use burn::tensor::activation::{leaky_relu, relu};
+
+use crate::config::NormKind;
 
 /// `linear` on the last axis of any-rank `x`, run as one 2-D matmul (Burn's `Linear` on a rank-4
 /// input runs a batched matmul per leading index, ~2.5× slower on Flex).
@@ -18,26 +21,47 @@ pub fn linear_rows<const D: usize>(linear: &Linear, x: Tensor<D>) -> Tensor<D> {
     out.reshape(dims)
 }
 
-/// BatchNorm over the last axis of a channel-last tensor `[..., C]` (PyTorch defaults: ε 1e-5,
-/// momentum 0.1). Batch statistics on autodiff devices (training), running statistics otherwise.
+/// The normalisation of a [`PointMlp`] layer over the last axis of a channel-last tensor `[..., C]`
+/// ([`NormKind`]): BatchNorm (PyTorch defaults: ε 1e-5, momentum 0.1; batch statistics on autodiff
+/// devices, i.e. in training, running statistics otherwise), or a per-frame GroupNorm or a
+/// per-point LayerNorm, which compute the same statistics in training and inference and never mix
+/// the frames of a batch (axis 0 indexes frames everywhere a `PointMlp` runs).
 #[derive(Module, Debug)]
 pub struct ChannelNorm {
     gamma: Param<Tensor<1>>,
     beta: Param<Tensor<1>>,
-    running_mean: RunningState<Tensor<1>>,
-    running_var: RunningState<Tensor<1>>,
+    /// Running mean and variance (BatchNorm only; the names of the checkpoints before the other
+    /// norms existed).
+    running_mean: Option<RunningState<Tensor<1>>>,
+    running_var: Option<RunningState<Tensor<1>>>,
+    #[module(skip)]
+    kind: NormKind,
+    /// Channel groups of the GroupNorm.
+    groups: usize,
 }
 
 const NORM_EPS: f64 = 1e-5;
 const NORM_MOMENTUM: f64 = 0.1;
+/// A GroupNorm uses the largest of these that divides its channels.
+const GROUP_COUNTS: [usize; 4] = [8, 4, 2, 1];
 
 impl ChannelNorm {
-    pub fn new(channels: usize, device: &Device) -> ChannelNorm {
+    pub fn new(channels: usize, kind: NormKind, device: &Device) -> ChannelNorm {
+        let batch = kind == NormKind::Batch;
+        let groups = match kind {
+            NormKind::Group => GROUP_COUNTS
+                .into_iter()
+                .find(|g| channels.is_multiple_of(*g))
+                .unwrap_or(1),
+            _ => 1,
+        };
         ChannelNorm {
             gamma: Param::from_tensor(Tensor::ones([channels], device)),
             beta: Param::from_tensor(Tensor::zeros([channels], device)),
-            running_mean: RunningState::new(Tensor::zeros([channels], device)),
-            running_var: RunningState::new(Tensor::ones([channels], device)),
+            running_mean: batch.then(|| RunningState::new(Tensor::zeros([channels], device))),
+            running_var: batch.then(|| RunningState::new(Tensor::ones([channels], device))),
+            kind,
+            groups,
         }
     }
 
@@ -48,37 +72,70 @@ impl ChannelNorm {
         let channels = dims[D - 1];
         let rows = x.shape().num_elements() / channels;
         let flat: Tensor<2> = x.reshape([rows, channels]);
-        let (mean, var) = if flat.device().is_autodiff() {
-            let mean = flat.clone().mean_dim(0); // [1, C]
-            let var = (flat.clone() - mean.clone()).powi_scalar(2).mean_dim(0);
-            self.update_running(&mean, &var, rows);
-            (mean, var)
-        } else {
-            let device = flat.device();
-            let mean = self
-                .running_mean
-                .value()
-                .to_device(&device)
-                .unsqueeze_dim(0);
-            let var = self.running_var.value().to_device(&device).unsqueeze_dim(0);
-            (mean, var)
+        let gamma = self.gamma.val().unsqueeze_dim(0);
+        let beta = self.beta.val().unsqueeze_dim(0);
+        let out = match (self.kind, &self.running_mean, &self.running_var) {
+            (NormKind::Batch, Some(running_mean), Some(running_var)) => {
+                let (mean, var) = Self::batch_statistics(running_mean, running_var, &flat, rows);
+                (flat - mean) * (gamma / (var + NORM_EPS).sqrt()) + beta
+            }
+            (NormKind::Layer, ..) => Self::standardise_rows(flat) * gamma + beta,
+            _ => self.group_norm(flat, dims[0], rows, channels) * gamma + beta,
         };
-        let scale = self.gamma.val().unsqueeze_dim(0) / (var + NORM_EPS).sqrt();
-        let out = (flat - mean) * scale + self.beta.val().unsqueeze_dim(0);
         out.reshape(dims)
     }
 
-    fn update_running(&self, mean: &Tensor<2>, var: &Tensor<2>, rows: usize) {
-        let device = mean.device();
-        let unbiased = rows as f64 / (rows.max(2) - 1) as f64;
-        let mean = mean.clone().detach().squeeze_dim::<1>(0);
-        let var = var.clone().detach().squeeze_dim::<1>(0) * unbiased;
-        let old_mean = self.running_mean.value_sync().to_device(&device);
-        let old_var = self.running_var.value_sync().to_device(&device);
-        self.running_mean
-            .update((old_mean * (1.0 - NORM_MOMENTUM) + mean * NORM_MOMENTUM).detach());
-        self.running_var
-            .update((old_var * (1.0 - NORM_MOMENTUM) + var * NORM_MOMENTUM).detach());
+    /// Mean and variance `[1, C]`: of the batch (updating the running ones) in training, the
+    /// running ones otherwise.
+    fn batch_statistics(
+        running_mean: &RunningState<Tensor<1>>,
+        running_var: &RunningState<Tensor<1>>,
+        flat: &Tensor<2>,
+        rows: usize,
+    ) -> (Tensor<2>, Tensor<2>) {
+        let device = flat.device();
+        if device.is_autodiff() {
+            let mean = flat.clone().mean_dim(0); // [1, C]
+            let var = (flat.clone() - mean.clone()).powi_scalar(2).mean_dim(0);
+            let unbiased = rows as f64 / (rows.max(2) - 1) as f64;
+            let update = |state: &RunningState<Tensor<1>>, batch: &Tensor<2>, factor: f64| {
+                let batch = batch.clone().detach().squeeze_dim::<1>(0) * factor;
+                let old = state.value_sync().to_device(&device);
+                state.update((old * (1.0 - NORM_MOMENTUM) + batch * NORM_MOMENTUM).detach());
+            };
+            update(running_mean, &mean, 1.0);
+            update(running_var, &var, unbiased);
+            (mean, var)
+        } else {
+            let mean = running_mean.value().to_device(&device).unsqueeze_dim(0);
+            let var = running_var.value().to_device(&device).unsqueeze_dim(0);
+            (mean, var)
+        }
+    }
+
+    /// Each row (point) standardised over its channels.
+    fn standardise_rows(flat: Tensor<2>) -> Tensor<2> {
+        let mean = flat.clone().mean_dim(1);
+        let centred = flat - mean;
+        let var = centred.clone().powi_scalar(2).mean_dim(1);
+        centred / (var + NORM_EPS).sqrt()
+    }
+
+    /// Each frame's rows standardised per group of channels.
+    fn group_norm(
+        &self,
+        flat: Tensor<2>,
+        frames: usize,
+        rows: usize,
+        channels: usize,
+    ) -> Tensor<2> {
+        let per_frame = rows / frames.max(1);
+        let g = self.groups;
+        let grouped: Tensor<4> = flat.reshape([frames, per_frame, g, channels / g]);
+        let mean = grouped.clone().mean_dim(3).mean_dim(1); // [F, 1, G, 1]
+        let centred = grouped - mean;
+        let var = centred.clone().powi_scalar(2).mean_dim(3).mean_dim(1);
+        (centred / (var + NORM_EPS).sqrt()).reshape([rows, channels])
     }
 }
 
@@ -91,13 +148,13 @@ pub struct PointMlp {
 
 impl PointMlp {
     /// `input` channels, then one layer per entry of `widths`.
-    pub fn new(input: usize, widths: &[usize], device: &Device) -> PointMlp {
+    pub fn new(input: usize, widths: &[usize], norm: NormKind, device: &Device) -> PointMlp {
         let mut linears = Vec::new();
         let mut norms = Vec::new();
         let mut d_in = input;
         for &w in widths {
             linears.push(LinearConfig::new(d_in, w).with_bias(false).init(device));
-            norms.push(ChannelNorm::new(w, device));
+            norms.push(ChannelNorm::new(w, norm, device));
             d_in = w;
         }
         PointMlp { linears, norms }

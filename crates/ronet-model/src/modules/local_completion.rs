@@ -12,7 +12,7 @@ use burn::prelude::*;
 use burn::tensor::activation::softmax;
 
 use super::layers::{Activation, Mlp};
-use crate::config::LocalCompletionConfig;
+use crate::config::{Grouping, LocalCompletionConfig};
 use crate::ops::{ball_query, farthest_point_sample, gather_groups, gather_points};
 
 #[derive(Module, Debug)]
@@ -25,11 +25,13 @@ pub struct LocalCompletion {
     anchors: usize,
     radius_m: f32,
     k: usize,
+    #[module(skip)]
+    grouping: Grouping,
 }
 
 impl LocalCompletionConfig {
     /// `channels` = C, the backbone's per-point width.
-    pub fn init(&self, channels: usize, device: &Device) -> LocalCompletion {
+    pub fn init(&self, channels: usize, grouping: Grouping, device: &Device) -> LocalCompletion {
         let feature_mlp = self.feature_mlp.then(|| {
             Mlp::new(
                 channels,
@@ -52,6 +54,7 @@ impl LocalCompletionConfig {
             anchors: self.anchors,
             radius_m: self.radius_m,
             k: self.k,
+            grouping,
         }
     }
 }
@@ -73,7 +76,7 @@ impl LocalCompletion {
         let anchor_idx = farthest_point_sample(xyz.clone(), m); // [B, M]
         let s = gather_points(xyz.clone(), anchor_idx.clone()); // [B, M, 3]
         let f = gather_points(features.clone(), anchor_idx); // [B, M, C]
-        let group_idx = ball_query(xyz.clone(), s.clone(), self.radius_m, self.k); // [B, M, K]
+        let group_idx = ball_query(xyz.clone(), s.clone(), self.radius_m, self.k, self.grouping); // [B, M, K]
         let group_xyz = gather_groups(xyz.clone(), group_idx.clone()); // [B, M, K, 3]
         let group_f = gather_groups(features.clone(), group_idx); // [B, M, K, C]
         let f_bar = group_f.max_dim(2).reshape([batch, m, channels]);

@@ -5,7 +5,7 @@
 use burn::prelude::*;
 
 use super::set_abstraction::SetAbstraction;
-use crate::config::PropagationConfig;
+use crate::config::{Grouping, NormKind, PropagationConfig};
 
 #[derive(Module, Debug)]
 pub struct Propagation {
@@ -18,12 +18,17 @@ impl PropagationConfig {
         &self,
         frame_channels: usize,
         embedding_channels: usize,
+        norm: NormKind,
+        grouping: Grouping,
         device: &Device,
     ) -> Propagation {
         Propagation {
-            set_abstraction: self
-                .set_abstraction
-                .init(frame_channels + embedding_channels, device),
+            set_abstraction: self.set_abstraction.init(
+                frame_channels + embedding_channels,
+                norm,
+                grouping,
+                device,
+            ),
         }
     }
 }

@@ -10,7 +10,7 @@
 use burn::prelude::*;
 
 use super::layers::{PointMlp, linear_rows};
-use crate::config::{Scale, SetAbstractionConfig};
+use crate::config::{Grouping, NormKind, Scale, SetAbstractionConfig};
 use crate::ops::{ball_query, gather_groups};
 
 /// One scale: ball query, grouped MLP, max over K, point MLP.
@@ -20,6 +20,8 @@ pub struct ScaleBranch {
     point_mlp: PointMlp,
     radius_m: f32,
     k: usize,
+    #[module(skip)]
+    grouping: Grouping,
 }
 
 /// All scales of a [`SetAbstractionConfig`].
@@ -31,18 +33,26 @@ pub struct SetAbstraction {
 
 impl SetAbstractionConfig {
     /// Input per point: xyz plus `in_features` channels.
-    pub fn init(&self, in_features: usize, device: &Device) -> SetAbstraction {
+    pub fn init(
+        &self,
+        in_features: usize,
+        norm: NormKind,
+        grouping: Grouping,
+        device: &Device,
+    ) -> SetAbstraction {
         let branches = self
             .scales
             .iter()
             .map(|&Scale { radius_m, k }| {
-                let group_mlp = PointMlp::new(3 + in_features, &self.group_mlp, device);
-                let point_mlp = PointMlp::new(group_mlp.out_channels(), &self.point_mlp, device);
+                let group_mlp = PointMlp::new(3 + in_features, &self.group_mlp, norm, device);
+                let point_mlp =
+                    PointMlp::new(group_mlp.out_channels(), &self.point_mlp, norm, device);
                 ScaleBranch {
                     group_mlp,
                     point_mlp,
                     radius_m,
                     k,
+                    grouping,
                 }
             })
             .collect();
@@ -83,7 +93,13 @@ impl ScaleBranch {
         batch: usize,
         points: usize,
     ) -> Tensor<3> {
-        let idx = ball_query(xyz.clone(), xyz.clone(), self.radius_m, self.k); // [B, P, K]
+        let idx = ball_query(
+            xyz.clone(),
+            xyz.clone(),
+            self.radius_m,
+            self.k,
+            self.grouping,
+        ); // [B, P, K]
         let first = &self.group_mlp.linears[0];
         let per_point = linear_rows(first, input.clone()); // [B, P, c1]: W_x x_j + W_f f_j
         let w_xyz = first.weight.val().narrow(0, 0, 3); // [3, c1]

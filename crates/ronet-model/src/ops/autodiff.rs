@@ -36,8 +36,15 @@ impl<B: PointOps, C: CheckpointStrategy> PointOps for Autodiff<B, C> {
         queries: FloatTensor<Self>,
         radius: f32,
         k: usize,
+        first_in_order: bool,
     ) -> IntTensor<Self> {
-        B::ball_query(points.into_parts().0, queries.into_parts().0, radius, k)
+        B::ball_query(
+            points.into_parts().0,
+            queries.into_parts().0,
+            radius,
+            k,
+            first_in_order,
+        )
     }
 
     fn causal_conv_silu(

@@ -135,8 +135,9 @@ fn fps_kernel<F: Float, I: Int>(
 }
 
 /// The `k` nearest points of query `ABSOLUTE_POS` with `d² < max_d2`, nearest first, lower index on
-/// ties, padded with the nearest; with none inside, the nearest point of all `k` times (see
-/// `ronet_data::neighbors::{knn, knn_excluding, ball_query}`).
+/// ties (or with `first_in_order` the first `k` in point order), padded with the first of them;
+/// with none inside, the nearest point of all `k` times (see
+/// `ronet_data::neighbors::{knn, knn_excluding, ball_query, ball_query_first}`).
 #[cube(launch)]
 fn neighbours_kernel<F: Float, I: Int>(
     points: &Tensor<F>,
@@ -145,6 +146,7 @@ fn neighbours_kernel<F: Float, I: Int>(
     max_d2: f32,
     #[comptime] k: usize,
     #[comptime] exclude_self: bool,
+    #[comptime] first_in_order: bool,
     #[define(F, I)] _dtypes: [ElemType; 2],
 ) {
     let pos = ABSOLUTE_POS;
@@ -175,7 +177,13 @@ fn neighbours_kernel<F: Float, I: Int>(
                 near_d = d;
                 near_i = i as u32;
             }
-            if d < limit && (count < k || d < bd[k - 1]) {
+            if first_in_order {
+                if d < limit && count < k {
+                    bd[count] = d;
+                    bi[count] = i as u32;
+                    count += 1;
+                }
+            } else if d < limit && (count < k || d < bd[k - 1]) {
                 let mut j = count;
                 if count == k {
                     j = k - 1;
@@ -579,6 +587,7 @@ fn neighbours(
     k: usize,
     max_d2: f32,
     exclude_self: bool,
+    first_in_order: bool,
 ) -> CubeTensor {
     let (points, queries) = (into_contiguous(points), into_contiguous(queries));
     let [b, q, _] = queries.shape().dims::<3>();
@@ -601,6 +610,7 @@ fn neighbours(
         max_d2,
         k,
         exclude_self,
+        first_in_order,
         dtypes,
     );
     out
@@ -644,7 +654,7 @@ impl PointOps for CubeBackend {
             !exclude_self || (q == n && n > 1),
             "knn excluding self needs queries == points and at least two points"
         );
-        neighbours(points, queries, k, f32::MAX, exclude_self)
+        neighbours(points, queries, k, f32::MAX, exclude_self, false)
     }
 
     fn ball_query(
@@ -652,8 +662,9 @@ impl PointOps for CubeBackend {
         queries: FloatTensor<Self>,
         radius: f32,
         k: usize,
+        first_in_order: bool,
     ) -> IntTensor<Self> {
-        neighbours(points, queries, k, radius * radius, false)
+        neighbours(points, queries, k, radius * radius, false, first_in_order)
     }
 
     fn causal_conv_silu(
@@ -865,6 +876,7 @@ pub(crate) fn ball_query_meta(
     queries: &TensorSpec,
     _radius: &f32,
     k: &usize,
+    _first_in_order: &bool,
 ) -> TensorSpec {
     TensorSpec::new(
         Shape::new([queries.shape[0], queries.shape[1], *k]),

@@ -61,13 +61,18 @@ pub(crate) fn ball_query<B: Backend>(
     queries: FloatTensor<B>,
     radius: f32,
     k: usize,
+    first_in_order: bool,
 ) -> IntTensor<B> {
     let device = points.device();
     let [batch, n, _] = points.shape().dims::<3>();
     let [_, q, _] = queries.shape().dims::<3>();
     let (xyz, qs) = (read_points::<B>(points), read_points::<B>(queries));
     let idx = per_query(&xyz, &qs, n, q, |cloud, query, _| {
-        neighbors::ball_query(cloud, query, radius, k)
+        if first_in_order {
+            neighbors::ball_query_first(cloud, query, radius, k)
+        } else {
+            neighbors::ball_query(cloud, query, radius, k)
+        }
     });
     int_tensor::<B, _>(idx, [batch, q, k], &device)
 }

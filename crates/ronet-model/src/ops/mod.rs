@@ -24,6 +24,8 @@ use burn::backend::tensor::{FloatTensor, IntTensor};
 use burn::backend::{Backend, Dispatch, backend_extension};
 use burn::prelude::*;
 
+pub use crate::config::Grouping;
+
 /// Backend extension for the point-cloud ops and the selective scan.
 ///
 /// Every default body reads the inputs to the host and runs the reference, which is exact for the
@@ -55,15 +57,18 @@ pub trait PointOps: Backend {
     }
 
     /// `points [B, N, 3]`, `queries [B, Q, 3]` → `[B, Q, k]`: the k nearest with `d² < radius²`,
-    /// padded with the nearest (see `ronet_data::neighbors::ball_query`).
+    /// padded with the nearest (see `ronet_data::neighbors::ball_query`), or with
+    /// `first_in_order` the first k in point order, padded with the first
+    /// (`ronet_data::neighbors::ball_query_first`, pointnet2's semantics).
     #[fusion(meta = crate::ops::cube::ball_query_meta)]
     fn ball_query(
         points: FloatTensor<Self>,
         queries: FloatTensor<Self>,
         radius: f32,
         k: usize,
+        first_in_order: bool,
     ) -> IntTensor<Self> {
-        host::ball_query::<Self>(points, queries, radius, k)
+        host::ball_query::<Self>(points, queries, radius, k, first_in_order)
     }
 
     /// Causal depthwise conv + SiLU (see [`causal_conv_silu`] and [`conv`]).
@@ -175,14 +180,22 @@ pub fn knn_excluding_self(points: Tensor<3>, k: usize) -> Tensor<3, Int> {
     ))
 }
 
-/// Ball query: `points [B, N, 3]`, `queries [B, Q, 3]` → `[B, Q, k]`.
-pub fn ball_query(points: Tensor<3>, queries: Tensor<3>, radius: f32, k: usize) -> Tensor<3, Int> {
+/// Ball query: `points [B, N, 3]`, `queries [B, Q, 3]` → `[B, Q, k]`, the neighbours chosen as
+/// `grouping` says.
+pub fn ball_query(
+    points: Tensor<3>,
+    queries: Tensor<3>,
+    radius: f32,
+    k: usize,
+    grouping: Grouping,
+) -> Tensor<3, Int> {
     check_pair(&points, &queries, "ball_query");
     Tensor::from_dispatch(<Dispatch as PointOps>::ball_query(
         points.into_dispatch(),
         queries.into_dispatch(),
         radius,
         k,
+        grouping == Grouping::First,
     ))
 }
 
