@@ -4,9 +4,9 @@
 
 use std::path::Path;
 
-use burn::optim::AdamConfig;
 use burn::optim::decay::WeightDecayConfig;
 use burn::optim::grad_clipping::GradientClippingConfig;
+use burn::optim::{AdamConfig, AdamWConfig, ModuleOptimizer};
 use ronet_data::{AugmentConfig, CropConfig, DataConfig, PreprocessConfig};
 use ronet_eval::Preset;
 use ronet_model::ModelConfig;
@@ -40,18 +40,61 @@ pub struct ModelSection {
 }
 
 /// `[optimizer]`: Adam with weight decay (coupled, as PyTorch's `Adam(weight_decay=…)` the authors
-/// use) and a learning rate multiplied by `lr_decay` after every epoch.
+/// use, or decoupled: AdamW) and a learning-rate schedule.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct OptimizerConfig {
+    /// The peak learning rate (after any warm-up).
     pub lr: f64,
+    /// `exponential-per-epoch`: the rate is multiplied by this after every epoch (ignored by
+    /// `cosine`).
     pub lr_decay: f64,
+    /// Absent = `exponential-per-epoch` (the paper's).
+    #[serde(default)]
+    pub schedule: Schedule,
+    /// The rate rises linearly over the first this many steps (0 = none).
+    #[serde(default)]
+    pub warmup_steps: usize,
     pub weight_decay: f64,
+    /// `coupled` (absent; the paper's: L2 added to the gradient, so Adam rescales it) or
+    /// `decoupled` (AdamW: the weights shrink by `lr × weight_decay` per step).
+    #[serde(default)]
+    pub weight_decay_mode: WeightDecayMode,
     pub beta_1: f64,
     pub beta_2: f64,
     pub epsilon: f64,
     /// Clip the gradient norm of each parameter to this (0 = off).
     pub grad_clip_norm: f64,
+}
+
+/// The learning rate over the run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Schedule {
+    /// `lr × lr_decay^epoch` (the paper: 0.9 per epoch of its ~860 steps).
+    #[default]
+    ExponentialPerEpoch,
+    /// Half a cosine from `lr` to 0 over the planned steps (`training.epochs` × the steps per
+    /// epoch), after the warm-up; per step.
+    Cosine,
+}
+
+impl std::fmt::Display for Schedule {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Schedule::ExponentialPerEpoch => "exponential-per-epoch",
+            Schedule::Cosine => "cosine",
+        })
+    }
+}
+
+/// How weight decay enters the update.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WeightDecayMode {
+    #[default]
+    Coupled,
+    Decoupled,
 }
 
 /// `[training]`: how long and how much per step.
@@ -76,6 +119,12 @@ pub struct TrainingConfig {
     /// then sees the turns more often than the straight stretches that make most of a drive.
     #[serde(default)]
     pub turn_weight_per_deg: f64,
+    /// Scale every input feature to zero mean and unit variance over the training split's frames
+    /// (velocities, which the sequence flip negates, keep a zero shift and are scaled by their
+    /// RMS); the numbers go into the model config (`feature_scaling`), so the checkpoint carries
+    /// them. Absent = raw values (the paper's).
+    #[serde(default)]
+    pub normalize_features: bool,
 }
 
 /// `[validation]`: the real metric on the validation sequences after every `every_epochs` epochs
@@ -89,6 +138,15 @@ pub struct ValidationConfig {
     pub protocol: Preset,
 }
 
+impl std::fmt::Display for WeightDecayMode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            WeightDecayMode::Coupled => "coupled",
+            WeightDecayMode::Decoupled => "decoupled",
+        })
+    }
+}
+
 impl TrainConfig {
     /// Reads and checks a config file; errors name the file.
     pub fn read(path: &Path) -> Result<TrainConfig> {
@@ -98,6 +156,30 @@ impl TrainConfig {
         })?;
         let config = Self::parse(&text, path)?;
         Ok(config)
+    }
+
+    /// Reads a config file and applies `--set` overrides (`section.key=value`, the value in TOML
+    /// syntax, a bare word taken as a string), each checked like a key of the file.
+    pub fn read_with(path: &Path, overrides: &[String]) -> Result<TrainConfig> {
+        if overrides.is_empty() {
+            return Self::read(path);
+        }
+        let text = std::fs::read_to_string(path).map_err(|error| TrainError::Io {
+            path: path.into(),
+            error,
+        })?;
+        let config_error = |message: String| TrainError::Config {
+            path: path.into(),
+            message,
+        };
+        let mut table: toml::Table =
+            toml::from_str(&text).map_err(|e| config_error(e.to_string()))?;
+        for assignment in overrides {
+            set_key(&mut table, assignment)
+                .map_err(|message| config_error(format!("--set {assignment}: {message}")))?;
+        }
+        let text = toml::to_string(&table).expect("a table serialises");
+        Self::parse(&text, path)
     }
 
     pub fn parse(text: &str, path: &Path) -> Result<TrainConfig> {
@@ -179,27 +261,96 @@ impl TrainConfig {
         self.crop.preprocess(model.num_points, &model.features)
     }
 
-    /// Adam as configured.
-    pub fn adam(&self) -> AdamConfig {
+    /// The optimiser as configured: Adam with coupled weight decay, or AdamW.
+    pub fn optimizer(&self) -> ModuleOptimizer {
         let o = &self.optimizer;
-        let mut adam = AdamConfig::new()
-            .with_beta_1(o.beta_1 as f32)
-            .with_beta_2(o.beta_2 as f32)
-            .with_epsilon(o.epsilon as f32);
-        if o.weight_decay > 0.0 {
-            adam = adam.with_weight_decay(Some(WeightDecayConfig::new(o.weight_decay as f32)));
+        let clipping = (o.grad_clip_norm > 0.0)
+            .then_some(GradientClippingConfig::Norm(o.grad_clip_norm as f32));
+        match o.weight_decay_mode {
+            WeightDecayMode::Coupled => {
+                let decay =
+                    (o.weight_decay > 0.0).then(|| WeightDecayConfig::new(o.weight_decay as f32));
+                AdamConfig::new()
+                    .with_beta_1(o.beta_1 as f32)
+                    .with_beta_2(o.beta_2 as f32)
+                    .with_epsilon(o.epsilon as f32)
+                    .with_weight_decay(decay)
+                    .with_grad_clipping(clipping)
+                    .init()
+            }
+            WeightDecayMode::Decoupled => AdamWConfig::new()
+                .with_beta_1(o.beta_1 as f32)
+                .with_beta_2(o.beta_2 as f32)
+                .with_epsilon(o.epsilon as f32)
+                .with_weight_decay(o.weight_decay as f32)
+                .with_grad_clipping(clipping)
+                .init(),
         }
-        if o.grad_clip_norm > 0.0 {
-            adam = adam
-                .with_grad_clipping(Some(GradientClippingConfig::Norm(o.grad_clip_norm as f32)));
-        }
-        adam
     }
 
-    /// The learning rate of `epoch` (0-based).
-    pub fn learning_rate(&self, epoch: usize) -> f64 {
-        self.optimizer.lr * self.optimizer.lr_decay.powi(epoch as i32)
+    /// The learning rate of step `global_step` (0-based) in `epoch` (0-based), with
+    /// `steps_per_epoch` steps in a full epoch.
+    pub fn learning_rate(&self, epoch: usize, global_step: usize, steps_per_epoch: usize) -> f64 {
+        let o = &self.optimizer;
+        let warmup = if global_step < o.warmup_steps {
+            (global_step + 1) as f64 / o.warmup_steps as f64
+        } else {
+            1.0
+        };
+        let decayed = match o.schedule {
+            Schedule::ExponentialPerEpoch => o.lr_decay.powi(epoch as i32),
+            Schedule::Cosine => {
+                let total = self.planned_steps(steps_per_epoch);
+                let span = total.saturating_sub(o.warmup_steps).max(1);
+                let t = global_step.saturating_sub(o.warmup_steps).min(span) as f64 / span as f64;
+                0.5 * (1.0 + (std::f64::consts::PI * t).cos())
+            }
+        };
+        o.lr * warmup * decayed
     }
+
+    /// `training.epochs` full epochs.
+    pub fn planned_steps(&self, steps_per_epoch: usize) -> usize {
+        self.training.epochs * steps_per_epoch
+    }
+
+    /// The sum of the learning rates of the first `steps` steps of a run without time stops: what
+    /// a schedule has to spend (compare runs on it; more steps on a spent schedule add nothing).
+    pub fn summed_learning_rate(&self, steps: usize, steps_per_epoch: usize) -> f64 {
+        (0..steps)
+            .map(|g| self.learning_rate(g / steps_per_epoch.max(1), g, steps_per_epoch))
+            .sum()
+    }
+}
+
+/// `a.b.c=value`: sets (or adds) key `c` of table `a.b`; the value is parsed as TOML, a bare word
+/// that is not TOML as a string.
+fn set_key(table: &mut toml::Table, assignment: &str) -> std::result::Result<(), String> {
+    let (path, value) = assignment
+        .split_once('=')
+        .ok_or("expected KEY=VALUE, e.g. optimizer.schedule=cosine")?;
+    let keys: Vec<&str> = path.trim().split('.').collect();
+    if keys.iter().any(|k| k.is_empty()) {
+        return Err(format!("`{path}` is not a key path"));
+    }
+    let value = value.trim();
+    let value = toml::from_str::<toml::Table>(&format!("v = {value}"))
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| toml::Value::String(value.to_owned()));
+    let (last, parents) = keys.split_last().expect("at least one key");
+    let mut current = table;
+    for key in parents {
+        let entry = current
+            .entry(key.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        current = match entry {
+            toml::Value::Table(t) => t,
+            _ => return Err(format!("`{key}` is not a table")),
+        };
+    }
+    current.insert(last.to_string(), value);
+    Ok(())
 }
 
 /// Recursively merges `over` into `base` (tables merge key by key, anything else replaces).
@@ -217,6 +368,58 @@ fn merge(base: &mut toml::Table, over: &toml::Table) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn set_assigns_typed_values_and_bare_words() {
+        let mut t: toml::Table = toml::from_str("[o]\nlr = 1.0\n").unwrap();
+        set_key(&mut t, "o.lr=0.5").unwrap();
+        set_key(&mut t, "o.schedule=cosine").unwrap();
+        set_key(&mut t, "model.overrides.head.rotation_residual_scale = 1.0").unwrap();
+        assert_eq!(t["o"]["lr"].as_float(), Some(0.5));
+        assert_eq!(t["o"]["schedule"].as_str(), Some("cosine"));
+        assert_eq!(
+            t["model"]["overrides"]["head"]["rotation_residual_scale"].as_float(),
+            Some(1.0)
+        );
+        assert!(set_key(&mut t, "o.lr.x=1").is_err());
+        assert!(set_key(&mut t, "o.lr").is_err());
+    }
+
+    fn synth() -> TrainConfig {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/synth.toml");
+        TrainConfig::read(&path).unwrap()
+    }
+
+    #[test]
+    fn exponential_schedule_decays_per_epoch_and_sums_as_a_geometric_series() {
+        let config = synth();
+        let o = &config.optimizer;
+        assert_eq!(config.learning_rate(0, 0, 50), o.lr);
+        assert_eq!(config.learning_rate(0, 49, 50), o.lr);
+        assert!((config.learning_rate(2, 100, 50) - o.lr * o.lr_decay.powi(2)).abs() < 1e-15);
+        // 23 whole epochs of 50 steps: 50 lr (1 - d^23) / (1 - d).
+        let expected = 50.0 * o.lr * (1.0 - o.lr_decay.powi(23)) / (1.0 - o.lr_decay);
+        assert!((config.summed_learning_rate(1150, 50) - expected).abs() < 1e-9);
+    }
+
+    #[test]
+    fn cosine_schedule_warms_up_then_falls_to_zero_over_the_planned_steps() {
+        let mut config = synth();
+        config.optimizer.schedule = Schedule::Cosine;
+        config.optimizer.warmup_steps = 10;
+        config.training.epochs = 4;
+        let lr = config.optimizer.lr;
+        let at = |g: usize| config.learning_rate(g / 50, g, 50);
+        assert!((at(0) - lr / 10.0).abs() < 1e-15);
+        assert!((at(9) - lr).abs() < 1e-15);
+        assert!((at(10) - lr).abs() < 1e-15);
+        assert!((at(105) - lr / 2.0).abs() < 1e-12, "{}", at(105));
+        assert!(at(199) < lr * 1e-3);
+        assert!(at(150) < at(100) && at(100) < at(50));
+        // Warm-up (5.5 lr) plus half of the 190 cosine steps (95 lr), give or take one step.
+        let sum = config.summed_learning_rate(200, 50);
+        assert!((sum / lr - 100.5).abs() < 1.0, "{}", sum / lr);
+    }
 
     #[test]
     fn overrides_merge_into_nested_tables() {

@@ -13,12 +13,14 @@ use std::time::Instant;
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
+use ronet_data::cloud::Field;
 use ronet_data::samples::{
     ClipRef, ClipSample, clip_refs, clip_rng, clip_rotation_deg, epoch_order, weighted_epoch_order,
 };
 use ronet_data::{Dataset, SplitSelection, load_sequences};
 use ronet_eval::Protocol;
 use ronet_eval::learned::evaluate_odometer;
+use ronet_model::config::FeatureScaling;
 use ronet_model::loss::PoseTargets;
 use ronet_model::{Backend, CaoRonet, ModelConfig, Odometer, PairBatch, checkpoint};
 
@@ -63,7 +65,7 @@ struct Setup {
 }
 
 fn setup(config: &TrainConfig, config_path: &Path) -> Result<Setup> {
-    let model_config = config.model_config(config_path)?;
+    let mut model_config = config.model_config(config_path)?;
     let preprocess = config.preprocess(&model_config);
     let set = load_sequences(&config.data.root)?;
     let train = config.data.training(&set)?;
@@ -90,14 +92,89 @@ fn setup(config: &TrainConfig, config_path: &Path) -> Result<Setup> {
             .map(|clip| 1.0 + per_deg * clip_rotation_deg(&train, clip))
             .collect()
     });
+    let train = Dataset::new(train, preprocess.clone())?;
+    if config.training.normalize_features {
+        model_config.feature_scaling = Some(feature_scaling(&train, config)?);
+    }
     Ok(Setup {
         model_config,
         clip_weights,
-        train: Dataset::new(train, preprocess.clone())?,
+        train,
         validation: Dataset::new(validation, preprocess)?,
         clips,
         protocol: Protocol::preset(config.validation.protocol),
     })
+}
+
+/// `training.normalize_features`: mean and standard deviation of each feature over every valid
+/// point of the training frames (cropped and sampled as the network sees them); a velocity that the
+/// sequence flip negates keeps shift 0 and is scaled by its RMS, so a flipped clip stays the exact
+/// negation.
+fn feature_scaling(train: &Dataset, config: &TrainConfig) -> Result<Vec<FeatureScaling>> {
+    let features = &train.preprocess.features;
+    let f = features.len();
+    let frames: Vec<(usize, usize)> = train
+        .sequences
+        .iter()
+        .enumerate()
+        .flat_map(|(s, seq)| (0..seq.len()).map(move |k| (s, k)))
+        .collect();
+    // Per feature: count, sum, sum of squares (f64, summed in frame order: reproducible).
+    let moments = frames
+        .par_iter()
+        .map(|&(s, k)| {
+            let frame = train.frame(s, k, None)?;
+            let mut m = vec![[0.0f64; 3]; f];
+            for row in frame
+                .features
+                .chunks_exact(f.max(1))
+                .take(frame.valid_points)
+            {
+                for (acc, &v) in m.iter_mut().zip(row) {
+                    let v = f64::from(v);
+                    acc[0] += 1.0;
+                    acc[1] += v;
+                    acc[2] += v * v;
+                }
+            }
+            Ok(m)
+        })
+        .collect::<ronet_data::Result<Vec<_>>>()?;
+    Ok((0..f)
+        .map(|i| {
+            let [n, sum, squares] = moments.iter().fold([0.0; 3], |a, m| {
+                [a[0] + m[i][0], a[1] + m[i][1], a[2] + m[i][2]]
+            });
+            let negated_by_flip = config.augment.sequence_flip
+                && matches!(features[i], Field::VR | Field::VRCompensated);
+            let mean = if n > 0.0 { sum / n } else { 0.0 };
+            let shift = if negated_by_flip { 0.0 } else { mean };
+            let spread = if n > 0.0 {
+                (squares / n - 2.0 * shift * mean + shift * shift)
+                    .max(0.0)
+                    .sqrt()
+            } else {
+                0.0
+            };
+            FeatureScaling {
+                shift: shift as f32,
+                scale: if spread > 1e-6 { spread as f32 } else { 1.0 },
+            }
+        })
+        .collect())
+}
+
+/// The first step by which half of the planned summed learning rate is spent.
+fn half_spent_step(config: &TrainConfig, planned: usize, steps_per_epoch: usize) -> usize {
+    let total = config.summed_learning_rate(planned, steps_per_epoch);
+    let mut sum = 0.0;
+    for g in 0..planned {
+        sum += config.learning_rate(g / steps_per_epoch.max(1), g, steps_per_epoch);
+        if sum >= 0.5 * total {
+            return g + 1;
+        }
+    }
+    planned
 }
 
 /// The first top-level key (or `section.key`) where two configs differ.
@@ -231,8 +308,7 @@ pub fn train(config: &TrainConfig, config_path: &Path, options: &TrainOptions) -
                 error,
             })?;
             let optim = config
-                .adam()
-                .init()
+                .optimizer()
                 .from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
                 .map_err(|e| TrainError::BadState {
                     path: optim_path,
@@ -240,7 +316,7 @@ pub fn train(config: &TrainConfig, config_path: &Path, options: &TrainOptions) -
                 })?;
             (model, optim)
         }
-        None => (setup.model_config.init(&device), config.adam().init()),
+        None => (setup.model_config.init(&device), config.optimizer()),
     };
     if model.config() != &setup.model_config {
         return Err(TrainError::ResumeConfigMismatch {
@@ -284,8 +360,32 @@ pub fn train(config: &TrainConfig, config_path: &Path, options: &TrainOptions) -
             all
         }
     };
+    let planned = config.planned_steps(steps_per_epoch);
+    let o = &config.optimizer;
+    let plan_line = format!(
+        "plan: {planned} steps ({} epochs of {steps_per_epoch}), {} schedule from lr {:.2e}{}, summed lr {:.4} (half of it spent by step {}), {} weight decay {}{}",
+        t.epochs,
+        o.schedule,
+        o.lr,
+        if o.warmup_steps > 0 {
+            format!(" after {} warm-up steps", o.warmup_steps)
+        } else {
+            String::new()
+        },
+        config.summed_learning_rate(planned, steps_per_epoch),
+        half_spent_step(config, planned, steps_per_epoch),
+        o.weight_decay_mode,
+        o.weight_decay,
+        if t.max_minutes > 0.0 {
+            format!(", at most {} min of training", t.max_minutes)
+        } else {
+            String::new()
+        }
+    );
+    run.log(&plan_line)?;
     let (multi, epoch_bar, step_bar) = bars(options.progress, t.epochs);
     let _ = multi.println(&started_line);
+    let _ = multi.println(&plan_line);
     epoch_bar.set_position(state.epoch as u64);
     let budget_s = t.max_minutes * 60.0;
     if state.stopped_by_time && (budget_s == 0.0 || state.train_seconds < budget_s) {
@@ -296,7 +396,7 @@ pub fn train(config: &TrainConfig, config_path: &Path, options: &TrainOptions) -
 
     while state.epoch < t.epochs && !state.stopped_by_time {
         let epoch = state.epoch;
-        let lr = config.learning_rate(epoch);
+        let mut lr = config.learning_rate(epoch, state.global_step, steps_per_epoch);
         let order = match &setup.clip_weights {
             Some(weights) => weighted_epoch_order(weights, config.seed, epoch as u64),
             None => epoch_order(setup.clips.len(), config.seed, epoch as u64),
@@ -306,6 +406,7 @@ pub fn train(config: &TrainConfig, config_path: &Path, options: &TrainOptions) -
         let epoch_started = Instant::now();
         while state.step_in_epoch < steps_per_epoch {
             let step = state.step_in_epoch;
+            lr = config.learning_rate(epoch, state.global_step, steps_per_epoch);
             let step_started = Instant::now();
             let chosen =
                 &order[step * t.batch_clips..((step + 1) * t.batch_clips).min(order.len())];
@@ -494,10 +595,11 @@ pub fn train(config: &TrainConfig, config_path: &Path, options: &TrainOptions) -
     epoch_bar.finish();
     let peak = peak_rss_mib();
     let summary = format!(
-        "done: {} epochs, {} steps, {:.1} min of training; best {}; peak memory {}",
+        "done: {} epochs, {} steps, {:.1} min of training, summed lr {:.4}; best {}; peak memory {}",
         state.history.len(),
         state.global_step,
         state.train_seconds / 60.0,
+        config.summed_learning_rate(state.global_step, steps_per_epoch),
         state
             .best
             .as_ref()

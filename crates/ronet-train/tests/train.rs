@@ -195,8 +195,16 @@ fn resume_from_a_mid_epoch_checkpoint_is_exact() {
         c.training.epochs = 1;
         c.training.max_steps_per_epoch = 5;
         c.training.checkpoint_every_steps = 2;
-        // The turn-weighted clip order must be as reproducible as the uniform one.
+        // The turn-weighted clip order must be as reproducible as the uniform one, and so must
+        // the recipe switches: a per-step schedule, AdamW, input scaling, a per-frame norm.
         c.training.turn_weight_per_deg = 2.0;
+        c.optimizer.schedule = ronet_train::config::Schedule::Cosine;
+        c.optimizer.warmup_steps = 2;
+        c.optimizer.weight_decay_mode = ronet_train::config::WeightDecayMode::Decoupled;
+        c.training.normalize_features = true;
+        c.model
+            .overrides
+            .insert("norm".into(), toml::Value::String("group".into()));
     });
     let whole = dir.path().join("whole");
     train(&config, &path, &options(&whole)).unwrap();
@@ -227,6 +235,21 @@ fn resume_from_a_mid_epoch_checkpoint_is_exact() {
     .unwrap();
     // (This caught BatchNorm running statistics saved one update late.)
     assert!(weights(&whole.join("last/model.bpk")) == weights(&broken.join("last/model.bpk")));
+    // The input scaling is the training split's, stored with the checkpoint: v_r (negated by the
+    // flip) unshifted, RCS (dBsm, negative on average) shifted.
+    let model = ronet_model::checkpoint::load(&whole.join("model.bpk"), &Device::flex()).unwrap();
+    let scaling = model
+        .config()
+        .feature_scaling
+        .clone()
+        .expect("feature_scaling stored");
+    assert_eq!(scaling.len(), 2, "{scaling:?}");
+    assert_eq!(scaling[0].shift, 0.0, "{scaling:?}");
+    assert!(
+        scaling[0].scale > 0.5 && scaling[1].shift < -1.0 && scaling[1].scale > 1.0,
+        "{scaling:?}"
+    );
+    assert_eq!(model.config().norm, ronet_model::config::NormKind::Group);
     assert_eq!(
         metrics_without_timing(&whole),
         metrics_without_timing(&broken)

@@ -1,4 +1,4 @@
-//! `ronet-train --config configs/X.toml [--run-dir DIR] [--backend flex|ndarray|wgpu] [--resume]`
+//! `ronet-train --config configs/X.toml [--set KEY=VALUE ...] [--run-dir DIR] [--backend flex|ndarray|wgpu] [--resume]`
 //! and `ronet-train --config FILE --summary [--json]`.
 
 use std::io::IsTerminal as _;
@@ -20,6 +20,11 @@ struct Cli {
     /// The experiment config (configs/*.toml).
     #[arg(long)]
     config: PathBuf,
+    /// Change one key of the config, e.g. `--set optimizer.schedule=cosine` or
+    /// `--set model.overrides.norm=group` (repeatable; the value in TOML syntax, a bare word is a
+    /// string). The run's config.toml records the result; --resume needs the same changes.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
     /// Run directory (default: runs/<config file stem>).
     #[arg(long)]
     run_dir: Option<PathBuf>,
@@ -58,7 +63,7 @@ fn summary_json(summary: &Summary) -> serde_json::Value {
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
-    let config = TrainConfig::read(&cli.config)?;
+    let config = TrainConfig::read_with(&cli.config, &cli.set)?;
     if cli.summary {
         let model = config.model_config(&cli.config)?.init(&Device::flex());
         let summary = Summary::of(&model);
