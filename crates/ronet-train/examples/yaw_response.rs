@@ -6,8 +6,9 @@
 //! ```
 //!
 //! Every pair `(k, k+1)` of the sequence, without augmentation, goes through the network as
-//! inference runs it (BatchNorm's running statistics). Printed: the least-squares slope of predicted
-//! on true yaw (1 = the turns are predicted, 0 = a constant), the mean error (a yaw bias turns the
+//! inference runs it (BatchNorm's running statistics). Printed: the least-squares line of predicted
+//! on true yaw, with an intercept (slope 1 = the turns are predicted, 0 = a constant; the intercept
+//! is the bias on straight road), the mean error (a yaw bias turns the
 //! heading on straight roads too) and the RMS error, beside the RMS of the true yaw (the error of
 //! predicting none). The metric's r_rel says how far the heading drifts; this says why.
 
@@ -75,17 +76,25 @@ fn run() -> anyhow::Result<()> {
         );
     }
     let n = truth.len() as f64;
-    let true_sq: f64 = truth.iter().map(|t| t * t).sum();
-    let cross: f64 = predicted.iter().zip(&truth).map(|(p, t)| p * t).sum();
+    let mean_true = truth.iter().sum::<f64>() / n;
+    let mean_predicted = predicted.iter().sum::<f64>() / n;
+    let var_true: f64 = truth.iter().map(|t| (t - mean_true).powi(2)).sum();
+    let cov: f64 = predicted
+        .iter()
+        .zip(&truth)
+        .map(|(p, t)| (p - mean_predicted) * (t - mean_true))
+        .sum();
+    // Least squares with an intercept: a constant bias does not distort the slope.
+    let slope = if var_true > 0.0 { cov / var_true } else { 0.0 };
+    let intercept = mean_predicted - slope * mean_true;
     let errors: Vec<f64> = predicted.iter().zip(&truth).map(|(p, t)| p - t).collect();
     let bias = errors.iter().sum::<f64>() / n;
     let rms = (errors.iter().map(|e| e * e).sum::<f64>() / n).sqrt();
+    let true_rms = (truth.iter().map(|t| t * t).sum::<f64>() / n).sqrt();
     println!(
-        "{sequence}: {} pairs, true yaw RMS {:.3} deg; predicted on true: slope {:.3}, \
-         mean error {bias:+.3} deg, RMS error {rms:.3} deg",
+        "{sequence}: {} pairs, true yaw RMS {true_rms:.3} deg; predicted = {slope:.3} × true \
+         {intercept:+.3} deg; mean error {bias:+.3} deg, RMS error {rms:.3} deg",
         truth.len(),
-        (true_sq / n).sqrt(),
-        cross / true_sq
     );
     Ok(())
 }
