@@ -383,6 +383,19 @@ pub fn train(config: &TrainConfig, config_path: &Path, options: &TrainOptions) -
         }
     );
     run.log(&plan_line)?;
+    if let Some(scaling) = &setup.model_config.feature_scaling {
+        let fields: Vec<String> = setup
+            .model_config
+            .features
+            .iter()
+            .zip(scaling)
+            .map(|(f, s)| format!("({} - {:.4}) / {:.4}", f.name(), s.shift, s.scale))
+            .collect();
+        run.log(&format!(
+            "input features scaled with the training split's statistics: {}",
+            fields.join(", ")
+        ))?;
+    }
     let (multi, epoch_bar, step_bar) = bars(options.progress, t.epochs);
     let _ = multi.println(&started_line);
     let _ = multi.println(&plan_line);
