@@ -155,9 +155,8 @@ fn run() -> anyhow::Result<()> {
             .zip(&truth)
             .flat_map(|(runs, t)| runs.iter().map(move |r| axis(r) - axis(t))))
     };
-    let inference_error = |axis: Axis| {
-        rms(inference.iter().zip(&truth).map(|(p, t)| axis(p) - axis(t)))
-    };
+    let inference_error =
+        |axis: Axis| rms(inference.iter().zip(&truth).map(|(p, t)| axis(p) - axis(t)));
     let t_x: Axis = |p| p.0;
     let yaw: Axis = |p| p.1;
     println!(
