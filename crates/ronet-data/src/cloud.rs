@@ -36,6 +36,11 @@ impl Field {
         Field::Time,
     ];
 
+    /// A velocity, which runs backwards with time (a reversed clip negates it).
+    pub fn is_velocity(self) -> bool {
+        matches!(self, Field::VR | Field::VRCompensated)
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             Field::X => "x",

@@ -64,6 +64,11 @@ pub fn rotation_angle(p: &Pose) -> f64 {
     ((r.trace() - 1.0) / 2.0).clamp(-1.0, 1.0).acos()
 }
 
+/// Heading change about z in radians, `atan2(R₁₀, R₀₀)` (the yaw of [`pose_from_ypr`]).
+pub fn yaw(p: &Pose) -> f64 {
+    p[(1, 0)].atan2(p[(0, 0)])
+}
+
 /// `[R | t]` from intrinsic yaw (about z), pitch (about y), roll (about x), in radians: R = Rz·Ry·Rx.
 pub fn pose_from_ypr(translation: Vector3<f64>, yaw: f64, pitch: f64, roll: f64) -> Pose {
     let r = Rotation3::from_euler_angles(roll, pitch, yaw);

@@ -92,11 +92,10 @@ pub fn ball_query(
     k: usize,
 ) -> Vec<(usize, f32)> {
     let inside = nearest_within(points, query, k, radius * radius, |_| true);
-    if !inside.is_empty() || k == 0 {
-        return inside;
+    if inside.is_empty() {
+        return nearest_repeated(points, query, k);
     }
-    let nearest = knn(points, query, 1);
-    nearest.first().map(|&n| vec![n; k]).unwrap_or_default()
+    inside
 }
 
 /// Ball query as pointnet2's CUDA op (the authors' code): the first `k` points in index order with
@@ -119,15 +118,15 @@ pub fn ball_query_first(
         .collect();
     match found.first() {
         Some(&first) => found.resize(k, first),
-        None if k > 0 => {
-            return knn(points, query, 1)
-                .first()
-                .map(|&n| vec![n; k])
-                .unwrap_or_default();
-        }
-        None => {}
+        None => return nearest_repeated(points, query, k),
     }
     found
+}
+
+/// A ball query's answer when nothing lies inside: the nearest point `k` times.
+fn nearest_repeated(points: &[[f32; 3]], query: [f32; 3], k: usize) -> Vec<(usize, f32)> {
+    let nearest = knn(points, query, 1);
+    nearest.first().map(|&n| vec![n; k]).unwrap_or_default()
 }
 
 fn nearest_within(

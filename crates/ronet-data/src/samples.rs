@@ -13,7 +13,6 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
-use crate::cloud::Field;
 use crate::error::Result;
 use crate::geometry::{Pose, inverse, pose_from_ypr, rotation_angle, transform_point};
 use crate::preprocess::{PreprocessConfig, SampledFrame};
@@ -296,7 +295,7 @@ impl Dataset {
                 .features
                 .iter()
                 .enumerate()
-                .filter(|(_, f)| matches!(f, Field::VR | Field::VRCompensated))
+                .filter(|(_, f)| f.is_velocity())
                 .map(|(i, _)| i)
                 .collect()
         } else {

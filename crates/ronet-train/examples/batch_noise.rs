@@ -22,7 +22,7 @@ use burn::module::Module;
 use rand::seq::{IndexedRandom, SliceRandom};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use ronet_data::geometry::Pose;
+use ronet_data::geometry::{self, Pose};
 use ronet_data::samples::clip_refs;
 use ronet_data::{Dataset, PairSample, load_sequences};
 use ronet_model::loss::output_poses;
@@ -34,7 +34,7 @@ const MEASURED_PER_BATCH: usize = 5;
 const OTHERS_PER_BATCH: usize = 5;
 
 fn yaw_deg(pose: &Pose) -> f64 {
-    pose[(1, 0)].atan2(pose[(0, 0)]).to_degrees()
+    geometry::yaw(pose).to_degrees()
 }
 
 fn main() {

@@ -16,7 +16,7 @@ use std::path::Path;
 
 use anyhow::bail;
 use burn::module::Module;
-use ronet_data::geometry::Pose;
+use ronet_data::geometry::{self, Pose};
 use ronet_data::{Dataset, SplitSelection, load_sequences};
 use ronet_model::loss::output_poses;
 use ronet_model::{Backend, PairBatch, checkpoint};
@@ -26,7 +26,7 @@ use ronet_train::TrainConfig;
 const BATCH: usize = 16;
 
 fn yaw_deg(pose: &Pose) -> f64 {
-    pose[(1, 0)].atan2(pose[(0, 0)]).to_degrees()
+    geometry::yaw(pose).to_degrees()
 }
 
 fn main() {

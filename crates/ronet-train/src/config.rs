@@ -97,6 +97,15 @@ pub enum WeightDecayMode {
     Decoupled,
 }
 
+impl std::fmt::Display for WeightDecayMode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            WeightDecayMode::Coupled => "coupled",
+            WeightDecayMode::Decoupled => "decoupled",
+        })
+    }
+}
+
 /// `[training]`: how long and how much per step.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -138,36 +147,22 @@ pub struct ValidationConfig {
     pub protocol: Preset,
 }
 
-impl std::fmt::Display for WeightDecayMode {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            WeightDecayMode::Coupled => "coupled",
-            WeightDecayMode::Decoupled => "decoupled",
-        })
-    }
-}
-
 impl TrainConfig {
     /// Reads and checks a config file; errors name the file.
     pub fn read(path: &Path) -> Result<TrainConfig> {
-        let text = std::fs::read_to_string(path).map_err(|error| TrainError::Io {
-            path: path.into(),
-            error,
-        })?;
-        let config = Self::parse(&text, path)?;
-        Ok(config)
+        Self::read_with(path, &[])
     }
 
     /// Reads a config file and applies `--set` overrides (`section.key=value`, the value in TOML
     /// syntax, a bare word taken as a string), each checked like a key of the file.
     pub fn read_with(path: &Path, overrides: &[String]) -> Result<TrainConfig> {
-        if overrides.is_empty() {
-            return Self::read(path);
-        }
         let text = std::fs::read_to_string(path).map_err(|error| TrainError::Io {
             path: path.into(),
             error,
         })?;
+        if overrides.is_empty() {
+            return Self::parse(&text, path);
+        }
         let config_error = |message: String| TrainError::Config {
             path: path.into(),
             message,
@@ -314,12 +309,19 @@ impl TrainConfig {
         self.training.epochs * steps_per_epoch
     }
 
-    /// The sum of the learning rates of the first `steps` steps of a run without time stops: what
-    /// a schedule has to spend (compare runs on it; more steps on a spent schedule add nothing).
+    /// The learning rates of the first `steps` steps of a run without time stops.
+    pub fn learning_rates(
+        &self,
+        steps: usize,
+        steps_per_epoch: usize,
+    ) -> impl Iterator<Item = f64> + '_ {
+        (0..steps).map(move |g| self.learning_rate(g / steps_per_epoch.max(1), g, steps_per_epoch))
+    }
+
+    /// Their sum: what a schedule has to spend (compare runs on it; more steps on a spent schedule
+    /// add nothing).
     pub fn summed_learning_rate(&self, steps: usize, steps_per_epoch: usize) -> f64 {
-        (0..steps)
-            .map(|g| self.learning_rate(g / steps_per_epoch.max(1), g, steps_per_epoch))
-            .sum()
+        self.learning_rates(steps, steps_per_epoch).sum()
     }
 }
 

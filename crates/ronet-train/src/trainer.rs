@@ -13,7 +13,6 @@ use std::time::Instant;
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
-use ronet_data::cloud::Field;
 use ronet_data::samples::{
     ClipRef, ClipSample, clip_refs, clip_rng, clip_rotation_deg, epoch_order, weighted_epoch_order,
 };
@@ -145,36 +144,20 @@ fn feature_scaling(train: &Dataset, config: &TrainConfig) -> Result<Vec<FeatureS
             let [n, sum, squares] = moments.iter().fold([0.0; 3], |a, m| {
                 [a[0] + m[i][0], a[1] + m[i][1], a[2] + m[i][2]]
             });
-            let negated_by_flip = config.augment.sequence_flip
-                && matches!(features[i], Field::VR | Field::VRCompensated);
-            let mean = if n > 0.0 { sum / n } else { 0.0 };
+            let negated_by_flip = config.augment.sequence_flip && features[i].is_velocity();
+            let n = n.max(1.0); // no points at all: shift 0, scale 1
+            let mean = sum / n;
             let shift = if negated_by_flip { 0.0 } else { mean };
-            let spread = if n > 0.0 {
-                (squares / n - 2.0 * shift * mean + shift * shift)
-                    .max(0.0)
-                    .sqrt()
-            } else {
-                0.0
-            };
+            // RMS about the shift: E[(v − shift)²].
+            let spread = (squares / n - 2.0 * shift * mean + shift * shift)
+                .max(0.0)
+                .sqrt();
             FeatureScaling {
                 shift: shift as f32,
                 scale: if spread > 1e-6 { spread as f32 } else { 1.0 },
             }
         })
         .collect())
-}
-
-/// The first step by which half of the planned summed learning rate is spent.
-fn half_spent_step(config: &TrainConfig, planned: usize, steps_per_epoch: usize) -> usize {
-    let total = config.summed_learning_rate(planned, steps_per_epoch);
-    let mut sum = 0.0;
-    for g in 0..planned {
-        sum += config.learning_rate(g / steps_per_epoch.max(1), g, steps_per_epoch);
-        if sum >= 0.5 * total {
-            return g + 1;
-        }
-    }
-    planned
 }
 
 /// The first top-level key (or `section.key`) where two configs differ.
@@ -361,26 +344,29 @@ pub fn train(config: &TrainConfig, config_path: &Path, options: &TrainOptions) -
         }
     };
     let planned = config.planned_steps(steps_per_epoch);
+    let rates: Vec<f64> = config.learning_rates(planned, steps_per_epoch).collect();
+    let summed: f64 = rates.iter().sum();
+    let half_spent = rates
+        .iter()
+        .scan(0.0, |spent, rate| {
+            *spent += rate;
+            Some(*spent)
+        })
+        .position(|spent| spent >= 0.5 * summed)
+        .map_or(planned, |step| step + 1);
     let o = &config.optimizer;
+    let warmup = match o.warmup_steps {
+        0 => String::new(),
+        n => format!(" after {n} warm-up steps"),
+    };
+    let time_bound = if t.max_minutes > 0.0 {
+        format!(", at most {} min of training", t.max_minutes)
+    } else {
+        String::new()
+    };
     let plan_line = format!(
-        "plan: {planned} steps ({} epochs of {steps_per_epoch}), {} schedule from lr {:.2e}{}, summed lr {:.4} (half of it spent by step {}), {} weight decay {}{}",
-        t.epochs,
-        o.schedule,
-        o.lr,
-        if o.warmup_steps > 0 {
-            format!(" after {} warm-up steps", o.warmup_steps)
-        } else {
-            String::new()
-        },
-        config.summed_learning_rate(planned, steps_per_epoch),
-        half_spent_step(config, planned, steps_per_epoch),
-        o.weight_decay_mode,
-        o.weight_decay,
-        if t.max_minutes > 0.0 {
-            format!(", at most {} min of training", t.max_minutes)
-        } else {
-            String::new()
-        }
+        "plan: {planned} steps ({} epochs of {steps_per_epoch}), {} schedule from lr {:.2e}{}, summed lr {summed:.4} (half of it spent by step {half_spent}), {} weight decay {}{}",
+        t.epochs, o.schedule, o.lr, warmup, o.weight_decay_mode, o.weight_decay, time_bound
     );
     run.log(&plan_line)?;
     if let Some(scaling) = &setup.model_config.feature_scaling {

@@ -6,7 +6,7 @@ use std::fmt::Write as _;
 use serde::Serialize;
 
 use crate::cloud::{Field, PointCloud};
-use crate::geometry::{Pose, inverse, rotation, translation};
+use crate::geometry::{Pose, inverse, translation, yaw};
 
 /// Collects per-frame and per-point quantities.
 #[derive(Debug, Default, Clone)]
@@ -61,9 +61,7 @@ impl StatsAccumulator {
     pub fn add_step(&mut self, prev: &Pose, next: &Pose) {
         let step = inverse(prev) * next;
         self.step_m.push(translation(&step).norm());
-        let r = rotation(&step);
-        self.abs_yaw_deg
-            .push(r[(1, 0)].atan2(r[(0, 0)]).to_degrees().abs());
+        self.abs_yaw_deg.push(yaw(&step).to_degrees().abs());
     }
 
     pub fn finish(&self) -> RealismStats {

@@ -1,7 +1,7 @@
 //! Small building blocks shared by the modules: channel-last BatchNorm (or a per-frame GroupNorm
-//! or per-point LayerNorm), the PointNet shared MLP (linear without bias + norm + ReLU,
-//! OFFICIAL_CODE_NOTES §2.1), and plain MLPs with
-//! LeakyReLU(0.1) (CAM and heads) or ReLU (weight nets).
+//! or per-point LayerNorm), the PointNet shared MLP (linear without bias + norm + ReLU, as the
+//! authors' 1×1 convolutions), and plain MLPs with LeakyReLU(0.1) (CAM and heads) or ReLU (weight
+//! nets).
 
 use burn::module::{Param, RunningState};
 use burn::nn::{Linear, LinearConfig};
@@ -36,7 +36,7 @@ pub struct ChannelNorm {
     running_var: Option<RunningState<Tensor<1>>>,
     #[module(skip)]
     kind: NormKind,
-    /// Channel groups of the GroupNorm.
+    /// Channel groups of the GroupNorm (1 for the others).
     groups: usize,
 }
 
@@ -74,25 +74,26 @@ impl ChannelNorm {
         let flat: Tensor<2> = x.reshape([rows, channels]);
         let gamma = self.gamma.val().unsqueeze_dim(0);
         let beta = self.beta.val().unsqueeze_dim(0);
-        let out = match (self.kind, &self.running_mean, &self.running_var) {
-            (NormKind::Batch, Some(running_mean), Some(running_var)) => {
-                let (mean, var) = Self::batch_statistics(running_mean, running_var, &flat, rows);
+        let out = match self.kind {
+            NormKind::Batch => {
+                let (mean, var) = self.batch_statistics(&flat, rows);
                 (flat - mean) * (gamma / (var + NORM_EPS).sqrt()) + beta
             }
-            (NormKind::Layer, ..) => Self::standardise_rows(flat) * gamma + beta,
-            _ => self.group_norm(flat, dims[0], rows, channels) * gamma + beta,
+            NormKind::Group => self.standardise(flat, dims[0]) * gamma + beta,
+            // A LayerNorm is a GroupNorm with one group over each row alone.
+            NormKind::Layer => self.standardise(flat, rows) * gamma + beta,
         };
         out.reshape(dims)
     }
 
     /// Mean and variance `[1, C]`: of the batch (updating the running ones) in training, the
     /// running ones otherwise.
-    fn batch_statistics(
-        running_mean: &RunningState<Tensor<1>>,
-        running_var: &RunningState<Tensor<1>>,
-        flat: &Tensor<2>,
-        rows: usize,
-    ) -> (Tensor<2>, Tensor<2>) {
+    fn batch_statistics(&self, flat: &Tensor<2>, rows: usize) -> (Tensor<2>, Tensor<2>) {
+        let (running_mean, running_var) = self
+            .running_mean
+            .as_ref()
+            .zip(self.running_var.as_ref())
+            .expect("a BatchNorm is built with running statistics");
         let device = flat.device();
         if device.is_autodiff() {
             let mean = flat.clone().mean_dim(0); // [1, C]
@@ -113,26 +114,13 @@ impl ChannelNorm {
         }
     }
 
-    /// Each row (point) standardised over its channels.
-    fn standardise_rows(flat: Tensor<2>) -> Tensor<2> {
-        let mean = flat.clone().mean_dim(1);
-        let centred = flat - mean;
-        let var = centred.clone().powi_scalar(2).mean_dim(1);
-        centred / (var + NORM_EPS).sqrt()
-    }
-
-    /// Each frame's rows standardised per group of channels.
-    fn group_norm(
-        &self,
-        flat: Tensor<2>,
-        frames: usize,
-        rows: usize,
-        channels: usize,
-    ) -> Tensor<2> {
-        let per_frame = rows / frames.max(1);
+    /// The rows `[R, C]` cut into `units` equal runs of rows (frames, or single points), each run
+    /// standardised per group of channels.
+    fn standardise(&self, flat: Tensor<2>, units: usize) -> Tensor<2> {
+        let [rows, channels] = flat.dims();
         let g = self.groups;
-        let grouped: Tensor<4> = flat.reshape([frames, per_frame, g, channels / g]);
-        let mean = grouped.clone().mean_dim(3).mean_dim(1); // [F, 1, G, 1]
+        let grouped: Tensor<4> = flat.reshape([units, rows / units.max(1), g, channels / g]);
+        let mean = grouped.clone().mean_dim(3).mean_dim(1); // [U, 1, G, 1]
         let centred = grouped - mean;
         let var = centred.clone().powi_scalar(2).mean_dim(3).mean_dim(1);
         (centred / (var + NORM_EPS).sqrt()).reshape([rows, channels])
