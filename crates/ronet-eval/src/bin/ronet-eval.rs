@@ -242,14 +242,27 @@ fn baseline_config(cli: &Cli, training: &[Sequence]) -> anyhow::Result<BaselineC
     Ok(config)
 }
 
+/// Whether two paths name the same file or folder (as written, when either does not exist).
+fn same_path(a: &Path, b: &Path) -> bool {
+    match (a.canonicalize(), b.canonicalize()) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => a == b,
+    }
+}
+
 /// `--ckpt` (with any `--method` rows beside it).
 fn from_checkpoint(cli: &Cli, ckpt: &Path, protocol: &Protocol) -> anyhow::Result<Evaluated> {
     let recorded = run_data(ckpt)?;
     let (data, crop) = match (&recorded, &cli.data) {
         (Some((_, run)), data) => {
             let mut d = run.data.clone();
-            if let Some(root) = data {
+            if let Some(root) = data.as_ref().filter(|root| !same_path(root, &d.root)) {
+                // Another root: the run's validation names are its own, and only
+                // `--split validation` asks for them.
                 d.root = root.clone();
+                if !matches!(cli.split, Some(SplitArg::Validation)) {
+                    d.validation.clear();
+                }
             }
             (d, run.crop.clone())
         }
