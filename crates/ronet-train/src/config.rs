@@ -394,7 +394,9 @@ mod tests {
 
     #[test]
     fn exponential_schedule_decays_per_epoch_and_sums_as_a_geometric_series() {
-        let config = synth();
+        let mut config = synth();
+        config.optimizer.schedule = Schedule::ExponentialPerEpoch;
+        config.optimizer.warmup_steps = 0;
         let o = &config.optimizer;
         assert_eq!(config.learning_rate(0, 0, 50), o.lr);
         assert_eq!(config.learning_rate(0, 49, 50), o.lr);

@@ -2,7 +2,7 @@
 //!
 //! 1. generates synthetic VoD data in `data/synth-vod` if it is not there, or replaces it when its
 //!    `synth.toml` is from another simulator version or other settings (seed 0, `vod-like`);
-//! 2. trains the `small` model with `configs/quickstart.toml` (time-bounded) into `runs/quickstart`;
+//! 2. trains the `small` model with `configs/quickstart.toml` (150 steps) into `runs/quickstart`;
 //! 3. evaluates its best checkpoint on the synthetic test split next to the zero-motion and
 //!    constant-velocity predictors and ICP point-to-point, prints the table and writes the report
 //!    and plots to `runs/quickstart/eval`.
@@ -67,10 +67,17 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         );
     }
 
+    let t = &config.training;
+    let bound = if t.max_minutes > 0.0 {
+        format!(", at most {} min", t.max_minutes)
+    } else {
+        String::new()
+    };
     eprintln!(
-        "[2/3] training `{}` for at most {} min into {} ...",
+        "[2/3] training `{}` for {} epochs of at most {} steps{bound} into {} ...",
         config.model.preset,
-        config.training.max_minutes,
+        t.epochs,
+        t.max_steps_per_epoch,
         cli.run_dir.display()
     );
     let options = TrainOptions {
