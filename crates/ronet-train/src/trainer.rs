@@ -109,7 +109,7 @@ fn setup(config: &TrainConfig, config_path: &Path) -> Result<Setup> {
 /// point of the training frames (cropped and sampled as the network sees them); a velocity that the
 /// sequence flip negates keeps shift 0 and is scaled by its RMS, so a flipped clip stays the exact
 /// negation.
-fn feature_scaling(train: &Dataset, config: &TrainConfig) -> Result<Vec<FeatureScaling>> {
+pub fn feature_scaling(train: &Dataset, config: &TrainConfig) -> Result<Vec<FeatureScaling>> {
     let features = &train.preprocess.features;
     let f = features.len();
     let frames: Vec<(usize, usize)> = train
