@@ -2,7 +2,7 @@
 //!
 //! 1. generates synthetic VoD data in `data/synth-vod` if it is not there, or replaces it when its
 //!    `synth.toml` is from another simulator version or other settings (seed 0, `vod-like`);
-//! 2. trains the `small` model with `configs/quickstart.toml` (150 steps) into `runs/quickstart`;
+//! 2. trains the `small` model with `configs/quickstart.toml` (150 steps, bounded by steps) into `runs/quickstart`;
 //! 3. evaluates its best checkpoint on the synthetic test split next to the zero-motion and
 //!    constant-velocity predictors and ICP point-to-point, prints the table and writes the report
 //!    and plots to `runs/quickstart/eval`.
@@ -27,7 +27,7 @@ use ronet_train::{Backend, TrainConfig, TrainOptions, train};
 #[derive(Parser, Debug)]
 #[command(
     name = "quickstart",
-    about = "Synthetic data → train `small` for a bounded time → evaluate against the baselines"
+    about = "Synthetic data → train `small` with configs/quickstart.toml → evaluate against the baselines"
 )]
 struct Cli {
     #[arg(long, default_value = "configs/quickstart.toml")]
