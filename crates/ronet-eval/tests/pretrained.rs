@@ -6,7 +6,7 @@ use std::process::Command;
 
 use ronet_data::synth::{ProfileName, SynthOptions, generate};
 
-/// The sequence the README's test row is for (the shortest drive of the synthetic test split).
+/// The sequence the README's test row is for (the straight drive of the synthetic test split).
 const SEQUENCE: &str = "synth_12";
 
 fn model_dir() -> PathBuf {

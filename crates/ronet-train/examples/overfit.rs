@@ -24,16 +24,16 @@ use burn::prelude::Device;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
-use ronet_data::geometry::{self, Pose};
+use ronet_data::geometry::Pose;
 use ronet_data::{Dataset, PairSample, load_sequences};
 use ronet_model::loss::{PoseTargets, output_poses};
 use ronet_model::{Backend, CaoRonet, ModelConfig, PairBatch};
 use ronet_train::TrainConfig;
 use ronet_train::trainer::feature_scaling;
 
-fn yaw_deg(pose: &Pose) -> f64 {
-    geometry::yaw(pose).to_degrees()
-}
+#[path = "common/yaw.rs"]
+mod yaw;
+use yaw::{line_fit, yaw_deg};
 
 fn main() {
     if let Err(e) = run() {
@@ -70,16 +70,7 @@ fn score(mode: &str, predicted: &[Pose], truth: &[Pose]) -> String {
         .zip(predicted)
         .map(|(t, p)| (yaw_deg(t), yaw_deg(p)))
         .unzip();
-    let mean = |v: &[f64]| v.iter().sum::<f64>() / n;
-    let (mt, mp) = (mean(&t_yaw), mean(&p_yaw));
-    let var: f64 = t_yaw.iter().map(|t| (t - mt).powi(2)).sum();
-    let cov: f64 = t_yaw
-        .iter()
-        .zip(&p_yaw)
-        .map(|(t, p)| (t - mt) * (p - mp))
-        .sum();
-    let slope = if var > 0.0 { cov / var } else { 0.0 };
-    let intercept = mp - slope * mt;
+    let (slope, intercept) = line_fit(&t_yaw, &p_yaw);
     let rms = |v: &mut dyn Iterator<Item = f64>| (v.map(|e| e * e).sum::<f64>() / n).sqrt();
     let yaw_err = rms(&mut t_yaw.iter().zip(&p_yaw).map(|(t, p)| p - t));
     let t_err = rms(&mut truth

@@ -16,18 +16,17 @@ use std::path::Path;
 
 use anyhow::bail;
 use burn::module::Module;
-use ronet_data::geometry::{self, Pose};
 use ronet_data::{Dataset, SplitSelection, load_sequences};
 use ronet_model::loss::output_poses;
 use ronet_model::{Backend, PairBatch, checkpoint};
 use ronet_train::TrainConfig;
 
+#[path = "common/yaw.rs"]
+mod yaw;
+use yaw::{line_fit, yaw_deg};
+
 /// Pairs per forward pass (running statistics: the batch does not change the result).
 const BATCH: usize = 16;
-
-fn yaw_deg(pose: &Pose) -> f64 {
-    geometry::yaw(pose).to_degrees()
-}
 
 fn main() {
     if let Err(e) = run() {
@@ -76,17 +75,7 @@ fn run() -> anyhow::Result<()> {
         );
     }
     let n = truth.len() as f64;
-    let mean_true = truth.iter().sum::<f64>() / n;
-    let mean_predicted = predicted.iter().sum::<f64>() / n;
-    let var_true: f64 = truth.iter().map(|t| (t - mean_true).powi(2)).sum();
-    let cov: f64 = predicted
-        .iter()
-        .zip(&truth)
-        .map(|(p, t)| (p - mean_predicted) * (t - mean_true))
-        .sum();
-    // Least squares with an intercept: a constant bias does not distort the slope.
-    let slope = if var_true > 0.0 { cov / var_true } else { 0.0 };
-    let intercept = mean_predicted - slope * mean_true;
+    let (slope, intercept) = line_fit(&truth, &predicted);
     let errors: Vec<f64> = predicted.iter().zip(&truth).map(|(p, t)| p - t).collect();
     let bias = errors.iter().sum::<f64>() / n;
     let rms = (errors.iter().map(|e| e * e).sum::<f64>() / n).sqrt();
