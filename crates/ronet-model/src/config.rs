@@ -38,6 +38,83 @@ pub struct ModelConfig {
     pub propagation: PropagationConfig,
     pub clip_window: ClipWindowConfig,
     pub head: PoseHeadConfig,
+    /// `authors-code`: reproduce the authors' released code where ronet deliberately differs
+    /// (set by `ronet-model import`; docs/authors-code.md lists each difference); absent = ronet's.
+    #[serde(default, skip_serializing_if = "Compat::is_ronet")]
+    pub compat: Compat,
+}
+
+/// Whose behaviour the network follows where ronet and the authors' code deliberately differ.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Compat {
+    /// ronet's choices (each documented where it is made).
+    #[default]
+    Ronet,
+    /// The authors' code (NEU-REAL/CAO-RONet @ 6e02682), for models imported from it: the LCM
+    /// attention values in the code's `.view` layout; the aggregation over the K nearest including
+    /// the point itself with normalised `1/(d² + 1e-8)` weights; COM skipped for the first state of
+    /// a window and the window holding the refined states.
+    AuthorsCode,
+}
+
+impl Compat {
+    pub fn is_ronet(&self) -> bool {
+        *self == Compat::Ronet
+    }
+
+    /// The behaviours of the authors' code this mode switches on.
+    pub fn quirks(self) -> CodeQuirks {
+        let on = self == Compat::AuthorsCode;
+        CodeQuirks {
+            lcm_value_layout: on,
+            aggregation_includes_self: on,
+            aggregation_inverse_square: on,
+            com_skips_first_state: on,
+            com_keeps_refined: on,
+        }
+    }
+}
+
+/// The authors' code's behaviours where ronet differs, one switch each ([`Compat::quirks`];
+/// `CaoRonet::with_quirks` sets them one by one, to measure what each changes).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct CodeQuirks {
+    /// LCM attention values in the code's `.view(B, M, 1, 3)` layout of the `[B, 3, M]` offsets.
+    pub lcm_value_layout: bool,
+    /// CAM aggregation: the K nearest include the point itself.
+    pub aggregation_includes_self: bool,
+    /// CAM aggregation: weights `1/(d² + 1e-8)` instead of `1/(d + ε)` (both normalised).
+    pub aggregation_inverse_square: bool,
+    /// COM passes the first state of a window through unrefined.
+    pub com_skips_first_state: bool,
+    /// The COM window keeps the refined states instead of the raw ones.
+    pub com_keeps_refined: bool,
+}
+
+impl CodeQuirks {
+    /// Each switch by name, for tables.
+    pub fn switches(&mut self) -> [(&'static str, &mut bool); 5] {
+        [
+            ("LCM value layout", &mut self.lcm_value_layout),
+            (
+                "aggregation includes the point",
+                &mut self.aggregation_includes_self,
+            ),
+            (
+                "aggregation 1/d² weights",
+                &mut self.aggregation_inverse_square,
+            ),
+            (
+                "COM skips a window's first state",
+                &mut self.com_skips_first_state,
+            ),
+            (
+                "COM window keeps refined states",
+                &mut self.com_keeps_refined,
+            ),
+        ]
+    }
 }
 
 /// The normalisation layer of the PointNet MLPs.
@@ -238,6 +315,7 @@ impl ModelConfig {
             "paper" => Ok(Self::paper()),
             "small" => Ok(Self::small()),
             "tiny" => Ok(Self::tiny()),
+            "authors-code" => Ok(Self::authors_code()),
             _ => Err(ModelError::UnknownPreset(name.to_string())),
         }
     }
@@ -323,7 +401,22 @@ impl ModelConfig {
                 hidden: vec![256, 128],
                 rotation_residual_scale: 0.0,
             },
+            compat: Compat::Ronet,
         }
+    }
+
+    /// The `paper` sizes as the authors' code builds and runs them (what `ronet-model import`
+    /// produces): input features `[v_r, RCS, RCS]` raw, pointnet2's ball query (`first`), LCM
+    /// `Δf = f̄ − f` without an MLP, and [`Compat::AuthorsCode`].
+    pub fn authors_code() -> ModelConfig {
+        let mut c = Self::paper();
+        c.preset = "authors-code".into();
+        c.features = vec![Field::VR, Field::Rcs, Field::Rcs];
+        c.grouping = Grouping::First;
+        c.norm = NormKind::Batch;
+        c.completion.feature_mlp = false;
+        c.compat = Compat::AuthorsCode;
+        c
     }
 
     /// Quarter widths (~1.2 M parameters, ~3.2 nominal GFLOP per pair): trains on a 2-core CPU.
@@ -417,6 +510,7 @@ impl ModelConfig {
                 hidden: vec![32],
                 rotation_residual_scale: 0.0,
             },
+            compat: Compat::Ronet,
         }
     }
 
@@ -527,6 +621,12 @@ impl ModelConfig {
         let window = &self.clip_window;
         if window.length == 0 {
             return bad("clip_window.length must be at least 1".into());
+        }
+        if self.compat == Compat::AuthorsCode && window.window != WindowKind::Clip {
+            return bad(
+                "compat = \"authors-code\" needs clip_window.window = \"clip\" (the code has no other)"
+                    .into(),
+            );
         }
         if window.mode == ClipWindowMode::CrossAttention
             && !self

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 pub enum ModelError {
     #[error("--backend: {0}")]
     BackendUnavailable(String),
-    #[error("unknown model preset `{0}` (known: paper, small, tiny)")]
+    #[error("unknown model preset `{0}` (known: paper, small, tiny, authors-code)")]
     UnknownPreset(String),
     #[error("invalid model config: {0}")]
     InvalidConfig(String),

@@ -10,6 +10,8 @@
 //! * [`config`]: sizes, ablation switches and the `paper` / `small` / `tiny` presets;
 //! * [`loss`]: the paper's loss with learnable weights, quaternion conventions;
 //! * [`checkpoint`]: `model.bpk` + `model.toml`, atomic, with clear errors;
+//! * [`import`]: the authors' PyTorch `state_dict` into a ronet network; [`parity`]: its outputs
+//!   against the parity fixture of the authors' model, module by module;
 //! * [`odometer`]: streaming and per-sequence inference with the clip window;
 //! * [`summary`]: parameters and FLOPs per module.
 //!
@@ -21,12 +23,15 @@ pub mod batch;
 pub mod checkpoint;
 pub mod config;
 pub mod error;
+pub mod import;
 pub mod loss;
 pub mod modules;
 pub mod network;
+pub mod npy;
 pub mod odometer;
 #[allow(deprecated)] // the NdArray backend type is deprecated upstream; we still support it
 pub mod ops;
+pub mod parity;
 pub mod summary;
 
 pub use backend::Backend;

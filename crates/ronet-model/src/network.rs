@@ -9,7 +9,7 @@
 use burn::prelude::*;
 
 use crate::batch::PairBatch;
-use crate::config::{ClipWindowMode, ModelConfig, WindowKind};
+use crate::config::{ClipWindowMode, CodeQuirks, ModelConfig};
 use crate::loss::{LossParts, LossWeights, PoseTargets, TranslationNorm};
 use crate::modules::aggregation::Aggregation;
 use crate::modules::clip_window::ClipWindowOptimiser;
@@ -18,6 +18,7 @@ use crate::modules::pose_head::PoseHead;
 use crate::modules::propagation::Propagation;
 use crate::modules::registration::Registration;
 use crate::modules::set_abstraction::SetAbstraction;
+use crate::odometer::window_start;
 use crate::ops::{farthest_point_sample, gather_points};
 
 /// The network; build it with [`ModelConfig::init`].
@@ -35,6 +36,9 @@ pub struct CaoRonet {
     pub(crate) loss_weights: LossWeights,
     #[module(skip)]
     config: ModelConfig,
+    /// `config.compat.quirks()` unless [`CaoRonet::with_quirks`] changed them.
+    #[module(skip)]
+    quirks: CodeQuirks,
 }
 
 /// What the per-pair part of the network produces for each pair.
@@ -65,9 +69,10 @@ impl ModelConfig {
         let frame = self.frame_channels();
         let d_e = self.registration.out_channels();
         let large = self.large_scale_points > 0;
-        let (norm, grouping) = (self.norm, self.grouping);
+        let (norm, grouping, quirks) = (self.norm, self.grouping, self.compat.quirks());
         let aggregation = |on: bool| {
-            (self.aggregation.enabled && on).then(|| self.aggregation.init(d_e, norm, device))
+            (self.aggregation.enabled && on)
+                .then(|| self.aggregation.init(d_e, norm, quirks, device))
         };
         CaoRonet {
             backbone: self
@@ -76,7 +81,7 @@ impl ModelConfig {
             completion: self
                 .completion
                 .enabled
-                .then(|| self.completion.init(c, grouping, device)),
+                .then(|| self.completion.init(c, grouping, quirks, device)),
             registration_dense: self.registration.init(frame, c, device),
             registration_large: large.then(|| self.registration.init(frame, c, device)),
             aggregation_dense: aggregation(true),
@@ -89,6 +94,7 @@ impl ModelConfig {
             head: self.head.init(2 * self.state_channels(), device),
             loss_weights: LossWeights::new(device),
             config: self.clone(),
+            quirks,
         }
     }
 }
@@ -114,6 +120,27 @@ impl CaoRonet {
 
     pub fn config(&self) -> &ModelConfig {
         &self.config
+    }
+
+    /// The same network with these behaviours of the authors' code on or off: what
+    /// `ronet-model parity` uses to measure each one's effect (a checkpoint stores only
+    /// `config.compat`, so a saved network has `config.compat.quirks()` again).
+    pub fn with_quirks(mut self, quirks: CodeQuirks) -> CaoRonet {
+        self.quirks = quirks;
+        if let Some(lcm) = &mut self.completion {
+            lcm.quirks = quirks;
+        }
+        for agg in [&mut self.aggregation_dense, &mut self.aggregation_large]
+            .into_iter()
+            .flatten()
+        {
+            agg.quirks = quirks;
+        }
+        self
+    }
+
+    pub fn quirks(&self) -> CodeQuirks {
+        self.quirks
     }
 
     /// The per-pair network, all pairs of the batch at once.
@@ -224,6 +251,26 @@ impl CaoRonet {
         self.clip_window.forward(window)
     }
 
+    /// ĝ for the newest state of a window, and what the window keeps of that state for the pairs
+    /// after it. `window` `[B, T, D]`: the kept states, chronological, then the newest raw state.
+    /// ronet refines every window (of one state too) and keeps the raw states; the authors' code
+    /// (`compat = "authors-code"`) passes a lone state through unrefined and keeps the refined ones.
+    pub fn refine_newest(&self, window: Tensor<3>) -> (Tensor<2>, Tensor<2>) {
+        let [b, t, d] = window.dims();
+        let newest = window.clone().narrow(1, t - 1, 1).reshape([b, d]);
+        let refined = if t == 1 && self.quirks.com_skips_first_state {
+            newest.clone()
+        } else {
+            self.refine_state(window)
+        };
+        let kept = if self.quirks.com_keeps_refined {
+            refined.clone()
+        } else {
+            newest
+        };
+        (refined, kept)
+    }
+
     /// Heads on `[pooled; ĝ]`.
     pub fn predict(&self, pooled: Tensor<2>, refined: Tensor<2>) -> PoseOutput {
         let (rotation, translation) = self.head.forward(Tensor::cat(vec![pooled, refined], 1));
@@ -254,16 +301,20 @@ impl CaoRonet {
         );
         let clips = rows / clip_len;
         let states = encoding.state.reshape([clips, clip_len, d]);
-        let window_len = self.config.clip_window.length;
-        let refined: Vec<Tensor<2>> = (0..clip_len)
-            .map(|t| {
-                let start = match self.config.clip_window.window {
-                    WindowKind::Clip => t - t % window_len,
-                    WindowKind::Sliding => (t + 1).saturating_sub(window_len),
-                };
-                self.refine_state(states.clone().narrow(1, start, t + 1 - start))
-            })
-            .collect();
+        let (kind, length) = (
+            self.config.clip_window.window,
+            self.config.clip_window.length,
+        );
+        let mut kept: Vec<Tensor<2>> = Vec::new(); // [clips, D] per pair of the current window
+        let mut refined = Vec::with_capacity(clip_len);
+        for t in 0..clip_len {
+            let earlier = t - window_start(kind, length, t);
+            kept.drain(..kept.len() - earlier);
+            kept.push(states.clone().narrow(1, t, 1).reshape([clips, d]));
+            let (now, keep) = self.refine_newest(Tensor::stack::<3>(kept.clone(), 1));
+            *kept.last_mut().expect("just pushed") = keep;
+            refined.push(now);
+        }
         let refined = Tensor::stack::<3>(refined, 1).reshape([rows, d]);
         self.predict(encoding.pooled, refined)
     }

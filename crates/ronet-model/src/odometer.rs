@@ -2,8 +2,9 @@
 //!
 //! The window follows ARCHITECTURE §3.9: with `window = "clip"` it is emptied every L pairs counted
 //! from the sequence start (pairs 0, L, 2L, …), with `"sliding"` it keeps the last L states; both
-//! start empty at every new sequence ([`Odometer::reset`]). It holds the raw states g. This is what
-//! `ronet-eval --ckpt` and the trainer's validation call.
+//! start empty at every new sequence ([`Odometer::reset`]). It holds the raw states g (the refined
+//! ones with `compat = "authors-code"`, [`CaoRonet::refine_newest`]). This is what `ronet-eval
+//! --ckpt` and the trainer's validation call.
 
 use burn::prelude::*;
 use ronet_data::geometry::Pose;
@@ -20,7 +21,7 @@ pub struct Odometer {
     model: CaoRonet,
     device: Device,
     previous: Option<SampledFrame>,
-    /// Raw states of the current window, chronological, each `[1, D_s]`.
+    /// The kept states of the current window, chronological, each `[1, D_s]`.
     window: Vec<Tensor<2>>,
     /// Pairs since the sequence start.
     pairs: usize,
@@ -77,9 +78,9 @@ impl Odometer {
         self.window.push(encoding.state);
         self.pairs += 1;
         let window = Tensor::stack::<3>(self.window.clone(), 1); // [1, T, D]
-        let output = self
-            .model
-            .predict(encoding.pooled, self.model.refine_state(window));
+        let (refined, kept) = self.model.refine_newest(window);
+        *self.window.last_mut().expect("just pushed") = kept;
+        let output = self.model.predict(encoding.pooled, refined);
         Ok(output_poses(&output).pop())
     }
 
@@ -115,6 +116,9 @@ impl Odometer {
         let pairs = frames.len() - 1;
         let (kind, length) = (config.clip_window.window, config.clip_window.length);
         let mut poses = vec![Pose::identity(); pairs];
+        // What each pair's window keeps of its state; a window's pairs are refined in order, so
+        // every earlier state of a window of length t is final when the windows of length t run.
+        let mut kept: Vec<Tensor<2>> = (0..pairs).map(|p| states.clone().narrow(0, p, 1)).collect();
         for t in 1..=length.min(pairs) {
             let group: Vec<usize> = (0..pairs)
                 .filter(|&p| p + 1 - window_start(kind, length, p) == t)
@@ -122,11 +126,11 @@ impl Odometer {
             if group.is_empty() {
                 continue;
             }
-            let windows: Vec<Tensor<2>> = group
+            let windows: Vec<Tensor<3>> = group
                 .iter()
-                .map(|&p| states.clone().narrow(0, p + 1 - t, t))
+                .map(|&p| Tensor::cat(kept[p + 1 - t..=p].to_vec(), 0).unsqueeze_dim(0))
                 .collect();
-            let windows = Tensor::stack::<3>(windows, 0); // [G, t, D]
+            let (refined, keep) = self.model.refine_newest(Tensor::cat(windows, 0)); // [G, t, D]
             let rows = Tensor::from_data(
                 TensorData::new(
                     group.iter().map(|&p| p as i64).collect::<Vec<_>>(),
@@ -134,12 +138,10 @@ impl Odometer {
                 ),
                 &self.device,
             );
-            let output = self.model.predict(
-                pooled.clone().select(0, rows),
-                self.model.refine_state(windows),
-            );
-            for (&p, pose) in group.iter().zip(output_poses(&output)) {
+            let output = self.model.predict(pooled.clone().select(0, rows), refined);
+            for (i, (&p, pose)) in group.iter().zip(output_poses(&output)).enumerate() {
                 poses[p] = pose;
+                kept[p] = keep.clone().narrow(0, i, 1);
             }
         }
         Ok(poses)

@@ -104,3 +104,43 @@ fn a_model_from_a_training_device_runs_in_inference_mode() {
     let b = plain.run_sequence(&frames, 1).unwrap();
     assert!(close(&a, &b));
 }
+
+/// With `compat = "authors-code"` the window keeps refined states and a window's first state is
+/// not refined: streaming, the batched sequence API and `forward_clips` still agree, and the
+/// poses differ from ronet's window with the same weights.
+#[test]
+fn the_authors_window_agrees_across_the_three_apis() {
+    use ronet_model::PairBatch;
+    use ronet_model::config::Compat;
+    use ronet_model::loss::output_poses;
+
+    let device = Device::flex();
+    device.seed(8);
+    let mut config = ModelConfig::tiny();
+    config.compat = Compat::AuthorsCode;
+    let model = config.init(&device);
+    let (frames, _) = common::sequence(&config, 10, 1);
+
+    let mut odo = Odometer::new(model.clone(), &device);
+    let pushed: Vec<Pose> = frames
+        .iter()
+        .cloned()
+        .filter_map(|f| odo.push(f).unwrap())
+        .collect();
+    let batched = odo.run_sequence(&frames, 4).unwrap();
+    assert!(close(&pushed, &batched), "push and run_sequence differ");
+
+    let batch = PairBatch::from_frames(frames.windows(2).map(|w| (&w[0], &w[1])), &config, &device)
+        .unwrap();
+    let clips = output_poses(&model.forward_clips(&batch, 10));
+    assert!(close(&pushed, &clips), "push and forward_clips differ");
+
+    let ronet = model.clone().with_quirks(Compat::Ronet.quirks());
+    let ronet_poses = Odometer::new(ronet, &device)
+        .run_sequence(&frames, 4)
+        .unwrap();
+    assert!(
+        !close(&pushed, &ronet_poses),
+        "the compat mode changed nothing"
+    );
+}

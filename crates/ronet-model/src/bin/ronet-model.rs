@@ -1,13 +1,18 @@
 //! `ronet-model summary --preset paper`: parameters per module and FLOPs per frame pair;
-//! `ronet-model config --preset small`: a preset's complete config TOML.
+//! `ronet-model config --preset small`: a preset's complete config TOML;
+//! `ronet-model import --pytorch weights.pth --out DIR`: the authors' weights as a ronet checkpoint;
+//! `ronet-model forward --ckpt DIR --inputs IN --out OUT`: one frame pair from `.npy` files;
+//! `ronet-model parity --fixture DIR`: the imported fixture weights against the authors' outputs.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context;
 use burn::prelude::*;
 use clap::{Parser, Subcommand};
-use ronet_model::{ModelConfig, Summary};
+use ronet_model::config::Compat;
+use ronet_model::npy::{self, Array};
+use ronet_model::{Backend, ModelConfig, PairBatch, Summary, checkpoint, import, parity};
 
 #[derive(Parser)]
 #[command(version, about = "CAO-RONet model tools")]
@@ -31,6 +36,44 @@ enum Command {
     Config {
         #[arg(long, default_value = "paper")]
         preset: String,
+    },
+    /// Convert the authors' PyTorch weights (NEU-REAL/CAO-RONet `CAO_RONet.state_dict()`, a .pth)
+    /// into a ronet checkpoint DIR/model.bpk + DIR/model.toml (`compat = "authors-code"`).
+    Import {
+        /// The `torch.save(net.state_dict())` file.
+        #[arg(long)]
+        pytorch: PathBuf,
+        /// Output directory (created; an existing model.bpk in it is not replaced).
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Run one frame pair given as .npy files and write the outputs as float32 .npy.
+    ///
+    /// IN holds pc1.npy, pc2.npy (1, 3, N) and ft1.npy, ft2.npy (1, F, N), channel-first as the
+    /// authors pass them (F = the model's features: [v_r, RCS, RCS] for an imported model). OUT
+    /// gets rotation.npy (1, 4; w x y z) and translation.npy (1, 3): T = frame 2 from frame 1; with
+    /// compat = "authors-code" also odm_q.npy and odm_t.npy, the authors' forward's first two outputs.
+    Forward {
+        /// A checkpoint directory (with model.bpk) or its model.bpk.
+        #[arg(long)]
+        ckpt: PathBuf,
+        #[arg(long)]
+        inputs: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, value_enum, default_value_t)]
+        backend: Backend,
+    },
+    /// Import the parity fixture's weights and compare every submodule and output with the
+    /// authors' (exit status 1 when one differs by more than --tolerance of its largest value).
+    Parity {
+        /// The fixture directory (weights.pth, inputs, activations; see docs/authors-code.md).
+        #[arg(long)]
+        fixture: PathBuf,
+        #[arg(long, value_enum, default_value_t)]
+        backend: Backend,
+        #[arg(long, default_value_t = 1e-4)]
+        tolerance: f32,
     },
 }
 
@@ -59,6 +102,109 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             print!("{}", Summary::of(&model));
         }
         Command::Config { preset } => print!("{}", ModelConfig::preset(&preset)?.to_toml()),
+        Command::Import { pytorch, out } => {
+            let model = import::import_pytorch(&pytorch, &Device::flex())?;
+            let weights = out.join("model.bpk");
+            if weights.exists() {
+                anyhow::bail!("{} exists; not replacing it", weights.display());
+            }
+            std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+            checkpoint::save(&model, &weights)?;
+            println!(
+                "wrote {} and {} ({} parameters)",
+                weights.display(),
+                checkpoint::config_path(&weights).display(),
+                ronet_model::summary::count_trainable(&model)
+            );
+        }
+        Command::Forward {
+            ckpt,
+            inputs,
+            out,
+            backend,
+        } => forward(&ckpt, &inputs, &out, backend)?,
+        Command::Parity {
+            fixture,
+            backend,
+            tolerance,
+        } => {
+            let device = backend.device()?.without_autodiff();
+            let fixture = parity::Fixture::open(&fixture)?;
+            let model = parity::import_fixture(&fixture, &device)?;
+            let comparisons = parity::compare(&model, &fixture, &device)?;
+            print!("{}", parity::table(&comparisons));
+            let effects = parity::quirk_effects(&model, &fixture, &device)?;
+            println!("\nEach behaviour of the authors' code switched back to ronet's:\n");
+            print!("{}", parity::effects_table(&effects));
+            let failed: Vec<&str> = comparisons
+                .iter()
+                .filter(|c| !c.within(tolerance))
+                .map(|c| c.name.as_str())
+                .collect();
+            if !failed.is_empty() {
+                anyhow::bail!(
+                    "{} of {} outputs differ by more than {tolerance:e} of their largest value: {}",
+                    failed.len(),
+                    comparisons.len(),
+                    failed.join("; ")
+                );
+            }
+            println!(
+                "all {} outputs within {tolerance:e} of their largest value",
+                comparisons.len()
+            );
+        }
+    }
+    Ok(())
+}
+
+fn forward(ckpt: &Path, inputs: &Path, out: &Path, backend: Backend) -> anyhow::Result<()> {
+    let weights = if ckpt.is_dir() {
+        ckpt.join("model.bpk")
+    } else {
+        ckpt.to_path_buf()
+    };
+    let device = backend.device()?.without_autodiff();
+    let model = checkpoint::load(&weights, &device)?;
+    let config = model.config().clone();
+    let (n, f) = (config.num_points, config.features.len());
+    // Channel-first [1, C, N] as ronet's [1, N, C], the shape checked.
+    let read = |name: &str, channels: usize| -> anyhow::Result<Tensor<3>> {
+        let path = inputs.join(name);
+        let array = Array::read(&path)?;
+        if array.shape != [1, channels, n] {
+            anyhow::bail!(
+                "{}: shape {:?}, expected [1, {channels}, {n}] (channel-first, the model's {n} points)",
+                path.display(),
+                array.shape
+            );
+        }
+        if let Some(bad) = array.values.iter().position(|v| !v.is_finite()) {
+            anyhow::bail!("{}: value {bad} is not finite", path.display());
+        }
+        Ok(array.tensor::<3>(&device).swap_dims(1, 2))
+    };
+    let batch = PairBatch {
+        source_xyz: read("pc1.npy", 3)?,
+        target_xyz: read("pc2.npy", 3)?,
+        source_features: read("ft1.npy", f)?,
+        target_features: read("ft2.npy", f)?,
+        source_valid: Tensor::ones([1, n], &device),
+    };
+    let output = model.forward_clips(&batch, 1);
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let mut files = vec![
+        ("rotation.npy", output.rotation.clone()),
+        ("translation.npy", output.translation.clone()),
+    ];
+    if config.compat == Compat::AuthorsCode {
+        files.push(("odm_q.npy", output.rotation));
+        files.push(("odm_t.npy", output.translation));
+    }
+    for (name, tensor) in files {
+        let path = out.join(name);
+        ronet_data::output::write_atomic(&path, &npy::tensor_bytes(tensor))?;
+        println!("wrote {}", path.display());
     }
     Ok(())
 }

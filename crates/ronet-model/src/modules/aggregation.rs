@@ -5,7 +5,8 @@
 //! Mamba block (`LN_f(e + Mamba(LN(e)))`, pre-LN, residual, final LN, as the code's `MixerModel`);
 //! the outputs are averaged with normalised inverse-distance weights `w_ij ∝ 1/(‖x_i − x_ij‖ + ε)`
 //! and `ê_i = MLP([e_i; Σ_j w_ij ê_ij])`. (The code includes the point itself three times with
-//! 1/d² weights, so its aggregation collapses to a self read-out; we follow the paper's intent.)
+//! 1/d² weights, so its aggregation collapses to a self read-out; we follow the paper's intent,
+//! and the code only with `compat = "authors-code"`.)
 //!
 //! `LN` and `in_proj` act on each token alone, and every token is one of the set's embeddings, so
 //! they run once per point and are gathered into the sequences (the same function, ~3K× cheaper).
@@ -15,8 +16,8 @@ use burn::prelude::*;
 
 use super::layers::PointMlp;
 use super::mamba::{Mamba, MambaConfig};
-use crate::config::{AggregationConfig, NormKind};
-use crate::ops::{gather_groups, knn_excluding_self};
+use crate::config::{AggregationConfig, CodeQuirks, NormKind};
+use crate::ops::{gather_groups, knn, knn_excluding_self};
 
 #[derive(Module, Debug)]
 pub struct Aggregation {
@@ -26,11 +27,19 @@ pub struct Aggregation {
     mlp: PointMlp,
     k: usize,
     weight_eps_m: f32,
+    #[module(skip)]
+    pub(crate) quirks: CodeQuirks,
 }
 
 impl AggregationConfig {
     /// `channels` = D_e, the registration embedding width.
-    pub fn init(&self, channels: usize, norm: NormKind, device: &Device) -> Aggregation {
+    pub fn init(
+        &self,
+        channels: usize,
+        norm: NormKind,
+        quirks: CodeQuirks,
+        device: &Device,
+    ) -> Aggregation {
         Aggregation {
             norm: LayerNormConfig::new(channels).init(device),
             mamba: MambaConfig::new(channels, self.mamba).init(device),
@@ -38,6 +47,7 @@ impl AggregationConfig {
             mlp: PointMlp::new(2 * channels, &[channels], norm, device),
             k: self.k,
             weight_eps_m: self.weight_eps_m,
+            quirks,
         }
     }
 }
@@ -67,13 +77,16 @@ impl Aggregation {
         let encoded = encoded.reshape([batch, points, len, d]);
 
         let neighbour_xyz = gather_groups(xyz.clone(), seq_idx); // [B, P, 3K, 3]
-        // sqrt(d² + 1e-12): a padding duplicate sits at distance 0, where sqrt has no gradient.
-        let dist = ((neighbour_xyz - xyz.unsqueeze_dim::<4>(2))
+        let squared = (neighbour_xyz - xyz.unsqueeze_dim::<4>(2))
             .powi_scalar(2)
-            .sum_dim(3)
-            + 1e-12)
-            .sqrt();
-        let inv = (dist + self.weight_eps_m as f64).recip(); // [B, P, 3K, 1]
+            .sum_dim(3); // [B, P, 3K, 1]
+        let inv = if self.quirks.aggregation_inverse_square {
+            // The code's PointNetFeaturePropagation: 1 / (d² + 1e-8).
+            (squared + 1e-8).recip()
+        } else {
+            // sqrt(d² + 1e-12): a padding duplicate sits at distance 0, where sqrt has no gradient.
+            ((squared + 1e-12).sqrt() + self.weight_eps_m as f64).recip()
+        };
         let weights = inv.clone() / inv.sum_dim(2);
         let aggregated = (encoded * weights).sum_dim(2).reshape([batch, points, d]);
         self.mlp.forward(Tensor::cat(vec![e, aggregated], 2))
@@ -82,7 +95,11 @@ impl Aggregation {
     /// Self-kNN ordered by x, then by y, then by z, concatenated: `[B, P, 3K]` point indices.
     fn sequence_indices(&self, xyz: Tensor<3>) -> Tensor<3, Int> {
         let xyz = xyz.detach();
-        let idx = knn_excluding_self(xyz.clone(), self.k); // [B, P, K]
+        let idx = if self.quirks.aggregation_includes_self {
+            knn(xyz.clone(), xyz.clone(), self.k) // [B, P, K]
+        } else {
+            knn_excluding_self(xyz.clone(), self.k)
+        };
         let neighbours = gather_groups(xyz, idx.clone()); // [B, P, K, 3]
         let [batch, points, k, _] = neighbours.dims();
         let orders = (0..3)

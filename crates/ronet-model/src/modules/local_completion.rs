@@ -12,7 +12,7 @@ use burn::prelude::*;
 use burn::tensor::activation::softmax;
 
 use super::layers::{Activation, Mlp};
-use crate::config::{Grouping, LocalCompletionConfig};
+use crate::config::{CodeQuirks, Grouping, LocalCompletionConfig};
 use crate::ops::{ball_query, farthest_point_sample, gather_groups, gather_points};
 
 #[derive(Module, Debug)]
@@ -27,11 +27,19 @@ pub struct LocalCompletion {
     k: usize,
     #[module(skip)]
     grouping: Grouping,
+    #[module(skip)]
+    pub(crate) quirks: CodeQuirks,
 }
 
 impl LocalCompletionConfig {
     /// `channels` = C, the backbone's per-point width.
-    pub fn init(&self, channels: usize, grouping: Grouping, device: &Device) -> LocalCompletion {
+    pub fn init(
+        &self,
+        channels: usize,
+        grouping: Grouping,
+        quirks: CodeQuirks,
+        device: &Device,
+    ) -> LocalCompletion {
         let feature_mlp = self.feature_mlp.then(|| {
             Mlp::new(
                 channels,
@@ -55,6 +63,7 @@ impl LocalCompletionConfig {
             radius_m: self.radius_m,
             k: self.k,
             grouping,
+            quirks,
         }
     }
 }
@@ -86,10 +95,17 @@ impl LocalCompletion {
         };
         let x_bar = group_xyz.mean_dim(2).reshape([batch, m, 3]);
         let offsets = x_bar - s.clone(); // [B, M, 3]
+        let values = if self.quirks.lcm_value_layout {
+            // The code hands the offsets over channel-first, [B, 3, M], and reads them with
+            // `.view(B, M, 1, 3)`: value row r is elements 3r..3r+2 of [dx_0.., dy_0.., dz_0..].
+            offsets.swap_dims(1, 2).reshape([batch, m, 3])
+        } else {
+            offsets
+        };
         let query = self.w_q.forward(self.norm_q.forward(delta_f.clone()));
         let key = self.w_k.forward(self.norm_k.forward(f.clone()));
         let scores = query.matmul(key.swap_dims(1, 2)) / (channels as f64).sqrt(); // [B, M, M]
-        let delta_x = softmax(scores, 2).matmul(offsets); // [B, M, 3]
+        let delta_x = softmax(scores, 2).matmul(values); // [B, M, 3]
         let new_xyz = s + delta_x;
         let new_f = f + delta_f;
         (

@@ -111,8 +111,9 @@ fn step_values(x: &ScanSlices<'_>, seq: usize, dims: ScanDims) -> (Vec<f32>, Vec
     (dt, gate)
 }
 
-/// `[E, N]` → `[N, E]`, so every inner loop runs over the channels (contiguous, vectorised).
-fn transpose(v: &[f32], rows: usize, cols: usize) -> Vec<f32> {
+/// Row-major `[rows, cols]` → `[cols, rows]`; here `[E, N]` → `[N, E]`, so every inner loop runs
+/// over the channels (contiguous, vectorised).
+pub(crate) fn transpose(v: &[f32], rows: usize, cols: usize) -> Vec<f32> {
     let mut out = vec![0.0; v.len()];
     for r in 0..rows {
         for c in 0..cols {

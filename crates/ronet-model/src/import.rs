@@ -1,0 +1,659 @@
+//! Import of the authors' PyTorch weights: the `state_dict` of NEU-REAL/CAO-RONet's `CAO_RONet`
+//! (`torch.save(net.state_dict())`, @ 6e02682) into a ronet [`CaoRonet`] built from
+//! [`ModelConfig::authors_code`], which computes the same function (docs/authors-code.md).
+//!
+//! The file is read with burn-store's PyTorch reader; [`weight_map`] is the explicit map from
+//! their tensor names to ronet's parameter paths, with the layout change of each: a 1×1
+//! convolution `[out, in, 1(, 1)]` becomes a linear `[in, out]`, a depthwise `Conv1d` `[E, 1, K]`
+//! the causal conv's `[K, E]`, the CAM's `[1, 1, 1, 515]` affine a vector. Two of them are
+//! re-parametrisations, exact at inference: a `Conv1d` bias in front of a BatchNorm moves into
+//! the running mean (`BN(Wx + b)` with mean μ is `BN(Wx)` with mean μ − b), and the code's `alph`,
+//! which weighs the distance term of both CAM scales, becomes ronet's per-scale β = 1 − alph on
+//! the feature term. Every shape is checked; a tensor the map needs and the file lacks, or one the
+//! file has and neither the map nor [`is_unused`] knows, is an error that names it.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+use burn::prelude::*;
+use burn::store::ModuleSnapshot;
+use burn::store::pytorch_reader::{DType as TorchDType, PytorchReader};
+
+use crate::config::ModelConfig;
+use crate::network::CaoRonet;
+use crate::ops::scan::transpose;
+
+/// What can go wrong reading the authors' weights; every variant names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum ImportError {
+    #[error("{path}: not a readable PyTorch checkpoint: {message}")]
+    Unreadable { path: PathBuf, message: String },
+    #[error(
+        "{path}: no tensor `{name}`, which the authors' CAO_RONet has (is this its state_dict? \
+         it holds {count} tensors, the first `{first}`)"
+    )]
+    Missing {
+        path: PathBuf,
+        name: String,
+        count: usize,
+        first: String,
+    },
+    #[error(
+        "{path}: tensor `{name}` is not part of the authors' CAO_RONet (a foreign state_dict?)"
+    )]
+    Unexpected { path: PathBuf, name: String },
+    #[error("{path}: tensor `{name}` has shape {got:?}, expected {expected:?} ({why})")]
+    Shape {
+        path: PathBuf,
+        name: String,
+        got: Vec<usize>,
+        expected: Vec<usize>,
+        why: String,
+    },
+    #[error("{path}: tensor `{name}` is {dtype:?}, expected a float tensor")]
+    DType {
+        path: PathBuf,
+        name: String,
+        dtype: TorchDType,
+    },
+    #[error("{path}: tensor `{name}` holds a non-finite value")]
+    NonFinite { path: PathBuf, name: String },
+    #[error("{path}: cannot read tensor `{name}`: {message}")]
+    Read {
+        path: PathBuf,
+        name: String,
+        message: String,
+    },
+    #[error("ronet's network has no parameter `{0}` (the import map is out of date)")]
+    Internal(String),
+}
+
+/// How one ronet parameter is made from the authors' tensors.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Rule {
+    /// The same values and layout.
+    Copy(String),
+    /// A 1×1 convolution or `nn.Linear` weight `[out, in, 1…]` → linear `[in, out]`.
+    Linear(String),
+    /// A depthwise `Conv1d` weight `[E, 1, K]` → `[K, E]` (tap 0 = oldest in both).
+    Depthwise(String),
+    /// `[1, 1, 1, C]` → `[C]`.
+    Flatten(String),
+    /// `1 − x` (the CAM's `alph`, which ronet's β replaces).
+    OneMinus(String),
+    /// `running_mean − bias`: the conv bias moved into the BatchNorm after it.
+    MeanMinusBias { mean: String, bias: String },
+}
+
+impl Rule {
+    /// The authors' tensors the rule reads.
+    pub fn sources(&self) -> Vec<&str> {
+        match self {
+            Rule::Copy(s)
+            | Rule::Linear(s)
+            | Rule::Depthwise(s)
+            | Rule::Flatten(s)
+            | Rule::OneMinus(s) => vec![s],
+            Rule::MeanMinusBias { mean, bias } => vec![mean, bias],
+        }
+    }
+}
+
+/// The authors' tensors that their forward never reads (the parity fixture's manifest lists the
+/// same), ignored on purpose: the SubFold `encoder.generate_anchor` (84 230 parameters), the
+/// BatchNorms of the CAM weight nets (built with `bn=False`), `weightnet2/3`, the weight nets inside
+/// the aggregation's `PointNetFeaturePropagation`, `a_x`/`a_q`, and BatchNorm step counters.
+pub fn is_unused(name: &str) -> bool {
+    name == "a_x"
+        || name == "a_q"
+        || name.ends_with(".num_batches_tracked")
+        || name.starts_with("encoder.generate_anchor.")
+        || (name.starts_with("fc_layer.weightnet") && name.contains(".mlp_bns."))
+        || name.starts_with("fc_layer.weightnet2.")
+        || name.starts_with("fc_layer.weightnet3.")
+        || name.starts_with("fc_layer.propagation.weightnet.")
+        || name.starts_with("fc_layer.propagation_.weightnet.")
+}
+
+/// ronet parameter path → rule, for a network of `config` ([`ModelConfig::authors_code`] sizes).
+pub fn weight_map(config: &ModelConfig) -> BTreeMap<String, Rule> {
+    let mut map = BTreeMap::new();
+    let mut put = |ours: String, rule: Rule| {
+        map.insert(ours, rule);
+    };
+    let s = |x: &str| x.to_string();
+
+    // A BatchNorm of ronet's ChannelNorm from PyTorch's, optionally absorbing a conv bias.
+    let norm = |put: &mut dyn FnMut(String, Rule), ours: &str, theirs: &str, bias: Option<&str>| {
+        put(
+            format!("{ours}.gamma"),
+            Rule::Copy(format!("{theirs}.weight")),
+        );
+        put(format!("{ours}.beta"), Rule::Copy(format!("{theirs}.bias")));
+        put(
+            format!("{ours}.running_var"),
+            Rule::Copy(format!("{theirs}.running_var")),
+        );
+        let mean = format!("{theirs}.running_mean");
+        let rule = match bias {
+            Some(bias) => Rule::MeanMinusBias {
+                mean,
+                bias: bias.into(),
+            },
+            None => Rule::Copy(mean),
+        };
+        put(format!("{ours}.running_mean"), rule);
+    };
+    let layer_norm = |put: &mut dyn FnMut(String, Rule), ours: &str, theirs: &str| {
+        put(
+            format!("{ours}.gamma"),
+            Rule::Copy(format!("{theirs}.weight")),
+        );
+        put(format!("{ours}.beta"), Rule::Copy(format!("{theirs}.bias")));
+    };
+    let linear = |put: &mut dyn FnMut(String, Rule), ours: &str, theirs: &str, bias: bool| {
+        put(
+            format!("{ours}.weight"),
+            Rule::Linear(format!("{theirs}.weight")),
+        );
+        if bias {
+            put(format!("{ours}.bias"), Rule::Copy(format!("{theirs}.bias")));
+        }
+    };
+    // PointNet shared MLP: 1×1 convs without bias, each followed by a BatchNorm.
+    let point_mlp =
+        |put: &mut dyn FnMut(String, Rule), ours: &str, convs: &str, bns: &str, layers: usize| {
+            for l in 0..layers {
+                linear(
+                    put,
+                    &format!("{ours}.linears.{l}"),
+                    &format!("{convs}.{l}"),
+                    false,
+                );
+                norm(
+                    put,
+                    &format!("{ours}.norms.{l}"),
+                    &format!("{bns}.{l}"),
+                    None,
+                );
+            }
+        };
+    let mlp = |put: &mut dyn FnMut(String, Rule), ours: &str, theirs: &str, layers: usize| {
+        for l in 0..layers {
+            linear(
+                put,
+                &format!("{ours}.linears.{l}"),
+                &format!("{theirs}.{l}"),
+                true,
+            );
+        }
+    };
+    let mamba = |put: &mut dyn FnMut(String, Rule), ours: &str, theirs: &str| {
+        linear(
+            put,
+            &format!("{ours}.in_proj"),
+            &format!("{theirs}.in_proj"),
+            false,
+        );
+        put(
+            format!("{ours}.conv_weight"),
+            Rule::Depthwise(format!("{theirs}.conv1d.weight")),
+        );
+        put(
+            format!("{ours}.conv_bias"),
+            Rule::Copy(format!("{theirs}.conv1d.bias")),
+        );
+        linear(
+            put,
+            &format!("{ours}.x_proj"),
+            &format!("{theirs}.x_proj"),
+            false,
+        );
+        linear(
+            put,
+            &format!("{ours}.dt_proj"),
+            &format!("{theirs}.dt_proj"),
+            true,
+        );
+        put(
+            format!("{ours}.a_log"),
+            Rule::Copy(format!("{theirs}.A_log")),
+        );
+        put(format!("{ours}.d_skip"), Rule::Copy(format!("{theirs}.D")));
+        linear(
+            put,
+            &format!("{ours}.out_proj"),
+            &format!("{theirs}.out_proj"),
+            false,
+        );
+    };
+    let set_abstraction = |put: &mut dyn FnMut(String, Rule),
+                           ours: &str,
+                           theirs: &str,
+                           sa: &crate::config::SetAbstractionConfig| {
+        for i in 0..sa.scales.len() {
+            let (o, t) = (
+                format!("{ours}.branches.{i}"),
+                format!("{theirs}.ms_ls.{i}"),
+            );
+            point_mlp(
+                put,
+                &format!("{o}.group_mlp"),
+                &format!("{t}.mlp_convs"),
+                &format!("{t}.mlp_bns"),
+                sa.group_mlp.len(),
+            );
+            point_mlp(
+                put,
+                &format!("{o}.point_mlp"),
+                &format!("{t}.mlp2_convs"),
+                &format!("{t}.mlp2_bns"),
+                sa.point_mlp.len(),
+            );
+        }
+    };
+
+    set_abstraction(&mut put, "backbone", "mse_layer", &config.backbone);
+
+    layer_norm(&mut put, "completion.norm_q", "encoder.norm_q");
+    layer_norm(&mut put, "completion.norm_k", "encoder.norm_k");
+    linear(&mut put, "completion.w_q", "encoder.attn.q_map", false);
+    linear(&mut put, "completion.w_k", "encoder.attn.k_map", false);
+
+    // CAM: Q1 → Q2 (the code's point-to-patch volume) and R1 → R2 (keypoint-to-keypoint).
+    let layers = config.registration.mlp.len();
+    for (ours, convs, weights, affine, blocks, propagation) in [
+        (
+            "dense",
+            "mlp_convs",
+            "weightnet1",
+            "",
+            "blocks",
+            "propagation",
+        ),
+        (
+            "large",
+            "mlp_convs0",
+            "weightnet0",
+            "_",
+            "blocks_",
+            "propagation_",
+        ),
+    ] {
+        let reg = format!("registration_{ours}");
+        mlp(
+            &mut put,
+            &format!("{reg}.mlp"),
+            &format!("fc_layer.{convs}"),
+            layers,
+        );
+        mlp(
+            &mut put,
+            &format!("{reg}.distance_weights"),
+            &format!("fc_layer.{weights}.mlp_convs"),
+            3,
+        );
+        mlp(
+            &mut put,
+            &format!("{reg}.feature_weights"),
+            &format!("fc_layer.{weights}_feat.mlp_convs"),
+            3,
+        );
+        put(
+            format!("{reg}.affine_scale"),
+            Rule::Flatten(format!("fc_layer.affine_alpha{affine}")),
+        );
+        put(
+            format!("{reg}.affine_shift"),
+            Rule::Flatten(format!("fc_layer.affine_beta{affine}")),
+        );
+        put(format!("{reg}.beta"), Rule::OneMinus(s("fc_layer.alph")));
+
+        let agg = format!("aggregation_{ours}");
+        layer_norm(
+            &mut put,
+            &format!("{agg}.norm"),
+            &format!("fc_layer.{blocks}.layers.0.norm"),
+        );
+        mamba(
+            &mut put,
+            &format!("{agg}.mamba"),
+            &format!("fc_layer.{blocks}.layers.0.mixer"),
+        );
+        layer_norm(
+            &mut put,
+            &format!("{agg}.norm_out"),
+            &format!("fc_layer.{blocks}.norm_f"),
+        );
+        let prop = format!("fc_layer.{propagation}");
+        linear(
+            &mut put,
+            &format!("{agg}.mlp.linears.0"),
+            &format!("{prop}.mlp_convs.0"),
+            false,
+        );
+        let bias = format!("{prop}.mlp_convs.0.bias");
+        norm(
+            &mut put,
+            &format!("{agg}.mlp.norms.0"),
+            &format!("{prop}.mlp_bns.0"),
+            Some(&bias),
+        );
+    }
+
+    set_abstraction(
+        &mut put,
+        "propagation.set_abstraction",
+        "mse_layer2",
+        &config.propagation.set_abstraction,
+    );
+
+    for i in 0..config.clip_window.blocks {
+        let (o, t) = (format!("clip_window.ssm_blocks.{i}"), format!("attn.{i}"));
+        layer_norm(&mut put, &format!("{o}.norm"), &format!("{t}.attn.norm"));
+        mamba(&mut put, &format!("{o}.ssm"), &format!("{t}.attn.mamba"));
+        layer_norm(&mut put, &format!("{o}.ffn.norm"), &format!("{t}.norm2"));
+        linear(
+            &mut put,
+            &format!("{o}.ffn.up"),
+            &format!("{t}.mlp.fc1"),
+            true,
+        );
+        linear(
+            &mut put,
+            &format!("{o}.ffn.down"),
+            &format!("{t}.mlp.fc2"),
+            true,
+        );
+    }
+
+    let head_layers = config.head.hidden.len() + 1;
+    for (ours, theirs) in [("rotation", "mp_q"), ("translation", "mp_t")] {
+        for l in 0..head_layers {
+            linear(
+                &mut put,
+                &format!("head.{ours}.linears.{l}"),
+                &format!("{theirs}.{l}.composed_module.0"),
+                true,
+            );
+        }
+    }
+    put(s("loss_weights.w_t"), Rule::Copy(s("w_x")));
+    put(s("loss_weights.w_q"), Rule::Copy(s("w_q")));
+    map
+}
+
+/// A float tensor of the checkpoint: shape and row-major values.
+struct Source {
+    shape: Vec<usize>,
+    values: Vec<f32>,
+}
+
+/// Reads `path` (the authors' `state_dict`) into a ronet network of [`ModelConfig::authors_code`]
+/// on `device`.
+pub fn import_pytorch(path: &Path, device: &Device) -> Result<CaoRonet, ImportError> {
+    let reader = PytorchReader::new(path).map_err(|e| ImportError::Unreadable {
+        path: path.into(),
+        message: e.to_string(),
+    })?;
+    let tensors = reader.into_tensors();
+    let config = ModelConfig::authors_code();
+    let map = weight_map(&config);
+
+    let names: Vec<String> = tensors.keys().cloned().collect();
+    check_names(path, &names, &map)?;
+    let needed: BTreeSet<&str> = map.values().flat_map(Rule::sources).collect();
+
+    let mut sources = BTreeMap::new();
+    for name in needed {
+        let tensor = &tensors[name];
+        let bytes = tensor.read().map_err(|e| ImportError::Read {
+            path: path.into(),
+            name: name.into(),
+            message: e.to_string(),
+        })?;
+        let values: Vec<f32> = match tensor.dtype() {
+            TorchDType::F32 => bytes
+                .chunks_exact(4)
+                .map(|b| f32::from_ne_bytes([b[0], b[1], b[2], b[3]]))
+                .collect(),
+            TorchDType::F64 => bytes
+                .chunks_exact(8)
+                .map(|b| f64::from_ne_bytes(b.try_into().expect("8 bytes")) as f32)
+                .collect(),
+            dtype => {
+                return Err(ImportError::DType {
+                    path: path.into(),
+                    name: name.into(),
+                    dtype,
+                });
+            }
+        };
+        if values.iter().any(|v| !v.is_finite()) {
+            return Err(ImportError::NonFinite {
+                path: path.into(),
+                name: name.into(),
+            });
+        }
+        sources.insert(
+            name,
+            Source {
+                shape: tensor.shape().to_vec(),
+                values,
+            },
+        );
+    }
+
+    let mut model = config.init(device);
+    let targets: BTreeMap<String, Vec<usize>> = model
+        .collect(None, None, false)
+        .into_iter()
+        .map(|t| (t.name.clone(), t.shape.to_vec()))
+        .collect();
+    if let Some(missing) = targets.keys().find(|k| !map.contains_key(*k)) {
+        return Err(ImportError::Internal(missing.clone()));
+    }
+    let mut packs = Vec::with_capacity(map.len());
+    for (ours, rule) in &map {
+        let Some(expected) = targets.get(ours) else {
+            return Err(ImportError::Internal(ours.clone()));
+        };
+        let values = convert(path, rule, expected, &sources)?;
+        let (bytes, shape, dtype) = TensorData::new(values, expected.clone()).into_parts();
+        packs.push(burn_pack::Tensor::new(
+            ours.clone(),
+            dtype,
+            shape,
+            None,
+            bytes,
+        ));
+    }
+    let result = model.apply(packs, None, None, false);
+    if !result.errors.is_empty() || !result.missing.is_empty() || !result.unused.is_empty() {
+        return Err(ImportError::Internal(format!(
+            "applying the weights: errors {:?}, missing {:?}, unused {:?}",
+            result.errors, result.missing, result.unused
+        )));
+    }
+    Ok(model)
+}
+
+/// Every tensor `map` needs is in `names`, and every other name is one of the authors' unused
+/// ones: else the error names the first missing (in the map's order) or unknown (sorted) tensor.
+pub fn check_names(
+    path: &Path,
+    names: &[String],
+    map: &BTreeMap<String, Rule>,
+) -> Result<(), ImportError> {
+    let mut sorted: Vec<&String> = names.iter().collect();
+    sorted.sort();
+    let present: BTreeSet<&str> = names.iter().map(String::as_str).collect();
+    for rule in map.values() {
+        for name in rule.sources() {
+            if !present.contains(name) {
+                return Err(ImportError::Missing {
+                    path: path.into(),
+                    name: name.into(),
+                    count: names.len(),
+                    first: sorted.first().map(|s| s.to_string()).unwrap_or_default(),
+                });
+            }
+        }
+    }
+    let needed: BTreeSet<&str> = map.values().flat_map(Rule::sources).collect();
+    match sorted
+        .iter()
+        .find(|n| !needed.contains(n.as_str()) && !is_unused(n))
+    {
+        Some(extra) => Err(ImportError::Unexpected {
+            path: path.into(),
+            name: extra.to_string(),
+        }),
+        None => Ok(()),
+    }
+}
+
+/// The values of ronet's parameter (shape `expected`) by `rule`, shapes checked.
+fn convert(
+    path: &Path,
+    rule: &Rule,
+    expected: &[usize],
+    sources: &BTreeMap<&str, Source>,
+) -> Result<Vec<f32>, ImportError> {
+    let bad = |name: &str, got: &[usize], want: Vec<usize>, why: &str| ImportError::Shape {
+        path: path.into(),
+        name: name.into(),
+        got: got.to_vec(),
+        expected: want,
+        why: why.into(),
+    };
+    let source = |name: &str| &sources[name];
+    let numel: usize = expected.iter().product();
+    match rule {
+        Rule::Copy(name) | Rule::OneMinus(name) => {
+            let s = source(name);
+            // A scalar parameter may be stored as `[]` or `[1]`.
+            let same = s.shape == expected || (numel == 1 && s.values.len() == 1);
+            if !same {
+                return Err(bad(name, &s.shape, expected.to_vec(), "same layout"));
+            }
+            Ok(match rule {
+                Rule::OneMinus(_) => s.values.iter().map(|v| 1.0 - v).collect(),
+                _ => s.values.clone(),
+            })
+        }
+        Rule::Flatten(name) => {
+            let s = source(name);
+            if s.values.len() != numel || s.shape.iter().filter(|&&d| d != 1).count() > 1 {
+                return Err(bad(
+                    name,
+                    &s.shape,
+                    vec![1, 1, 1, numel],
+                    "a per-channel affine",
+                ));
+            }
+            Ok(s.values.clone())
+        }
+        Rule::Linear(name) => {
+            let s = source(name);
+            let [d_in, d_out] = [expected[0], expected[1]];
+            let ok = s.shape.len() >= 2
+                && s.shape[0] == d_out
+                && s.shape[1] == d_in
+                && s.shape[2..].iter().all(|&d| d == 1);
+            if !ok {
+                return Err(bad(
+                    name,
+                    &s.shape,
+                    vec![d_out, d_in],
+                    "a [out, in, 1…] weight",
+                ));
+            }
+            Ok(transpose(&s.values, d_out, d_in))
+        }
+        Rule::Depthwise(name) => {
+            let s = source(name);
+            let [k, e] = [expected[0], expected[1]];
+            if s.shape != [e, 1, k] {
+                return Err(bad(
+                    name,
+                    &s.shape,
+                    vec![e, 1, k],
+                    "a depthwise Conv1d weight",
+                ));
+            }
+            Ok(transpose(&s.values, e, k))
+        }
+        Rule::MeanMinusBias { mean, bias } => {
+            let (m, b) = (source(mean), source(bias));
+            for s in [(mean, m), (bias, b)] {
+                if s.1.shape != expected {
+                    return Err(bad(s.0, &s.1.shape, expected.to_vec(), "one per channel"));
+                }
+            }
+            Ok(m.values.iter().zip(&b.values).map(|(m, b)| m - b).collect())
+        }
+    }
+}
+
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn transpose_swaps_rows_and_columns() {
+        assert_eq!(
+            transpose(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0], 2, 3),
+            vec![1.0, 4.0, 2.0, 5.0, 3.0, 6.0]
+        );
+    }
+
+    #[test]
+    fn a_foreign_state_dict_is_named_by_its_first_offending_tensor() {
+        let map = weight_map(&ModelConfig::authors_code());
+        let path = Path::new("other.pth");
+        let foreign = vec!["fc.weight".to_string(), "fc.bias".to_string()];
+        let err = check_names(path, &foreign, &map).unwrap_err().to_string();
+        assert!(
+            err.contains("other.pth") && err.contains("no tensor `") && err.contains("fc.bias"),
+            "{err}"
+        );
+        // The authors' names plus one of another model's.
+        let mut names: Vec<String> = map
+            .values()
+            .flat_map(Rule::sources)
+            .map(String::from)
+            .collect();
+        names.push("encoder.generate_anchor.folding1.0.weight".into()); // unused on purpose
+        check_names(path, &names, &map).unwrap();
+        names.push("decoder.0.weight".into());
+        let err = check_names(path, &names, &map).unwrap_err().to_string();
+        assert!(err.contains("`decoder.0.weight` is not part of"), "{err}");
+        names.retain(|n| n != "fc_layer.alph");
+        let err = check_names(path, &names, &map).unwrap_err().to_string();
+        assert!(err.contains("no tensor `fc_layer.alph`"), "{err}");
+    }
+
+    #[test]
+    fn the_map_covers_every_parameter_of_the_authors_network() {
+        let config = ModelConfig::authors_code();
+        let model = config.init(&Device::flex());
+        let ours: BTreeSet<String> = model
+            .collect(None, None, false)
+            .into_iter()
+            .map(|t| t.name)
+            .collect();
+        let mapped: BTreeSet<String> = weight_map(&config).into_keys().collect();
+        assert_eq!(
+            ours.difference(&mapped).collect::<Vec<_>>(),
+            Vec::<&String>::new(),
+            "parameters without a rule"
+        );
+        assert_eq!(
+            mapped.difference(&ours).collect::<Vec<_>>(),
+            Vec::<&String>::new(),
+            "rules for no parameter"
+        );
+    }
+}
