@@ -54,7 +54,8 @@ pub enum Compat {
     /// The authors' code (NEU-REAL/CAO-RONet @ 6e02682), for models imported from it: the LCM
     /// attention values in the code's `.view` layout; the aggregation over the K nearest including
     /// the point itself with normalised `1/(d² + 1e-8)` weights; COM skipped for the first state of
-    /// a window and the window holding the refined states.
+    /// a window and the window holding the refined states; FPS never picking a point at the origin
+    /// ([`CodeQuirks`]).
     AuthorsCode,
 }
 
@@ -72,6 +73,7 @@ impl Compat {
             aggregation_inverse_square: on,
             com_skips_first_state: on,
             com_keeps_refined: on,
+            fps_skips_origin: on,
         }
     }
 }
@@ -90,11 +92,14 @@ pub struct CodeQuirks {
     pub com_skips_first_state: bool,
     /// The COM window keeps the refined states instead of the raw ones.
     pub com_keeps_refined: bool,
+    /// The network's FPS (LCM anchors, large-scale points) never picks a point at the origin
+    /// (pointnet2's CUDA op).
+    pub fps_skips_origin: bool,
 }
 
 impl CodeQuirks {
     /// Each switch by name, for tables.
-    pub fn switches(&mut self) -> [(&'static str, &mut bool); 5] {
+    pub fn switches(&mut self) -> [(&'static str, &mut bool); 6] {
         [
             ("LCM value layout", &mut self.lcm_value_layout),
             (
@@ -113,6 +118,7 @@ impl CodeQuirks {
                 "COM window keeps refined states",
                 &mut self.com_keeps_refined,
             ),
+            ("FPS skips points at the origin", &mut self.fps_skips_origin),
         ]
     }
 }

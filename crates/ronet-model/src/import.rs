@@ -596,7 +596,6 @@ fn convert(
     }
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -19,7 +19,7 @@ use crate::modules::propagation::Propagation;
 use crate::modules::registration::Registration;
 use crate::modules::set_abstraction::SetAbstraction;
 use crate::odometer::window_start;
-use crate::ops::{farthest_point_sample, gather_points};
+use crate::ops::{farthest_point_sample, farthest_point_sample_skipping_origin, gather_points};
 
 /// The network; build it with [`ModelConfig::init`].
 #[derive(Module, Debug)]
@@ -216,7 +216,12 @@ impl CaoRonet {
         let dense_f = Tensor::cat(vec![dense_local, context], 2); // [2B, Q, 2C]
         let w = self.config.large_scale_points;
         let large = (w > 0).then(|| {
-            let idx = farthest_point_sample(dense_xyz.clone().detach(), w);
+            let xyz = dense_xyz.clone().detach();
+            let idx = if self.quirks.fps_skips_origin {
+                farthest_point_sample_skipping_origin(xyz, w)
+            } else {
+                farthest_point_sample(xyz, w)
+            };
             (
                 gather_points(dense_xyz.clone(), idx.clone()),
                 gather_points(dense_f.clone(), idx),

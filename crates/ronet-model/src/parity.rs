@@ -341,9 +341,13 @@ pub fn quirk_effects(
     let max_diff = |a: Tensor<2>, b: Tensor<2>| (a - b).abs().max().into_scalar::<f32>();
     let mut variants = Vec::new();
     let quirks = model.quirks();
-    for i in 0..5 {
+    let count = {
         let mut q = quirks;
-        let (name, switch) = q.switches().into_iter().nth(i).expect("5 switches");
+        q.switches().len()
+    };
+    for i in 0..count {
+        let mut q = quirks;
+        let (name, switch) = q.switches().into_iter().nth(i).expect("a switch");
         *switch = false;
         variants.push((name.to_string(), q));
     }

@@ -9,8 +9,8 @@ use ronet_data::neighbors;
 use ronet_model::ops::naive::{causal_conv_silu_naive, selective_scan_naive};
 use ronet_model::ops::scan::{ScanDims, ScanSlices, scan_backward, scan_forward};
 use ronet_model::ops::{
-    Grouping, ScanInput, ball_query, causal_conv_silu, farthest_point_sample, gather_points, knn,
-    knn_excluding_self, selective_scan,
+    Grouping, ScanInput, ball_query, causal_conv_silu, farthest_point_sample,
+    farthest_point_sample_skipping_origin, gather_points, knn, knn_excluding_self, selective_scan,
 };
 
 /// The CPU backends, and wgpu's CubeCL kernels with `--features wgpu`.
@@ -125,6 +125,39 @@ fn index_ops_equal_the_reference_on_random_clouds() {
                 }
             }
         }
+    }
+}
+
+#[test]
+fn pointnet2_fps_never_picks_a_point_at_the_origin_after_the_first() {
+    for (name, device) in devices() {
+        // Point 1 (2 cm from the origin) is the farthest from point 0: plain FPS picks it second.
+        let cloud = vec![
+            [10.0, 0.0, 0.0],
+            [0.02, 0.0, 0.0],
+            [5.0, 1.0, 0.0],
+            [8.0, -3.0, 0.0],
+        ];
+        let pts = points_tensor(std::slice::from_ref(&cloud), &device);
+        assert_eq!(
+            ints(farthest_point_sample(pts.clone(), 3)),
+            vec![0, 1, 2],
+            "{name}"
+        );
+        assert_eq!(
+            ints(farthest_point_sample_skipping_origin(pts, 3)),
+            vec![0, 2, 3],
+            "{name}"
+        );
+        // Index 0 is always the first pick, even at the origin.
+        let mut at_origin = cloud;
+        at_origin[0] = [0.0, 0.0, 0.0];
+        let pts = points_tensor(&[at_origin], &device);
+        assert_eq!(
+            ints(farthest_point_sample_skipping_origin(pts, 2))[0],
+            0,
+            "{name}"
+        );
     }
 }
 

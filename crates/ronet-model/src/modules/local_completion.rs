@@ -13,7 +13,10 @@ use burn::tensor::activation::softmax;
 
 use super::layers::{Activation, Mlp};
 use crate::config::{CodeQuirks, Grouping, LocalCompletionConfig};
-use crate::ops::{ball_query, farthest_point_sample, gather_groups, gather_points};
+use crate::ops::{
+    ball_query, farthest_point_sample, farthest_point_sample_skipping_origin, gather_groups,
+    gather_points,
+};
 
 #[derive(Module, Debug)]
 pub struct LocalCompletion {
@@ -82,7 +85,11 @@ impl LocalCompletion {
             "local completion: xyz [B, N, 3] beside [B, N, C]"
         );
         let m = self.anchors;
-        let anchor_idx = farthest_point_sample(xyz.clone(), m); // [B, M]
+        let anchor_idx = if self.quirks.fps_skips_origin {
+            farthest_point_sample_skipping_origin(xyz.clone(), m)
+        } else {
+            farthest_point_sample(xyz.clone(), m)
+        }; // [B, M]
         let s = gather_points(xyz.clone(), anchor_idx.clone()); // [B, M, 3]
         let f = gather_points(features.clone(), anchor_idx); // [B, M, C]
         let group_idx = ball_query(xyz.clone(), s.clone(), self.radius_m, self.k, self.grouping); // [B, M, K]

@@ -156,6 +156,23 @@ pub fn farthest_point_sample(points: Tensor<3>, m: usize) -> Tensor<2, Int> {
     ))
 }
 
+/// pointnet2's FPS (the authors' code): as [`farthest_point_sample`], but no point within
+/// √1e-3 m of the origin (`x² + y² + z² ≤ 1e-3`) is picked after the first pick, index 0. Such a
+/// point is moved onto point 0, at distance 0 from the picked set; only when every point left is at
+/// distance 0 (fewer usable points than `m`) can it be picked, where pointnet2 picks index 0.
+pub fn farthest_point_sample_skipping_origin(points: Tensor<3>, m: usize) -> Tensor<2, Int> {
+    check_xyz(&points, "farthest_point_sample_skipping_origin");
+    let [b, n, _] = points.dims();
+    let near = points
+        .clone()
+        .powi_scalar(2)
+        .sum_dim(2)
+        .lower_equal_elem(1e-3)
+        .expand([b, n, 3]);
+    let first = points.clone().narrow(1, 0, 1).expand([b, n, 3]);
+    farthest_point_sample(points.mask_where(near, first), m)
+}
+
 /// k nearest neighbours: `points [B, N, 3]`, `queries [B, Q, 3]` → `[B, Q, k]`, nearest first.
 pub fn knn(points: Tensor<3>, queries: Tensor<3>, k: usize) -> Tensor<3, Int> {
     check_pair(&points, &queries, "knn");
