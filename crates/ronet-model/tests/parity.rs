@@ -1,6 +1,7 @@
 //! Parity with the authors' model: `../shared/parity` (made with their unmodified code, see
 //! docs/authors-code.md) imported and compared submodule by submodule, for the single pair and the
-//! 5-pair clip with history, on flex and ndarray. Skipped with one line when the fixture is absent.
+//! 5-pair clip with history, on flex and ndarray (and wgpu with `--features wgpu`). Skipped with one
+//! line when the fixture is absent.
 //! Release builds only in practice (the `paper` network in a debug build takes minutes).
 
 use std::path::PathBuf;
@@ -49,6 +50,16 @@ fn flex_computes_the_authors_function() {
 #[allow(deprecated)] // NdArray is deprecated upstream; ronet still supports it
 fn ndarray_computes_the_authors_function() {
     check(Device::ndarray());
+}
+
+/// The CubeCL kernels and Burn's GPU backend (the CI's wgpu stage, Mesa's software Vulkan).
+#[cfg(feature = "wgpu")]
+#[test]
+fn wgpu_computes_the_authors_function() {
+    let device = ronet_model::Backend::Wgpu
+        .device()
+        .expect("the wgpu tests need a Vulkan adapter (apt-get install mesa-vulkan-drivers)");
+    check(device);
 }
 
 #[test]
