@@ -52,8 +52,8 @@ fn same_seed_gives_byte_identical_trees() {
     let (ta, tb, tc) = (tree_bytes(&a), tree_bytes(&b), tree_bytes(&c));
     assert_eq!(
         ta.len(),
-        2 * 40 * 3 + 2,
-        "velodyne + calib + pose per frame, clips.toml, synth.toml"
+        2 * 40 * 3 + 3,
+        "velodyne + calib + pose per frame, clips.toml, synth.toml, the .ronet-output marker"
     );
     assert!(ta == tb, "same seed must give identical bytes");
     assert_ne!(
@@ -252,7 +252,7 @@ fn every_profile_generates_usable_frames() {
 }
 
 #[test]
-fn refuses_to_overwrite_without_force_and_leaves_no_partial_tree() {
+fn refuses_to_overwrite_without_force_and_force_replaces_only_a_synth_tree() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("s");
     std::fs::create_dir_all(&out).unwrap();
@@ -263,8 +263,22 @@ fn refuses_to_overwrite_without_force_and_leaves_no_partial_tree() {
         std::fs::read_to_string(out.join("keep.txt")).unwrap(),
         "mine"
     );
-    generate(&out, &options(ProfileName::Easy, 1, 5, 0), true).unwrap();
-    assert!(!out.join("keep.txt").exists());
+    // --force replaces a synth tree, never a folder of the user's (nor a file).
+    let err = generate(&out, &options(ProfileName::Easy, 1, 5, 0), true).unwrap_err();
+    assert!(err.to_string().contains("did not write"), "{err}");
+    assert_eq!(
+        std::fs::read_to_string(out.join("keep.txt")).unwrap(),
+        "mine"
+    );
+    let file = dir.path().join("notes.txt");
+    std::fs::write(&file, "mine").unwrap();
+    let err = generate(&file, &options(ProfileName::Easy, 1, 5, 0), true).unwrap_err();
+    assert!(err.to_string().contains("not a folder"), "{err}");
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), "mine");
+    std::fs::remove_file(&file).unwrap();
+    std::fs::remove_dir_all(&out).unwrap();
+    generate(&out, &options(ProfileName::Easy, 1, 5, 0), false).unwrap();
+    generate(&out, &options(ProfileName::Easy, 1, 5, 1), true).unwrap();
     let names: Vec<String> = std::fs::read_dir(dir.path())
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())

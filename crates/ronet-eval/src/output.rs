@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use ronet_data::geometry::Pose;
-use ronet_data::output::{StagedDir, write_atomic};
+use ronet_data::output::{OutputKind, StagedDir, write_atomic};
 
 use crate::error::{EvalError, Result};
 use crate::plot::{self, Track};
@@ -66,14 +66,28 @@ pub fn results_markdown(rows: &[MethodReport]) -> String {
     out
 }
 
-/// Writes everything into `out` (replacing it); returns the files written, relative to `out`.
+/// What `ronet-eval --out` writes; it replaces only a folder of this kind (or an empty one).
+pub const RESULTS: OutputKind = OutputKind {
+    name: "ronet-eval results",
+    unmarked_entries: &[
+        "plots",
+        "protocol.toml",
+        "results.csv",
+        "results.json",
+        "results.md",
+        "trajectories",
+    ],
+};
+
+/// Writes everything into `out` (replacing an earlier `out` of [`RESULTS`], nothing else); returns
+/// the files written, relative to `out`.
 pub fn write_outputs(
     out: &Path,
     rows: &[MethodReport],
     tracks: &[SequenceTracks],
     json: &serde_json::Value,
 ) -> Result<Vec<PathBuf>> {
-    let staged = StagedDir::new(out)?;
+    let staged = StagedDir::new(out, RESULTS)?;
     let dir = staged.path().to_owned();
     let mut written = Vec::new();
     let mut put = |name: &str, bytes: &[u8]| -> Result<()> {

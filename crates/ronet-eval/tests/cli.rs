@@ -267,3 +267,65 @@ fn errors_are_one_line_and_name_the_input() {
         "sequence `b` has two trajectories",
     );
 }
+
+/// Issue 21 item 1: `--out` replaces only an earlier ronet-eval output folder — never a file, a
+/// folder of the user's, or an input of the same command — and refuses before evaluating.
+#[test]
+fn out_never_replaces_a_file_a_user_folder_or_an_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let (gt_dir, est_dir) = (dir.path().join("gt"), dir.path().join("est"));
+    std::fs::create_dir_all(&gt_dir).unwrap();
+    std::fs::create_dir_all(&est_dir).unwrap();
+    write_traj(&gt_dir.join("seq.txt"), &curve(300, 0.002));
+    write_traj(&est_dir.join("seq.txt"), &curve(300, 0.0025));
+    let run = |out: &Path| {
+        eval(&[
+            "--est".as_ref(),
+            est_dir.as_os_str(),
+            "--gt".as_ref(),
+            gt_dir.as_os_str(),
+            "--out".as_ref(),
+            out.as_os_str(),
+        ])
+    };
+    let file = dir.path().join("notes.txt");
+    std::fs::write(&file, "mine").unwrap();
+    let user = dir.path().join("mine");
+    std::fs::create_dir_all(&user).unwrap();
+    std::fs::write(user.join("thesis.tex"), "mine").unwrap();
+    for (out, needle) in [
+        (file.as_path(), "not a folder"),
+        (user.as_path(), "did not write"),
+        (est_dir.as_path(), "did not write"),
+        (dir.path(), "did not write"),
+    ] {
+        let o = run(out);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{}: {err}", out.display());
+        assert!(err.contains(needle), "{}: {err}", out.display());
+    }
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), "mine");
+    assert_eq!(
+        std::fs::read_to_string(user.join("thesis.tex")).unwrap(),
+        "mine"
+    );
+    assert!(est_dir.join("seq.txt").is_file() && gt_dir.join("seq.txt").is_file());
+    assert!(!dir.path().join(".notes.txt.old").exists());
+
+    // An earlier results folder is replaced; one holding an input is not, even though it is ours.
+    let out = dir.path().join("eval");
+    assert!(run(&out).status.success());
+    assert!(run(&out).status.success(), "replacing its own output");
+    let inside = out.join("trajectories/kitti/est");
+    let o = eval(&[
+        "--est".as_ref(),
+        inside.as_os_str(),
+        "--gt".as_ref(),
+        gt_dir.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("input"), "{err}");
+    assert!(inside.join("seq.txt").is_file());
+}

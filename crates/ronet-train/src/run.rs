@@ -16,11 +16,18 @@ use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 use burn::optim::ModuleOptimizer;
-use ronet_data::output::{StagedDir, write_atomic};
+use ronet_data::output::{OutputKind, StagedDir, write_atomic};
+
 use ronet_model::{CaoRonet, checkpoint};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, TrainError};
+
+/// The run's `last/` folder (model, optimizer and training state, written as one unit).
+const LAST_CHECKPOINT: OutputKind = OutputKind {
+    name: "ronet-train last checkpoint",
+    unmarked_entries: &["model.bpk", "model.toml", "optimizer.bpk", "state.toml"],
+};
 
 /// Sums over the steps of the epoch in progress (kept in the state, so a resumed epoch reports the
 /// same means as an uninterrupted one).
@@ -184,7 +191,7 @@ impl RunDir {
         optim: &ModuleOptimizer,
         state: &TrainState,
     ) -> Result<()> {
-        let staged = StagedDir::new(&self.last())?;
+        let staged = StagedDir::new(&self.last(), LAST_CHECKPOINT)?;
         checkpoint::save(model, &staged.path().join("model.bpk"))?;
         let optim_path = staged.path().join("optimizer.bpk");
         let bytes = optim.into_bytes().map_err(|e| TrainError::BadState {

@@ -37,7 +37,7 @@ enum Command {
         /// the preset named by --profile.
         #[arg(long)]
         profile_file: Option<PathBuf>,
-        /// Replace OUT if it exists.
+        /// Replace OUT if it is a tree an earlier `synth` wrote (never a file or another folder).
         #[arg(long)]
         force: bool,
     },

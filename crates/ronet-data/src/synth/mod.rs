@@ -25,7 +25,7 @@ use crate::clips::{ClipSpec, ClipTable, Split};
 use crate::cloud::{Field, PointCloud};
 use crate::error::{DataError, Result};
 use crate::geometry::{Pose, inverse, pose_from_ypr};
-use crate::output::StagedDir;
+use crate::output::{OutputKind, StagedDir, check_replaceable};
 use crate::preprocess::PreprocessConfig;
 use crate::vod::{Calib, FramePoses, VodRoot};
 pub use profile::{Profile, ProfileName};
@@ -165,6 +165,12 @@ impl SynthReport {
     }
 }
 
+/// What `--out` holds after a synth run; `--force` replaces only this (or an empty folder).
+pub const SYNTH_TREE: OutputKind = OutputKind {
+    name: "ronet-data synth tree",
+    unmarked_entries: &["clips.toml", "radar", "synth.toml"],
+};
+
 /// Simulates and writes a complete VoD tree to `out` (which must not exist, or be an empty folder,
 /// unless `replace` is set).
 pub fn generate(out: &Path, options: &SynthOptions, replace: bool) -> Result<SynthReport> {
@@ -191,6 +197,7 @@ pub fn generate(out: &Path, options: &SynthOptions, replace: bool) -> Result<Syn
             "already exists and is not empty (pass --force to replace it)".into(),
         ));
     }
+    check_replaceable(out, SYNTH_TREE)?;
     let started = Instant::now();
     let profile = options.profile();
     let table = clip_table(options);
@@ -198,7 +205,7 @@ pub fn generate(out: &Path, options: &SynthOptions, replace: bool) -> Result<Syn
         .into_par_iter()
         .map(|i| simulate_sequence(&profile, options.frames, options.seed, i))
         .collect();
-    let staged = StagedDir::new(out)?;
+    let staged = StagedDir::new(out, SYNTH_TREE)?;
     let stats = write_tree(staged.path(), &table, &sequences, options)?;
     staged.publish()?;
     Ok(SynthReport {

@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context as _, bail};
 use clap::Parser;
+use ronet_data::output::{check_not_an_input, check_replaceable};
 use ronet_data::{
     CropConfig, DataConfig, PreprocessConfig, Sequence, SequenceSet, Split, SplitSelection,
     load_sequences,
@@ -13,7 +14,7 @@ use ronet_eval::baselines::run::evaluate_methods;
 use ronet_eval::baselines::{BaselineConfig, Method, mean_step};
 use ronet_eval::inputs::{pair_by_name, read_collection};
 use ronet_eval::learned::evaluate_checkpoint;
-use ronet_eval::output::{SequenceTracks, results_markdown, write_outputs};
+use ronet_eval::output::{RESULTS, SequenceTracks, results_markdown, write_outputs};
 use ronet_eval::report::{methods_json, report_json};
 use ronet_eval::{
     EvalError, EvalOptions, MethodReport, Preset, Protocol, SequenceInput, TrajectoryFormat,
@@ -46,7 +47,8 @@ struct Cli {
     /// Ignore estimate poses beyond the end of the ground truth instead of failing.
     #[arg(long)]
     allow_longer: bool,
-    /// Write results.md/.csv/.json, protocol.toml, trajectories and plots here (replaced whole).
+    /// Write results.md/.csv/.json, protocol.toml, trajectories and plots to this folder, which may
+    /// only be new, empty or an earlier --out (replaced whole; never a file or an input).
     #[arg(long)]
     out: Option<PathBuf>,
     /// Print one JSON document instead of the tables.
@@ -283,6 +285,9 @@ fn from_checkpoint(cli: &Cli, ckpt: &Path, protocol: &Protocol) -> anyhow::Resul
     if let Some((path, _)) = &recorded {
         eprintln!("data and crop from {}", path.display());
     }
+    if let Some(out) = &cli.out {
+        check_not_an_input(out, &[&data.root])?;
+    }
     let selection = cli.split.map(SplitArg::selection).unwrap_or(data.test);
     let (sequences, training) = select_sequences(cli, &data, selection)?;
     let device = cli.backend.device()?;
@@ -328,6 +333,24 @@ fn run() -> anyhow::Result<()> {
         Some(path) => Protocol::read(path)?,
         None => Protocol::preset(cli.preset),
     };
+    if let Some(out) = &cli.out {
+        // Before any work: an --out that ronet may not replace, or that is one of the command's
+        // inputs, fails now rather than after the evaluation.
+        check_replaceable(out, RESULTS)?;
+        let inputs: Vec<&Path> = [
+            &cli.est,
+            &cli.gt,
+            &cli.data,
+            &cli.ckpt,
+            &cli.config,
+            &cli.protocol,
+        ]
+        .into_iter()
+        .flatten()
+        .map(PathBuf::as_path)
+        .collect();
+        check_not_an_input(out, &inputs)?;
+    }
     let evaluated = match (&cli.est, &cli.gt, &cli.data, &cli.ckpt) {
         (Some(est), Some(gt), None, None) if cli.method.is_empty() => {
             from_files(&cli, est, gt, &protocol)?
