@@ -329,3 +329,20 @@ fn out_never_replaces_a_file_a_user_folder_or_an_input() {
     assert!(!o.status.success() && err.contains("input"), "{err}");
     assert!(inside.join("seq.txt").is_file());
 }
+
+/// Issue 21 item 9: a checkpoint that does not exist is named as such, and `.mpk` (Burn's older
+/// format) gets the way to a `.bpk`.
+#[test]
+fn a_missing_checkpoint_is_named_and_mpk_explained() {
+    let dir = tempfile::tempdir().unwrap();
+    let mpk = dir.path().join("model.mpk");
+    fails_with(
+        &["--ckpt".as_ref(), mpk.as_os_str()],
+        "model.mpk: no such checkpoint file: ronet checkpoints are Burn 0.22 burnpack files",
+    );
+    let bpk = dir.path().join("model.bpk");
+    fails_with(
+        &["--ckpt".as_ref(), bpk.as_os_str()],
+        "model.bpk: no such checkpoint file",
+    );
+}

@@ -112,15 +112,39 @@ struct RunData {
 }
 
 /// The run config of a checkpoint: `config.toml` in its folder or the one above (for `last/`).
+/// Its `data.root` is as the run was given it: a relative root that is not there from the working
+/// directory is looked up from the run folder's parent folders (the folder the run was started in
+/// is one of them for a run directory below it, as `runs/NAME`).
 fn run_data(ckpt: &Path) -> anyhow::Result<Option<(PathBuf, RunData)>> {
+    if !ckpt.is_file() {
+        let hint = if ckpt.extension().is_some_and(|e| e == "mpk") {
+            ": ronet checkpoints are Burn 0.22 burnpack files, NAME.bpk beside NAME.toml \
+             (ronet-train writes runs/NAME/model.bpk; Burn 0.22 has no .mpk recorder)"
+        } else {
+            ""
+        };
+        bail!("{}: no such checkpoint file{hint}", ckpt.display());
+    }
     let dir = ckpt.parent().unwrap_or(Path::new("."));
     for candidate in [dir.join("config.toml"), dir.join("../config.toml")] {
         if candidate.is_file() {
             let text = std::fs::read_to_string(&candidate)
                 .with_context(|| format!("reading {}", candidate.display()))?;
-            let parsed: RunData = toml::from_str(&text).map_err(|e| {
+            let mut parsed: RunData = toml::from_str(&text).map_err(|e| {
                 anyhow::anyhow!("{}: not a ronet-train run config: {e}", candidate.display())
             })?;
+            let root = &parsed.data.root;
+            if root.is_relative() && !root.exists() {
+                let run_dir = std::path::absolute(&candidate)?;
+                if let Some(found) = run_dir
+                    .ancestors()
+                    .skip(1)
+                    .map(|a| a.join(root))
+                    .find(|p| p.exists())
+                {
+                    parsed.data.root = found;
+                }
+            }
             return Ok(Some((candidate, parsed)));
         }
     }
@@ -283,7 +307,11 @@ fn from_checkpoint(cli: &Cli, ckpt: &Path, protocol: &Protocol) -> anyhow::Resul
         ),
     };
     if let Some((path, _)) = &recorded {
-        eprintln!("data and crop from {}", path.display());
+        eprintln!(
+            "data ({}) and crop from {}",
+            data.root.display(),
+            path.display()
+        );
     }
     if let Some(out) = &cli.out {
         check_not_an_input(out, &[&data.root])?;
@@ -370,11 +398,21 @@ fn run() -> anyhow::Result<()> {
         eprintln!("wrote {} files to {}", files.len(), out.display());
     }
     if cli.json {
-        println!("{}", serde_json::to_string_pretty(&json)?);
+        emit(&format!("{}\n", serde_json::to_string_pretty(&json)?))?;
     } else {
-        print!("{}", results_markdown(&rows));
+        emit(&results_markdown(&rows))?;
     }
     Ok(())
+}
+
+/// Prints `text` to stdout; a reader that stopped reading (`ronet-eval … | head`) is not an error.
+fn emit(text: &str) -> anyhow::Result<()> {
+    use std::io::Write as _;
+    let mut stdout = std::io::stdout().lock();
+    match stdout.write_all(text.as_bytes()).and_then(|()| stdout.flush()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        other => Ok(other?),
+    }
 }
 
 fn main() -> ExitCode {
