@@ -27,6 +27,11 @@ pub enum TrainError {
     )]
     RunExists { run_dir: PathBuf, epoch: usize },
 
+    #[error(
+        "{run_dir} is in use by another ronet-train (run.lock holds process {holder}); wait for it, or choose another --run-dir"
+    )]
+    RunLocked { run_dir: PathBuf, holder: String },
+
     #[error("{run_dir}: nothing to resume (no `last/` checkpoint); start without --resume")]
     NothingToResume { run_dir: PathBuf },
 

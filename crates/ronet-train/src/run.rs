@@ -29,6 +29,27 @@ const LAST_CHECKPOINT: OutputKind = OutputKind {
     unmarked_entries: &["model.bpk", "model.toml", "optimizer.bpk", "state.toml"],
 };
 
+/// A held run directory lock; dropping it removes `run.lock`.
+#[derive(Debug)]
+pub struct RunLock {
+    path: PathBuf,
+}
+
+impl Drop for RunLock {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+    }
+}
+
+/// Whether process `pid` runs (Linux: `/proc/PID` exists; elsewhere assumed).
+fn process_alive(pid: u32) -> bool {
+    if cfg!(target_os = "linux") {
+        Path::new(&format!("/proc/{pid}")).exists()
+    } else {
+        true
+    }
+}
+
 /// Sums over the steps of the epoch in progress (kept in the state, so a resumed epoch reports the
 /// same means as an uninterrupted one).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -151,6 +172,61 @@ impl RunDir {
         self.path.join("train.log")
     }
 
+    /// The lock file held for the life of a run ([`RunDir::lock`]).
+    pub fn lock_file(&self) -> PathBuf {
+        self.path.join("run.lock")
+    }
+
+    /// Locks the run directory for this process: `run.lock` created exclusively, holding the pid,
+    /// removed when the [`RunLock`] drops. A second run into the same directory is refused while
+    /// the first lives; a lock left by a process that no longer runs (a kill) is reported and
+    /// taken over. (Liveness is read from `/proc`; elsewhere every lock counts as live.)
+    pub fn lock(&self) -> Result<RunLock> {
+        let path = self.lock_file();
+        for _ in 0..2 {
+            match std::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(&path)
+            {
+                Ok(mut file) => {
+                    writeln!(file, "{}", std::process::id()).map_err(|error| TrainError::Io {
+                        path: path.clone(),
+                        error,
+                    })?;
+                    return Ok(RunLock { path });
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    let text = std::fs::read_to_string(&path).unwrap_or_default();
+                    let pid = text.trim().parse::<u32>().ok();
+                    match pid {
+                        Some(pid) if !process_alive(pid) => {
+                            eprintln!(
+                                "{}: stale lock of process {pid}, which no longer runs: taking it over",
+                                path.display()
+                            );
+                            std::fs::remove_file(&path).map_err(|error| TrainError::Io {
+                                path: path.clone(),
+                                error,
+                            })?;
+                        }
+                        _ => {
+                            return Err(TrainError::RunLocked {
+                                run_dir: self.path.clone(),
+                                holder: text.trim().to_string(),
+                            });
+                        }
+                    }
+                }
+                Err(error) => return Err(TrainError::Io { path, error }),
+            }
+        }
+        Err(TrainError::RunLocked {
+            run_dir: self.path.clone(),
+            holder: "another process, just now".into(),
+        })
+    }
+
     pub fn create(&self) -> Result<()> {
         std::fs::create_dir_all(&self.path).map_err(|error| TrainError::Io {
             path: self.path.clone(),
@@ -232,5 +308,40 @@ impl RunDir {
             .open(&path)
             .map_err(io)?;
         writeln!(file, "{line}").map_err(io)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_locked_run_directory_refuses_a_second_run_until_released() {
+        let dir = tempfile::tempdir().unwrap();
+        let run = RunDir::new(dir.path());
+        let lock = run.lock().unwrap();
+        let err = run.lock().unwrap_err().to_string();
+        assert!(
+            err.contains("in use by another ronet-train")
+                && err.contains(&std::process::id().to_string()),
+            "{err}"
+        );
+        drop(lock);
+        assert!(!run.lock_file().exists(), "the lock goes with the run");
+        drop(run.lock().unwrap());
+    }
+
+    #[test]
+    fn a_stale_lock_of_a_dead_process_is_taken_over() {
+        let dir = tempfile::tempdir().unwrap();
+        let run = RunDir::new(dir.path());
+        // Above Linux's pid_max (4194304): no process has it.
+        std::fs::write(run.lock_file(), "99999999\n").unwrap();
+        let lock = run.lock().unwrap();
+        assert_eq!(
+            std::fs::read_to_string(run.lock_file()).unwrap().trim(),
+            std::process::id().to_string()
+        );
+        drop(lock);
     }
 }

@@ -223,6 +223,12 @@ fn bars(progress: bool, epochs: usize) -> (MultiProgress, ProgressBar, ProgressB
 /// Trains as configured; see the module docs. With `resume`, continues from `run_dir/last/`.
 pub fn train(config: &TrainConfig, config_path: &Path, options: &TrainOptions) -> Result<Outcome> {
     let run = RunDir::new(&options.run_dir);
+    // Held until the run ends: a second ronet-train into this directory is refused meanwhile.
+    let lock = if run.path.is_dir() {
+        Some(run.lock()?)
+    } else {
+        None
+    };
     if options.overwrite && !options.resume && run.path.exists() {
         if !run.config().is_file() {
             return Err(TrainError::Config {
@@ -232,10 +238,23 @@ pub fn train(config: &TrainConfig, config_path: &Path, options: &TrainOptions) -
                         .into(),
             });
         }
-        std::fs::remove_dir_all(&run.path).map_err(|error| TrainError::Io {
+        // Everything but the lock this process holds.
+        let io = |error| TrainError::Io {
             path: run.path.clone(),
             error,
-        })?;
+        };
+        for entry in std::fs::read_dir(&run.path).map_err(io)? {
+            let path = entry.map_err(io)?.path();
+            if path == run.lock_file() {
+                continue;
+            }
+            let removed = if path.is_dir() {
+                std::fs::remove_dir_all(&path)
+            } else {
+                std::fs::remove_file(&path)
+            };
+            removed.map_err(|error| TrainError::Io { path, error })?;
+        }
     }
     let existing = run.read_state()?;
     let (mut state, resume_from) = match (options.resume, existing) {
@@ -271,6 +290,10 @@ pub fn train(config: &TrainConfig, config_path: &Path, options: &TrainOptions) -
     let device = options.backend.device()?.autodiff();
     let setup = setup(config, config_path)?;
     run.create()?;
+    let _lock = match lock {
+        Some(lock) => lock,
+        None => run.lock()?,
+    };
     let header = format!(
         "# ronet-train run config (from {}); `ronet-eval --ckpt {}` reads [data] and [crop]\n",
         config_path.display(),
