@@ -12,7 +12,7 @@
 //! the feature term. Every shape is checked; a tensor the map needs and the file lacks, or one the
 //! file has and neither the map nor [`is_unused`] knows, is an error that names it.
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
 
 use burn::prelude::*;
@@ -396,7 +396,7 @@ pub fn import_pytorch(path: &Path, device: &Device) -> Result<CaoRonet, ImportEr
         path: path.into(),
         message: e.to_string(),
     })?;
-    let tensors = reader.into_tensors();
+    let tensors = unwrap_state_dict(reader.into_tensors());
     let config = ModelConfig::authors_code();
     let map = weight_map(&config);
 
@@ -476,6 +476,26 @@ pub fn import_pytorch(path: &Path, device: &Device) -> Result<CaoRonet, ImportEr
         )));
     }
     Ok(model)
+}
+
+/// The network's `state_dict` inside a file: a `DataParallel` net's names carry `module.`, a
+/// training checkpoint wraps them (`{"state_dict": …, "optimizer": …}`, the reader's names then
+/// start with `state_dict.`). The prefix is the one in front of the authors' top-level `w_x`; the
+/// file's other entries (optimizer state, counters) are left out. Without a `w_x` the names stay.
+pub fn unwrap_state_dict<T>(tensors: HashMap<String, T>) -> HashMap<String, T> {
+    let prefix = tensors
+        .keys()
+        .filter_map(|k| k.strip_suffix("w_x"))
+        .filter(|p| p.is_empty() || p.ends_with('.'))
+        .min_by_key(|p| p.len())
+        .map(str::to_string);
+    match prefix {
+        Some(prefix) if !prefix.is_empty() => tensors
+            .into_iter()
+            .filter_map(|(name, t)| name.strip_prefix(&prefix).map(|n| (n.to_string(), t)))
+            .collect(),
+        _ => tensors,
+    }
 }
 
 /// Every tensor `map` needs is in `names`, and every other name is one of the authors' unused
@@ -632,6 +652,36 @@ mod tests {
         names.retain(|n| n != "fc_layer.alph");
         let err = check_names(path, &names, &map).unwrap_err().to_string();
         assert!(err.contains("no tensor `fc_layer.alph`"), "{err}");
+    }
+
+    #[test]
+    fn a_wrapped_state_dict_is_found_inside_its_wrapper() {
+        let names = |keys: &[&str]| -> HashMap<String, ()> {
+            keys.iter().map(|k| (k.to_string(), ())).collect()
+        };
+        let sorted = |m: HashMap<String, ()>| {
+            let mut k: Vec<String> = m.into_keys().collect();
+            k.sort();
+            k
+        };
+        let plain = names(&["w_x", "mp_q.0.composed_module.0.bias"]);
+        assert_eq!(
+            sorted(unwrap_state_dict(plain.clone())),
+            sorted(plain.clone())
+        );
+        let parallel = names(&["module.w_x", "module.mp_q.0.composed_module.0.bias"]);
+        assert_eq!(sorted(unwrap_state_dict(parallel)), sorted(plain.clone()));
+        let wrapped = names(&[
+            "state_dict.w_x",
+            "state_dict.mp_q.0.composed_module.0.bias",
+            "optimizer.state.0.exp_avg",
+        ]);
+        assert_eq!(sorted(unwrap_state_dict(wrapped)), sorted(plain));
+        let foreign = names(&["fc.weight"]);
+        assert_eq!(
+            sorted(unwrap_state_dict(foreign)),
+            vec!["fc.weight".to_string()]
+        );
     }
 
     #[test]
