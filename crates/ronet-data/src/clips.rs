@@ -144,6 +144,22 @@ impl ClipTable {
                 return Err(bad(format!("clip `{}` is listed twice", clip.name)));
             }
         }
+        // A frame in two clips could be in train and test at once.
+        let mut by_start: Vec<&ClipSpec> = table.clips.iter().collect();
+        by_start.sort_by_key(|c| (c.first_frame, c.last_frame));
+        for pair in by_start.windows(2) {
+            if pair[1].first_frame <= pair[0].last_frame {
+                return Err(bad(format!(
+                    "clips `{}` ({}..={}) and `{}` ({}..={}) share frames",
+                    pair[0].name,
+                    pair[0].first_frame,
+                    pair[0].last_frame,
+                    pair[1].name,
+                    pair[1].first_frame,
+                    pair[1].last_frame
+                )));
+            }
+        }
         Ok(table)
     }
 
@@ -189,6 +205,22 @@ mod tests {
         let table = ClipTable::vod();
         let back = ClipTable::parse(Path::new("clips.toml"), &table.to_toml()).unwrap();
         assert_eq!(back, table);
+    }
+
+    #[test]
+    fn overlapping_clips_are_refused() {
+        let text = "[[clip]]\nname = \"a\"\nfirst_frame = 0\nlast_frame = 10\nsplit = \"train\"\n\
+                    [[clip]]\nname = \"b\"\nfirst_frame = 10\nlast_frame = 20\nsplit = \"test\"\n";
+        let err = ClipTable::parse(Path::new("r/clips.toml"), text)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("r/clips.toml")
+                && err.contains("`a` (0..=10) and `b` (10..=20) share frames"),
+            "{err}"
+        );
+        let apart = text.replace("first_frame = 10", "first_frame = 11");
+        ClipTable::parse(Path::new("r/clips.toml"), &apart).unwrap();
     }
 
     #[test]
