@@ -71,6 +71,14 @@ pub enum DataError {
         content: String,
     },
 
+    #[error("{path}{place}: not a rigid transform: {message}")]
+    NotRigid {
+        path: PathBuf,
+        /// `:LINE` or ` (key)`.
+        place: String,
+        message: String,
+    },
+
     #[error("{path}: {message}")]
     MalformedSequenceToml { path: PathBuf, message: String },
 

@@ -5,6 +5,35 @@ use nalgebra::{Matrix3, Matrix4, Rotation3, Vector3};
 /// A homogeneous rigid transform (4x4, f64). Kept as a matrix so ground truth is used exactly as stored.
 pub type Pose = Matrix4<f64>;
 
+/// Largest accepted deviation of a rotation block from orthonormal (`max |RᵀR − I|`, `|det − 1|`),
+/// and of a bottom row from `0 0 0 1`. Six printed decimals give about 1e-6; a block off by more
+/// than this is not a rotation.
+pub const RIGID_TOLERANCE: f64 = 1e-3;
+
+/// Why `p` is not a rigid transform within [`RIGID_TOLERANCE`] (every pose reader checks this),
+/// or `None` for one that is.
+pub fn rigid_violation(p: &Pose) -> Option<String> {
+    let r = rotation(p);
+    let off = (r.transpose() * r - Matrix3::identity()).abs().max();
+    let det = r.determinant();
+    if off > RIGID_TOLERANCE || (det - 1.0).abs() > RIGID_TOLERANCE {
+        return Some(format!(
+            "the rotation block is not a rotation: max |RᵀR − I| = {off:.2e}, det = {det:.6} \
+             (tolerance {RIGID_TOLERANCE:e})"
+        ));
+    }
+    let bottom = [p[(3, 0)], p[(3, 1)], p[(3, 2)], p[(3, 3)]];
+    let off_bottom = bottom
+        .iter()
+        .zip([0.0, 0.0, 0.0, 1.0])
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    if off_bottom > RIGID_TOLERANCE {
+        return Some(format!("the bottom row is {bottom:?}, not [0, 0, 0, 1]"));
+    }
+    None
+}
+
 /// A pose from 12 row-major numbers of a 3x4 `[R | t]`.
 pub fn pose_from_3x4(v: &[f64; 12]) -> Pose {
     let mut m = Pose::identity();

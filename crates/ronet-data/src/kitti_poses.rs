@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use crate::error::{DataError, Result};
-use crate::geometry::{Pose, pose_from_3x4, pose_to_3x4};
+use crate::geometry::{Pose, pose_from_3x4, pose_to_3x4, rigid_violation};
 
 /// Reads a KITTI pose file.
 pub fn read_kitti_poses(path: &Path) -> Result<Vec<Pose>> {
@@ -22,7 +22,7 @@ pub fn parse_kitti_poses(path: &Path, text: &str) -> Result<Vec<Pose>> {
 }
 
 /// Like [`parse_kitti_poses`], with the 1-based line number of each pose (for later checks that
-/// point at the line).
+/// point at the line). Every pose must be rigid ([`rigid_violation`]).
 pub fn parse_kitti_lines(path: &Path, text: &str) -> Result<Vec<(usize, Pose)>> {
     let mut poses = Vec::new();
     for (i, line) in text.lines().enumerate() {
@@ -43,7 +43,15 @@ pub fn parse_kitti_lines(path: &Path, text: &str) -> Result<Vec<(usize, Pose)>> 
             n => return Err(bad(format!("{n} numbers"))),
         };
         let array: [f64; 12] = values.try_into().expect("length checked above");
-        poses.push((i + 1, pose_from_3x4(&array)));
+        let pose = pose_from_3x4(&array);
+        if let Some(message) = rigid_violation(&pose) {
+            return Err(DataError::NotRigid {
+                path: path.to_owned(),
+                place: format!(":{}", i + 1),
+                message,
+            });
+        }
+        poses.push((i + 1, pose));
     }
     Ok(poses)
 }
@@ -84,6 +92,22 @@ mod tests {
         ];
         let back = parse_kitti_poses(Path::new("p.txt"), &format_kitti_poses(&poses)).unwrap();
         assert_eq!(back, poses);
+    }
+
+    #[test]
+    fn a_pose_that_is_not_rigid_is_refused_with_its_line() {
+        // Issue 21 item 5: a rotation scaled by 1.01.
+        let text = "1 0 0 0 0 1 0 0 0 0 1 0\n1.01 0 0 0 0 1.01 0 0 0 0 1.01 0\n";
+        let err = parse_kitti_poses(Path::new("seq/poses.txt"), text)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("seq/poses.txt:2: not a rigid transform") && err.contains("det"),
+            "{err}"
+        );
+        // Printed to six decimals, a rotation is still one.
+        let printed = "0.999848 -0.017452 0 0 0.017452 0.999848 0 0 0 0 1 0\n";
+        parse_kitti_poses(Path::new("p.txt"), printed).unwrap();
     }
 
     #[test]

@@ -13,7 +13,7 @@ use nalgebra::{Matrix3x4, Vector4};
 
 use crate::cloud::{Field, PointCloud};
 use crate::error::{DataError, Result};
-use crate::geometry::{Pose, pose_from_3x4, pose_from_4x4};
+use crate::geometry::{Pose, pose_from_3x4, pose_from_4x4, rigid_violation};
 use crate::kitti_poses::parse_finite_numbers;
 
 /// Camera image size of VoD (pixels); the FoV crop keeps `0 < u <= WIDTH`, `0 < v <= HEIGHT`.
@@ -97,7 +97,15 @@ impl Calib {
             if key == "P2" {
                 p2 = Some(Matrix3x4::from_row_slice(&numbers));
             } else {
-                tr = Some(pose_from_3x4(&numbers));
+                let pose = pose_from_3x4(&numbers);
+                if let Some(message) = rigid_violation(&pose) {
+                    return Err(DataError::NotRigid {
+                        path: path.to_owned(),
+                        place: format!(":{} (`{key}`)", i + 1),
+                        message,
+                    });
+                }
+                tr = Some(pose);
             }
         }
         let missing = |key| DataError::MissingCalibKey {
@@ -255,7 +263,15 @@ fn parse_pose_array(path: &Path, key: &str, value: &serde_json::Value) -> Result
             .filter(|x| x.is_finite())
             .ok_or_else(|| bad(format!("`{v}` is not a finite number")))?;
     }
-    Ok(pose_from_4x4(&numbers))
+    let pose = pose_from_4x4(&numbers);
+    match rigid_violation(&pose) {
+        Some(message) => Err(DataError::NotRigid {
+            path: path.to_owned(),
+            place: format!(" (`{key}`)"),
+            message,
+        }),
+        None => Ok(pose),
+    }
 }
 
 /// Where the files of a VoD root are.
@@ -375,6 +391,25 @@ mod tests {
         assert_eq!(p.utm_from_camera.unwrap()[(2, 3)], 300.0);
         let again = FramePoses::parse(Path::new("p.json"), &p.to_vod_text()).unwrap();
         assert_eq!(again, p);
+    }
+
+    #[test]
+    fn a_pose_that_is_not_rigid_is_refused_with_its_key() {
+        // Issue 21 item 5: a rotation ×1.05, and a bottom row 0.5 0 0 1.
+        let scaled =
+            r#"{"odomToCamera": [1.05, 0, 0, 1, 0, 1.05, 0, 2, 0, 0, 1.05, 3, 0, 0, 0, 1]}"#;
+        let err = FramePoses::parse(Path::new("pose/00001.json"), scaled)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("pose/00001.json (`odomToCamera`): not a rigid transform"),
+            "{err}"
+        );
+        let bottom = r#"{"odomToCamera": [1, 0, 0, 1, 0, 1, 0, 2, 0, 0, 1, 3, 0.5, 0, 0, 1]}"#;
+        let err = FramePoses::parse(Path::new("p.json"), bottom)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("bottom row"), "{err}");
     }
 
     #[test]

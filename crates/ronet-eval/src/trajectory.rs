@@ -11,9 +11,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{EvalError, Result};
 
-/// Largest accepted deviation of a rotation block from orthonormal (`max |RᵀR − I|`, `|det − 1|`).
-/// Six printed decimals give about 1e-6; a block off by more than this is not a rotation.
-pub const ROTATION_TOLERANCE: f64 = 1e-3;
+/// The tolerance of every rotation read (`ronet_data::geometry::RIGID_TOLERANCE`).
+pub use ronet_data::geometry::RIGID_TOLERANCE as ROTATION_TOLERANCE;
 
 /// A file format for trajectories.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -64,13 +63,13 @@ impl Trajectory {
         let text = std::fs::read_to_string(path).map_err(|e| EvalError::io(path, e))?;
         let format = format.unwrap_or_else(|| detect_format(&text));
         let traj = match format {
-            TrajectoryFormat::Kitti => {
-                let lines = parse_kitti_lines(path, &text)?;
-                for (line, pose) in &lines {
-                    check_rotation(path, *line, &rotation(pose))?;
-                }
-                Trajectory::from_poses(lines.into_iter().map(|(_, p)| p).collect())
-            }
+            // parse_kitti_lines checks every pose is rigid.
+            TrajectoryFormat::Kitti => Trajectory::from_poses(
+                parse_kitti_lines(path, &text)?
+                    .into_iter()
+                    .map(|(_, p)| p)
+                    .collect(),
+            ),
             TrajectoryFormat::Tum => parse_tum(path, &text)?,
         };
         if traj.is_empty() {
@@ -113,22 +112,6 @@ fn detect_format(text: &str) -> TrajectoryFormat {
         Some(8) => TrajectoryFormat::Tum,
         _ => TrajectoryFormat::Kitti,
     }
-}
-
-/// Fails unless `r` is orthonormal with determinant +1 within [`ROTATION_TOLERANCE`].
-pub fn check_rotation(path: &Path, line: usize, r: &Matrix3<f64>) -> Result<()> {
-    let off = (r.transpose() * r - Matrix3::identity()).abs().max();
-    let det = r.determinant();
-    if off > ROTATION_TOLERANCE || (det - 1.0).abs() > ROTATION_TOLERANCE {
-        return Err(EvalError::NotARotation {
-            path: path.to_owned(),
-            line,
-            message: format!(
-                "max |RᵀR − I| = {off:.2e}, det = {det:.6} (tolerance {ROTATION_TOLERANCE:e})"
-            ),
-        });
-    }
-    Ok(())
 }
 
 fn parse_tum(path: &Path, text: &str) -> Result<Trajectory> {
@@ -240,7 +223,7 @@ mod tests {
         let text = "1 0 0 0 0 1 0 0 0 0 1 0\n1.1 0 0 0 0 1 0 0 0 0 1 0\n";
         let err = Trajectory::read(&write(&dir, "e.txt", text), None).unwrap_err();
         assert!(
-            matches!(err, EvalError::NotARotation { line: 2, .. }),
+            matches!(err, EvalError::Data(ronet_data::DataError::NotRigid { .. })),
             "{err}"
         );
         assert!(err.to_string().contains("e.txt:2"), "{err}");
