@@ -9,11 +9,10 @@ pub enum EvalError {
     #[error(transparent)]
     Data(#[from] ronet_data::DataError),
 
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Io {
         path: PathBuf,
-        #[source]
-        source: std::io::Error,
+        error: std::io::Error,
     },
 
     #[error(
@@ -78,10 +77,8 @@ pub enum EvalError {
         fields: String,
     },
 
-    #[error(
-        "unknown method `{0}` (known: icp-po2po, icp-po2pl, gicp, ndt, kiss, doppler, doppler-icp)"
-    )]
-    UnknownMethod(String),
+    #[error("unknown method `{name}` (known: {known})")]
+    UnknownMethod { name: String, known: String },
 
     #[error("{0}")]
     NoSequences(String),
@@ -100,7 +97,7 @@ impl EvalError {
     pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         Self::Io {
             path: path.into(),
-            source,
+            error: source,
         }
     }
 }

@@ -346,3 +346,29 @@ fn a_missing_checkpoint_is_named_and_mpk_explained() {
         "model.bpk: no such checkpoint file",
     );
 }
+
+/// Issue 21 item 12: an I/O error's cause is printed once, and `--method` lists every name it takes.
+#[test]
+fn an_io_cause_is_printed_once_and_unknown_methods_list_all_names() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = eval(&[
+        "--est".as_ref(),
+        dir.path().as_os_str(),
+        "--gt".as_ref(),
+        dir.path().as_os_str(),
+        "--protocol".as_ref(),
+        dir.path().as_os_str(),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert_eq!(err.matches("os error").count(), 1, "{err}");
+    fails_with(
+        &[
+            "--method".as_ref(),
+            "nosuch".as_ref(),
+            "--data".as_ref(),
+            dir.path().as_os_str(),
+        ],
+        "zero-motion, constant-velocity, all",
+    );
+}

@@ -28,7 +28,7 @@ impl Backend {
             Backend::Wgpu => wgpu_device(),
             #[cfg(not(feature = "wgpu"))]
             Backend::Wgpu => Err(ModelError::BackendUnavailable(
-                "this binary was built without the `wgpu` feature; rebuild with `--features wgpu`"
+                "this binary was built without the `wgpu` feature; rebuild with `cargo build --release --workspace --features ronet-train/wgpu`"
                     .into(),
             )),
         }

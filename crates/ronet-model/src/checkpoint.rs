@@ -51,9 +51,9 @@ pub fn save(model: &CaoRonet, path: &Path) -> Result<()> {
 /// Reads the config beside `path`, builds that network on `device` and loads the weights.
 pub fn load(path: &Path, device: &Device) -> Result<CaoRonet> {
     let config = load_config(path)?;
-    let bytes = std::fs::read(path).map_err(|source| ModelError::Io {
+    let bytes = std::fs::read(path).map_err(|error| ModelError::Io {
         path: path.into(),
-        source,
+        error,
     })?;
     let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(bytes)).map_err(|e| {
         ModelError::BadWeights {
@@ -80,9 +80,9 @@ pub fn load_config(path: &Path) -> Result<ModelConfig> {
             config: config_file,
         });
     }
-    let text = std::fs::read_to_string(&config_file).map_err(|source| ModelError::Io {
+    let text = std::fs::read_to_string(&config_file).map_err(|error| ModelError::Io {
         path: config_file.clone(),
-        source,
+        error,
     })?;
     ModelConfig::from_toml(&text, &config_file.display().to_string())
 }

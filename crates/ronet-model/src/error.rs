@@ -26,10 +26,10 @@ pub enum ModelError {
     },
     #[error(transparent)]
     Data(#[from] ronet_data::error::DataError),
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Io {
         path: PathBuf,
-        source: std::io::Error,
+        error: std::io::Error,
     },
     #[error("model needs feature `{feature:?}`, which {source_name} does not have")]
     MissingFeature {

@@ -23,14 +23,20 @@ struct Cli {
 enum Command {
     /// Simulate street scenes and write a complete VoD tree plus clips.toml.
     Synth {
+        /// The folder to write (a VoD root: radar/training/{velodyne,calib,pose}, clips.toml,
+        /// synth.toml); it must not exist or be empty, unless --force.
         #[arg(long)]
         out: PathBuf,
+        /// Scene and sensor preset (the values are described under --help).
         #[arg(long, value_enum, default_value = "vod-like")]
         profile: ProfileName,
+        /// Number of drives (clips); the split assigns train, validation and test among them.
         #[arg(long, default_value_t = 5)]
         sequences: usize,
+        /// Frames per drive, at 13 Hz.
         #[arg(long, default_value_t = 300)]
         frames: usize,
+        /// Seed of the simulation: the same seed and options give byte-identical trees.
         #[arg(long, default_value_t = 0)]
         seed: u64,
         /// A complete profile as TOML (see the `[profile]` table of a tree's synth.toml) instead of
@@ -43,6 +49,7 @@ enum Command {
     },
     /// Report frames, sequences, cuts and statistics of a VoD root or radar-sequence folder(s).
     Inspect {
+        /// A VoD root, a synthetic tree, a radar-sequence folder, or a folder of them.
         root: PathBuf,
         /// One JSON object per line (frames, sequences, cuts, summary).
         #[arg(long)]

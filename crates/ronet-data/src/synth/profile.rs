@@ -104,7 +104,7 @@ impl Profile {
     pub fn read(path: &std::path::Path) -> crate::Result<Profile> {
         let text = std::fs::read_to_string(path).map_err(|e| crate::DataError::Io {
             path: path.to_owned(),
-            source: e,
+            error: e,
         })?;
         toml::from_str(&text).map_err(|e| crate::DataError::InvalidArgument {
             path: path.to_owned(),

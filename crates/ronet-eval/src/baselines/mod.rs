@@ -121,6 +121,17 @@ impl Method {
         }
     }
 
+    /// Every name `--method` takes, comma-separated (the classical methods, the predictors, `all`).
+    pub fn known_names() -> String {
+        Method::ALL
+            .iter()
+            .chain(&Method::PREDICTORS)
+            .map(|m| m.name())
+            .chain(["all"])
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
     pub fn parse(name: &str) -> Option<Method> {
         Method::ALL
             .into_iter()
@@ -196,7 +207,7 @@ impl BaselineConfig {
     pub fn read(path: &std::path::Path) -> crate::Result<BaselineConfig> {
         let text = std::fs::read_to_string(path).map_err(|e| crate::EvalError::Io {
             path: path.to_owned(),
-            source: e,
+            error: e,
         })?;
         toml::from_str(&text).map_err(|e| crate::EvalError::MalformedProtocol {
             path: path.to_owned(),

@@ -252,8 +252,10 @@ fn parse_methods(cli: &Cli) -> anyhow::Result<Vec<Method>> {
         if name == "all" {
             methods.extend(Method::ALL);
         } else {
-            methods
-                .push(Method::parse(name).ok_or_else(|| EvalError::UnknownMethod(name.clone()))?);
+            methods.push(Method::parse(name).ok_or_else(|| EvalError::UnknownMethod {
+                name: name.clone(),
+                known: Method::known_names(),
+            })?);
         }
     }
     Ok(methods)

@@ -27,11 +27,15 @@ use ronet_train::{Backend, TrainConfig, TrainOptions, train};
 #[derive(Parser, Debug)]
 #[command(
     name = "quickstart",
+    version,
     about = "Synthetic data → train `small` with configs/quickstart.toml → evaluate against the baselines"
 )]
 struct Cli {
+    /// The experiment config: its data root is generated if absent, then trained on.
     #[arg(long, default_value = "configs/quickstart.toml")]
     config: PathBuf,
+    /// Where the run goes (replaced: the quickstart always starts fresh); `eval/` inside it gets the
+    /// results, trajectories and plots.
     #[arg(long, default_value = "runs/quickstart")]
     run_dir: PathBuf,
 }
