@@ -243,10 +243,7 @@ fn errors_are_one_line_and_name_the_input() {
         ],
         "b.txt:2",
     );
-    fails_with(
-        &["--gt".as_ref(), gt_dir.as_os_str()],
-        "pass --est EST and --gt GT",
-    );
+    fails_with(&["--gt".as_ref(), gt_dir.as_os_str()], "--gt needs --est");
     std::fs::write(
         est_dir.join("b.txt"),
         Trajectory::from_poses(curve(50, 0.0)).to_kitti(),
@@ -371,4 +368,28 @@ fn an_io_cause_is_printed_once_and_unknown_methods_list_all_names() {
         ],
         "zero-motion, constant-velocity, all",
     );
+}
+
+/// Issue 21 item 12: conflicting modes say what conflicts, not "nothing to evaluate".
+#[test]
+fn conflicting_modes_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().as_os_str();
+    fails_with(
+        &[
+            "--est".as_ref(),
+            p,
+            "--gt".as_ref(),
+            p,
+            "--ckpt".as_ref(),
+            p,
+        ],
+        "do not combine with --ckpt, --method or --data",
+    );
+    fails_with(&["--est".as_ref(), p], "--est needs --gt");
+    fails_with(
+        &["--method".as_ref(), "kiss".as_ref()],
+        "--method needs --data",
+    );
+    fails_with(&["--data".as_ref(), p], "--data needs --method");
 }

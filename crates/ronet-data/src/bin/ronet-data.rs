@@ -27,7 +27,7 @@ enum Command {
         /// synth.toml); it must not exist or be empty, unless --force.
         #[arg(long)]
         out: PathBuf,
-        /// Scene and sensor preset (the values are described under --help).
+        /// Scene and sensor preset.
         #[arg(long, value_enum, default_value = "vod-like")]
         profile: ProfileName,
         /// Number of drives (clips); the split assigns train, validation and test among them.

@@ -357,6 +357,32 @@ fn from_methods(cli: &Cli, root: &Path, protocol: &Protocol) -> anyhow::Result<E
     Ok(Evaluated { rows, tracks, json })
 }
 
+/// What is wrong with a combination of modes that `run` does not accept.
+fn mode_conflict(
+    cli: &Cli,
+    est: &Option<PathBuf>,
+    gt: &Option<PathBuf>,
+    data: &Option<PathBuf>,
+    ckpt: &Option<PathBuf>,
+) -> String {
+    let files = est.is_some() || gt.is_some();
+    if files && (ckpt.is_some() || data.is_some() || !cli.method.is_empty()) {
+        return "--est/--gt evaluate trajectory files; they do not combine with --ckpt, --method or --data (run them separately)".into();
+    }
+    match (est, gt) {
+        (Some(_), None) => return "--est needs --gt (the ground truth to score it against)".into(),
+        (None, Some(_)) => return "--gt needs --est (the estimate to score)".into(),
+        _ => {}
+    }
+    if !cli.method.is_empty() && data.is_none() {
+        return "--method needs --data ROOT (the sequences to run it on)".into();
+    }
+    if data.is_some() {
+        return "--data needs --method NAME[,NAME...] or --ckpt (what to run on it)".into();
+    }
+    "nothing to evaluate: pass --est EST and --gt GT, --method NAME[,NAME...] and --data ROOT, or --ckpt runs/NAME/model.bpk".into()
+}
+
 fn run() -> anyhow::Result<()> {
     let cli = Cli::parse();
     let protocol = match &cli.protocol {
@@ -389,9 +415,7 @@ fn run() -> anyhow::Result<()> {
         (None, None, Some(data), None) if !cli.method.is_empty() => {
             from_methods(&cli, data, &protocol)?
         }
-        _ => bail!(
-            "nothing to evaluate: pass --est EST and --gt GT, --method NAME[,NAME...] and --data ROOT, or --ckpt runs/NAME/model.bpk"
-        ),
+        (est, gt, data, ckpt) => bail!("{}", mode_conflict(&cli, est, gt, data, ckpt)),
     };
     let Evaluated { rows, tracks, json } = evaluated;
     if let Some(out) = &cli.out {

@@ -34,7 +34,7 @@ struct Cli {
     /// The experiment config: its data root is generated if absent, then trained on.
     #[arg(long, default_value = "configs/quickstart.toml")]
     config: PathBuf,
-    /// Where the run goes (replaced: the quickstart always starts fresh); `eval/` inside it gets the
+    /// Where the run goes (a run already there is replaced: the quickstart starts fresh); `eval/` gets the
     /// results, trajectories and plots.
     #[arg(long, default_value = "runs/quickstart")]
     run_dir: PathBuf,
