@@ -1,6 +1,8 @@
 //! Typed errors of ronet-data. Every variant that comes from a file names the file and what is wrong.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+
+use crate::geometry::Pose;
 
 /// Result alias for ronet-data.
 pub type Result<T, E = DataError> = std::result::Result<T, E>;
@@ -119,6 +121,23 @@ pub enum DataError {
 }
 
 impl DataError {
+    /// `pose` if it is rigid ([`crate::geometry::rigid_violation`]), else [`DataError::NotRigid`]
+    /// at `path` + `place` (`:LINE`, `` (`key`)``): the one check of every pose reader.
+    pub(crate) fn unless_rigid(
+        pose: Pose,
+        path: &Path,
+        place: impl FnOnce() -> String,
+    ) -> Result<Pose> {
+        match crate::geometry::rigid_violation(&pose) {
+            Some(message) => Err(DataError::NotRigid {
+                path: path.to_owned(),
+                place: place(),
+                message,
+            }),
+            None => Ok(pose),
+        }
+    }
+
     pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         Self::Io {
             path: path.into(),

@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use crate::error::{DataError, Result};
-use crate::geometry::{Pose, pose_from_3x4, pose_to_3x4, rigid_violation};
+use crate::geometry::{Pose, pose_from_3x4, pose_to_3x4};
 
 /// Reads a KITTI pose file.
 pub fn read_kitti_poses(path: &Path) -> Result<Vec<Pose>> {
@@ -22,7 +22,7 @@ pub fn parse_kitti_poses(path: &Path, text: &str) -> Result<Vec<Pose>> {
 }
 
 /// Like [`parse_kitti_poses`], with the 1-based line number of each pose (for later checks that
-/// point at the line). Every pose must be rigid ([`rigid_violation`]).
+/// point at the line). Every pose must be rigid ([`crate::geometry::rigid_violation`]).
 pub fn parse_kitti_lines(path: &Path, text: &str) -> Result<Vec<(usize, Pose)>> {
     let mut poses = Vec::new();
     for (i, line) in text.lines().enumerate() {
@@ -43,14 +43,7 @@ pub fn parse_kitti_lines(path: &Path, text: &str) -> Result<Vec<(usize, Pose)>> 
             n => return Err(bad(format!("{n} numbers"))),
         };
         let array: [f64; 12] = values.try_into().expect("length checked above");
-        let pose = pose_from_3x4(&array);
-        if let Some(message) = rigid_violation(&pose) {
-            return Err(DataError::NotRigid {
-                path: path.to_owned(),
-                place: format!(":{}", i + 1),
-                message,
-            });
-        }
+        let pose = DataError::unless_rigid(pose_from_3x4(&array), path, || format!(":{}", i + 1))?;
         poses.push((i + 1, pose));
     }
     Ok(poses)

@@ -13,7 +13,7 @@ use nalgebra::{Matrix3x4, Vector4};
 
 use crate::cloud::{Field, PointCloud};
 use crate::error::{DataError, Result};
-use crate::geometry::{Pose, pose_from_3x4, pose_from_4x4, rigid_violation};
+use crate::geometry::{Pose, pose_from_3x4, pose_from_4x4};
 use crate::kitti_poses::parse_finite_numbers;
 
 /// Camera image size of VoD (pixels); the FoV crop keeps `0 < u <= WIDTH`, `0 < v <= HEIGHT`.
@@ -97,15 +97,11 @@ impl Calib {
             if key == "P2" {
                 p2 = Some(Matrix3x4::from_row_slice(&numbers));
             } else {
-                let pose = pose_from_3x4(&numbers);
-                if let Some(message) = rigid_violation(&pose) {
-                    return Err(DataError::NotRigid {
-                        path: path.to_owned(),
-                        place: format!(":{} (`{key}`)", i + 1),
-                        message,
-                    });
-                }
-                tr = Some(pose);
+                tr = Some(DataError::unless_rigid(
+                    pose_from_3x4(&numbers),
+                    path,
+                    || format!(":{} (`{key}`)", i + 1),
+                )?);
             }
         }
         let missing = |key| DataError::MissingCalibKey {
@@ -263,15 +259,7 @@ fn parse_pose_array(path: &Path, key: &str, value: &serde_json::Value) -> Result
             .filter(|x| x.is_finite())
             .ok_or_else(|| bad(format!("`{v}` is not a finite number")))?;
     }
-    let pose = pose_from_4x4(&numbers);
-    match rigid_violation(&pose) {
-        Some(message) => Err(DataError::NotRigid {
-            path: path.to_owned(),
-            place: format!(" (`{key}`)"),
-            message,
-        }),
-        None => Ok(pose),
-    }
+    DataError::unless_rigid(pose_from_4x4(&numbers), path, || format!(" (`{key}`)"))
 }
 
 /// Where the files of a VoD root are.

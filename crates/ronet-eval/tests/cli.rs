@@ -38,6 +38,14 @@ fn json(out: &Output) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
+/// Empty `gt/` and `est/` folders in `dir`.
+fn gt_and_est_dirs(dir: &Path) -> (PathBuf, PathBuf) {
+    let (gt, est) = (dir.join("gt"), dir.join("est"));
+    std::fs::create_dir_all(&gt).unwrap();
+    std::fs::create_dir_all(&est).unwrap();
+    (gt, est)
+}
+
 fn write_traj(path: &Path, poses: &[Pose]) {
     std::fs::write(path, Trajectory::from_poses(poses.to_vec()).to_kitti()).unwrap();
 }
@@ -86,13 +94,8 @@ fn real_ground_truth_against_itself_is_exactly_zero() {
 #[test]
 fn out_folder_holds_reports_protocol_trajectories_and_plots() {
     let dir = tempfile::tempdir().unwrap();
-    let (gt_dir, est_dir, out) = (
-        dir.path().join("gt"),
-        dir.path().join("est"),
-        dir.path().join("out"),
-    );
-    std::fs::create_dir_all(&gt_dir).unwrap();
-    std::fs::create_dir_all(&est_dir).unwrap();
+    let (gt_dir, est_dir) = gt_and_est_dirs(dir.path());
+    let out = dir.path().join("out");
     for (name, yaw) in [("seq_2", 0.002), ("seq_10", -0.003)] {
         write_traj(&gt_dir.join(format!("{name}.txt")), &curve(400, yaw));
         write_traj(&est_dir.join(format!("{name}.txt")), &curve(400, yaw * 1.2));
@@ -196,9 +199,7 @@ fn fails_with(args: &[&std::ffi::OsStr], needle: &str) {
 #[test]
 fn errors_are_one_line_and_name_the_input() {
     let dir = tempfile::tempdir().unwrap();
-    let (gt_dir, est_dir) = (dir.path().join("gt"), dir.path().join("est"));
-    std::fs::create_dir_all(&gt_dir).unwrap();
-    std::fs::create_dir_all(&est_dir).unwrap();
+    let (gt_dir, est_dir) = gt_and_est_dirs(dir.path());
     write_traj(&gt_dir.join("a.txt"), &curve(50, 0.0));
     write_traj(&gt_dir.join("b.txt"), &curve(50, 0.0));
     write_traj(&est_dir.join("a.txt"), &curve(50, 0.0));
@@ -270,9 +271,7 @@ fn errors_are_one_line_and_name_the_input() {
 #[test]
 fn out_never_replaces_a_file_a_user_folder_or_an_input() {
     let dir = tempfile::tempdir().unwrap();
-    let (gt_dir, est_dir) = (dir.path().join("gt"), dir.path().join("est"));
-    std::fs::create_dir_all(&gt_dir).unwrap();
-    std::fs::create_dir_all(&est_dir).unwrap();
+    let (gt_dir, est_dir) = gt_and_est_dirs(dir.path());
     write_traj(&gt_dir.join("seq.txt"), &curve(300, 0.002));
     write_traj(&est_dir.join("seq.txt"), &curve(300, 0.0025));
     let run = |out: &Path| {
