@@ -112,6 +112,17 @@ impl PairBatch {
         )
     }
 
+    /// Pairs `start..start + len` of the batch.
+    pub fn narrow(&self, start: usize, len: usize) -> PairBatch {
+        PairBatch {
+            source_xyz: self.source_xyz.clone().narrow(0, start, len),
+            source_features: self.source_features.clone().narrow(0, start, len),
+            target_xyz: self.target_xyz.clone().narrow(0, start, len),
+            target_features: self.target_features.clone().narrow(0, start, len),
+            source_valid: self.source_valid.clone().narrow(0, start, len),
+        }
+    }
+
     pub fn len(&self) -> usize {
         self.source_xyz.dims()[0]
     }

@@ -51,6 +51,17 @@ pub struct PairEncoding {
     pub state: Tensor<2>,
 }
 
+impl PairEncoding {
+    /// The encodings one after the other along the batch (pairs encoded in several passes).
+    pub fn cat(parts: Vec<PairEncoding>) -> PairEncoding {
+        let (pooled, state) = parts.into_iter().map(|p| (p.pooled, p.state)).unzip();
+        PairEncoding {
+            pooled: Tensor::cat(pooled, 0),
+            state: Tensor::cat(state, 0),
+        }
+    }
+}
+
 /// Predicted relative poses `T = target_from_source`.
 #[derive(Debug, Clone)]
 pub struct PoseOutput {
@@ -298,7 +309,12 @@ impl CaoRonet {
     /// A batch of clips of L consecutive pairs each (clip-major: pair `j` of clip `i` is row
     /// `i·L + j`), every clip starting at a window reset. Returns the poses in the same order.
     pub fn forward_clips(&self, batch: &PairBatch, clip_len: usize) -> PoseOutput {
-        let encoding = self.encode_pairs(batch);
+        self.clip_poses(self.encode_pairs(batch), clip_len)
+    }
+
+    /// [`Self::forward_clips`] after [`Self::encode_pairs`]: the clip window and the heads on the
+    /// encodings of clips of `clip_len` pairs (clip-major), however the pairs were encoded.
+    pub fn clip_poses(&self, encoding: PairEncoding, clip_len: usize) -> PoseOutput {
         let [rows, d] = encoding.state.dims();
         assert!(
             clip_len > 0 && rows % clip_len == 0,

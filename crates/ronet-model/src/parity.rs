@@ -13,7 +13,7 @@ use burn::prelude::*;
 
 use crate::batch::PairBatch;
 use crate::import::{ImportError, import_pytorch};
-use crate::network::CaoRonet;
+use crate::network::{CaoRonet, PairEncoding, PoseOutput};
 use crate::npy::{Array, NpyError};
 
 #[derive(Debug, thiserror::Error)]
@@ -286,7 +286,7 @@ pub fn compare(
 
     let clip = clip_batch(f, device)?;
     let pairs = clip.len();
-    let output = model.forward_clips(&clip, pairs);
+    let output = clip_forward(model, &clip);
     for j in 0..pairs {
         out.push(Comparison::of(
             &format!("clip call {j}: odm_q"),
@@ -302,8 +302,20 @@ pub fn compare(
     Ok(out)
 }
 
+/// [`CaoRonet::forward_clips`] on the fixture's clip with its pairs encoded one at a time, as the
+/// authors' code runs them: batched, the `paper` network's aggregation tokens of 5 pairs are one
+/// 157 MB tensor, past the 128 MiB a buffer may have on Mesa's software Vulkan (the CI's wgpu
+/// stage). `only_the_batch_size_differs` (tests/parity.rs) checks that the batched clip is the same.
+pub fn clip_forward(model: &CaoRonet, clip: &PairBatch) -> PoseOutput {
+    let pairs = clip.len();
+    let encodings = (0..pairs)
+        .map(|j| model.encode_pairs(&clip.narrow(j, 1)))
+        .collect();
+    model.clip_poses(PairEncoding::cat(encodings), pairs)
+}
+
 /// The fixture's clip: frames 0..5 as the 5 pairs of one clip.
-fn clip_batch(f: &Fixture, device: &Device) -> Result<PairBatch, ParityError> {
+pub fn clip_batch(f: &Fixture, device: &Device) -> Result<PairBatch, ParityError> {
     let frames_pc = f.points("clip/frames_pc", device)?;
     let frames_ft = f.points("clip/frames_ft", device)?;
     let [frames, n, _] = frames_pc.dims();
@@ -336,8 +348,7 @@ pub fn quirk_effects(
     device: &Device,
 ) -> Result<Vec<Effect>, ParityError> {
     let clip = clip_batch(fixture, device)?;
-    let pairs = clip.len();
-    let base = model.forward_clips(&clip, pairs);
+    let base = clip_forward(model, &clip);
     let max_diff = |a: Tensor<2>, b: Tensor<2>| (a - b).abs().max().into_scalar::<f32>();
     let mut variants = Vec::new();
     let quirks = model.quirks();
@@ -357,7 +368,7 @@ pub fn quirk_effects(
     ));
     let mut effects = Vec::new();
     for (name, q) in variants {
-        let out = model.clone().with_quirks(q).forward_clips(&clip, pairs);
+        let out = clip_forward(&model.clone().with_quirks(q), &clip);
         effects.push(Effect {
             name,
             rotation: max_diff(out.rotation, base.rotation.clone()),

@@ -46,6 +46,25 @@ fn flex_computes_the_authors_function() {
     check(Device::flex());
 }
 
+/// The parity clip is encoded pair by pair ([`parity::clip_forward`]); the 5 pairs batched (how
+/// training and `run_sequence` encode) must give the same poses.
+#[test]
+fn only_the_batch_size_differs() {
+    let Some(fixture) = fixture() else { return };
+    let device = Device::flex();
+    let model = parity::import_fixture(&fixture, &device).expect("import");
+    let clip = parity::clip_batch(&fixture, &device).expect("clip");
+    let one_by_one = parity::clip_forward(&model, &clip);
+    let batched = model.forward_clips(&clip, clip.len());
+    for (name, ours, theirs) in [
+        ("q", batched.rotation, one_by_one.rotation),
+        ("t", batched.translation, one_by_one.translation),
+    ] {
+        let c = parity::Comparison::of(name, ours, theirs);
+        assert!(c.within(1e-5), "{c:?}");
+    }
+}
+
 #[test]
 #[allow(deprecated)] // NdArray is deprecated upstream; ronet still supports it
 fn ndarray_computes_the_authors_function() {
