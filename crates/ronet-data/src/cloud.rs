@@ -53,6 +53,17 @@ impl Field {
         }
     }
 
+    /// The largest magnitude a reader accepts: 10 km for a coordinate (25 times the range of any
+    /// automotive radar; beyond it the networks' float32 squared distances lose their metres), and
+    /// 1000 for a velocity (m/s), an RCS (dBsm) or a scan index. A larger value is a corrupt file,
+    /// refused where it is read rather than turned into NaN poses or a failing kNN later.
+    pub fn max_abs(self) -> f32 {
+        match self {
+            Field::X | Field::Y | Field::Z => 1.0e4,
+            Field::Rcs | Field::VR | Field::VRCompensated | Field::Time => 1.0e3,
+        }
+    }
+
     pub fn parse(name: &str) -> Result<Field> {
         Field::VOD
             .into_iter()
@@ -184,12 +195,28 @@ impl PointCloud {
             .chunks_exact(4)
             .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
             .collect();
-        if let Some(i) = values.iter().position(|v| !v.is_finite()) {
-            return Err(DataError::NonFinitePoint {
-                path: path.to_owned(),
-                point: i / fields.len(),
-                field: fields[i % fields.len()].name(),
-                value: values[i],
+        let limits: Vec<f32> = fields.iter().map(|f| f.max_abs()).collect();
+        let bad = values
+            .iter()
+            .zip(limits.iter().cycle())
+            .position(|(v, &limit)| v.is_nan() || v.abs() > limit);
+        if let Some(i) = bad {
+            let (point, field, value) = (i / fields.len(), fields[i % fields.len()], values[i]);
+            return Err(if value.is_finite() {
+                DataError::PointOutOfRange {
+                    path: path.to_owned(),
+                    point,
+                    field: field.name(),
+                    value,
+                    limit: field.max_abs(),
+                }
+            } else {
+                DataError::NonFinitePoint {
+                    path: path.to_owned(),
+                    point,
+                    field: field.name(),
+                    value,
+                }
             });
         }
         Ok(PointCloud::new(fields.to_vec(), values))
@@ -252,6 +279,30 @@ mod tests {
             "{err}"
         );
         assert!(err.to_string().contains("point 1"), "{err}");
+    }
+
+    /// Issue 21 item 2: one point at x = 1e20 made kNN panic, at 1e19 the poses NaN.
+    #[test]
+    fn refuses_a_huge_finite_coordinate_naming_the_point() {
+        for (column, value, field) in [(0, 1e20f32, "x"), (1, -1e19, "y"), (4, 5e3, "v_r")] {
+            let mut values = [1.0f32; 21];
+            values[14 + column] = value; // point 2
+            let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+            let err =
+                PointCloud::from_bin_bytes(Path::new("b.bin"), &bytes, &Field::VOD).unwrap_err();
+            assert!(
+                matches!(err, DataError::PointOutOfRange { point: 2, field: f, .. } if f == field),
+                "{err}"
+            );
+            let msg = err.to_string();
+            assert!(msg.contains("b.bin") && msg.contains("point 2"), "{msg}");
+        }
+        // The largest accepted values still read.
+        let mut values = [0.0f32; 7];
+        values[0] = 1.0e4;
+        values[4] = -1.0e3;
+        let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+        assert!(PointCloud::from_bin_bytes(Path::new("c.bin"), &bytes, &Field::VOD).is_ok());
     }
 
     #[test]

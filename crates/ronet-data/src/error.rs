@@ -35,6 +35,18 @@ pub enum DataError {
         value: f32,
     },
 
+    #[error(
+        "{path}: point {point} has {field} = {value:e}, beyond ±{limit:e} (no radar measures that: \
+         the file is corrupt or not float32 values)"
+    )]
+    PointOutOfRange {
+        path: PathBuf,
+        point: usize,
+        field: &'static str,
+        value: f32,
+        limit: f32,
+    },
+
     #[error("{path}: calib file has no `{key}` line")]
     MissingCalibKey { path: PathBuf, key: &'static str },
 

@@ -10,7 +10,7 @@ use crate::clips::Split;
 use crate::cloud::Field;
 use crate::error::{DataError, Result};
 use crate::preprocess::PreprocessConfig;
-use crate::sequence::{Sequence, SequenceSet};
+use crate::sequence::{Sequence, SequenceSet, is_part_of};
 
 /// Which sequences of a root a role takes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -119,7 +119,7 @@ impl DataConfig {
             message,
         };
         for name in &self.validation {
-            match set.sequences.iter().find(|s| &s.name == name) {
+            match set.sequences.iter().find(|s| is_part_of(&s.name, name)) {
                 None => {
                     let known: Vec<&str> = set.sequences.iter().map(|s| s.name.as_str()).collect();
                     return Err(invalid(format!(
@@ -135,7 +135,8 @@ impl DataConfig {
                 Some(_) => {}
             }
         }
-        let is_validation = |s: &Sequence| self.validation.contains(&s.name);
+        // A validation name takes every part of that sequence where a gap or an empty frame split it.
+        let is_validation = |s: &Sequence| self.validation.iter().any(|v| is_part_of(&s.name, v));
         let chosen: Vec<Sequence> = set
             .sequences
             .iter()

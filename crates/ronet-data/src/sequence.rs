@@ -10,6 +10,7 @@ use crate::clips::{ClipTable, Split};
 use crate::cloud::{Field, PointCloud};
 use crate::error::{DataError, Result};
 use crate::geometry::{Pose, inverse, rotation_angle, translation};
+use crate::preprocess::PreprocessConfig;
 use crate::radar_sequence::RadarSequenceDir;
 use crate::vod::{Calib, VodRoot};
 
@@ -86,6 +87,8 @@ pub enum SplitReason {
         step_m: f64,
         step_deg: f64,
     },
+    /// The crop left frame `frame` without a point.
+    EmptyAfterCrop { frame: String },
 }
 
 /// One place where a sequence was cut instead of bridged.
@@ -128,6 +131,11 @@ impl std::fmt::Display for SequenceCut {
                  (limit {MAX_STEP_M} m / {MAX_STEP_DEG} deg); sequence split there",
                 self.sequence
             ),
+            SplitReason::EmptyAfterCrop { frame } => write!(
+                f,
+                "{}: frame {frame} has no point left after the crop; sequence split there",
+                self.sequence
+            ),
         }
     }
 }
@@ -144,6 +152,66 @@ pub struct SequenceSet {
 impl SequenceSet {
     pub fn by_split(&self, split: Split) -> impl Iterator<Item = &Sequence> {
         self.sequences.iter().filter(move |s| s.split == split)
+    }
+
+    /// Splits every sequence at the frames that `preprocess`'s crop leaves without a point, as a
+    /// missing frame splits it, and records each in `cuts`: training, validation and evaluation
+    /// read the same frames, and one unusable frame never stops them. Reads every frame once.
+    pub fn split_at_empty_frames(mut self, preprocess: &PreprocessConfig) -> Result<SequenceSet> {
+        let mut sequences = Vec::with_capacity(self.sequences.len());
+        for seq in std::mem::take(&mut self.sequences) {
+            let mut parts: Vec<Vec<usize>> = vec![Vec::new()];
+            for (k, frame) in seq.frames.iter().enumerate() {
+                let cropped = preprocess.crop(&seq.read_frame(k)?, frame.calib.as_deref());
+                if cropped.is_empty() {
+                    self.cuts.push(SequenceCut {
+                        sequence: seq.name.clone(),
+                        reason: SplitReason::EmptyAfterCrop {
+                            frame: frame.name.clone(),
+                        },
+                    });
+                    parts.push(Vec::new());
+                } else {
+                    parts.last_mut().expect("never empty").push(k);
+                }
+            }
+            if parts.len() == 1 {
+                sequences.push(seq);
+                continue;
+            }
+            let parts: Vec<Vec<usize>> = parts.into_iter().filter(|p| p.len() >= 2).collect();
+            let numbered = parts.len() > 1;
+            for (i, part) in parts.iter().enumerate() {
+                let first_from_seq = inverse(&seq.poses[part[0]]);
+                sequences.push(Sequence {
+                    name: if numbered {
+                        format!("{}.{}", seq.name, i + 1)
+                    } else {
+                        seq.name.clone()
+                    },
+                    split: seq.split,
+                    fields: seq.fields.clone(),
+                    frames: part.iter().map(|&k| seq.frames[k].clone()).collect(),
+                    poses: part
+                        .iter()
+                        .map(|&k| first_from_seq * seq.poses[k])
+                        .collect(),
+                });
+            }
+        }
+        self.sequences = sequences;
+        Ok(self)
+    }
+}
+
+/// Whether sequence `name` is `clip` or one of the parts a split made of it (`clip.1`, `clip.2.1`).
+pub fn is_part_of(name: &str, clip: &str) -> bool {
+    match name.strip_prefix(clip) {
+        Some("") => true,
+        Some(rest) => rest
+            .strip_prefix('.')
+            .is_some_and(|rest| rest.split('.').all(|n| n.parse::<usize>().is_ok())),
+        None => false,
     }
 }
 

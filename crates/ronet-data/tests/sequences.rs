@@ -247,6 +247,58 @@ fn folder_with_missing_frame_is_split() {
     assert!(set.cuts[0].to_string().contains("000002"));
 }
 
+/// Issue 21 item 7: a frame that the crop empties splits the sequence there, as a missing frame
+/// does, and the cut says which frame; a validation name still takes the parts.
+#[test]
+fn a_frame_the_crop_empties_splits_the_sequence() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut frames = vec![vec![[5.0f32, 0.0, 0.0], [6.0, 1.0, 0.5]]; 7];
+    frames[3] = vec![[5.0, 0.0, 9.0]]; // above z_max_m = 3
+    write_folder(dir.path(), "s", &straight_poses(7, 0.25), &frames);
+    let preprocess = ronet_data::PreprocessConfig::default();
+    let whole = load_sequences(dir.path()).unwrap();
+    assert_eq!(whole.sequences.len(), 1);
+    let set = whole.split_at_empty_frames(&preprocess).unwrap();
+    let parts: Vec<(&str, usize)> = set
+        .sequences
+        .iter()
+        .map(|s| (s.name.as_str(), s.len()))
+        .collect();
+    assert_eq!(parts, [("s.1", 3), ("s.2", 3)]);
+    assert!(matches!(
+        &set.cuts[0].reason,
+        SplitReason::EmptyAfterCrop { frame } if frame == "000003"
+    ));
+    assert!(
+        set.cuts[0]
+            .to_string()
+            .contains("no point left after the crop")
+    );
+    // The second part's poses start at its own first frame (frame 4 of the folder).
+    assert!(translation(&set.sequences[1].poses[0]).norm() < 1e-12);
+    assert!((set.sequences[1].path_length_m() - 0.5).abs() < 1e-9);
+    let data = ronet_data::DataConfig {
+        root: dir.path().to_owned(),
+        train: ronet_data::SplitSelection::All,
+        validation: vec!["s".into()],
+        test: ronet_data::SplitSelection::Test,
+    };
+    let validation = data
+        .select(&set, ronet_data::SplitSelection::Validation)
+        .unwrap();
+    assert_eq!(validation.len(), 2);
+    // With nothing to remove the set is unchanged.
+    let frames = vec![vec![[5.0f32, 0.0, 0.0]]; 4];
+    let other = tempfile::tempdir().unwrap();
+    write_folder(other.path(), "t", &straight_poses(4, 0.25), &frames);
+    let set = load_sequences(other.path())
+        .unwrap()
+        .split_at_empty_frames(&preprocess)
+        .unwrap();
+    assert_eq!(set.sequences[0].name, "t");
+    assert!(set.cuts.is_empty());
+}
+
 /// A three-frame radar-sequence folder whose `file` is rewritten by `edit`.
 fn folder_with_edit(file: &str, edit: impl FnOnce(&str) -> String) -> tempfile::TempDir {
     let dir = tempfile::tempdir().unwrap();

@@ -392,3 +392,97 @@ fn conflicting_modes_are_named() {
     );
     fails_with(&["--data".as_ref(), p], "--data needs --method");
 }
+
+/// A radar-sequence folder `dir` of `n` xyz frames driving 0.4 m per frame past a few points,
+/// frame `k` replaced by `odd` where given.
+fn folder(dir: &Path, n: usize, odd: Option<(usize, Vec<[f32; 3]>)>) {
+    std::fs::create_dir_all(dir.join("frames")).unwrap();
+    let toml = format!(
+        "name = \"s\"\nfields = [\"x\", \"y\", \"z\"]\nframes = {n}\nframe_rate_hz = 13.0\nsource = \"test\"\n"
+    );
+    std::fs::write(dir.join("sequence.toml"), toml).unwrap();
+    let poses = curve(n, 0.0);
+    std::fs::write(
+        dir.join("poses.txt"),
+        ronet_data::kitti_poses::format_kitti_poses(&poses),
+    )
+    .unwrap();
+    let landmarks: Vec<[f32; 3]> = (0..40)
+        .map(|i| {
+            let a = i as f32 * 0.7;
+            [
+                8.0 + 3.0 * a.cos() + i as f32 * 0.5,
+                6.0 * a.sin(),
+                0.1 * (i % 5) as f32,
+            ]
+        })
+        .collect();
+    for (k, pose) in poses.iter().enumerate() {
+        let points: Vec<[f32; 3]> = match &odd {
+            Some((j, points)) if *j == k => points.clone(),
+            _ => {
+                let radar_from_world = ronet_data::geometry::inverse(pose);
+                landmarks
+                    .iter()
+                    .map(|p| {
+                        let q = radar_from_world
+                            * nalgebra::Vector4::new(p[0] as f64, p[1] as f64, p[2] as f64, 1.0);
+                        [q.x as f32, q.y as f32, q.z as f32]
+                    })
+                    .collect()
+            }
+        };
+        let bytes: Vec<u8> = points
+            .iter()
+            .flatten()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        std::fs::write(dir.join(format!("frames/{k:06}.bin")), bytes).unwrap();
+    }
+}
+
+/// `ronet-eval --method icp-po2po --data DIR --split all --json`.
+fn icp_on_folder(dir: &Path) -> Output {
+    eval(&[
+        "--method".as_ref(),
+        "icp-po2po".as_ref(),
+        "--data".as_ref(),
+        dir.as_os_str(),
+        "--split".as_ref(),
+        "all".as_ref(),
+        "--json".as_ref(),
+    ])
+}
+
+/// Issue 21 item 2: a huge finite coordinate is refused where it is read, naming the file and the
+/// point (it made kNN panic at 1e20 and the poses NaN at 1e19).
+#[test]
+fn a_huge_coordinate_is_refused_naming_the_frame() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut points = vec![[5.0f32, 0.0, 0.0]; 10];
+    points[3] = [1e20, 0.0, 0.0];
+    folder(dir.path(), 8, Some((5, points)));
+    let o = icp_on_folder(dir.path());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("000005.bin") && err.contains("point 3") && !err.contains("panicked"),
+        "{err}"
+    );
+}
+
+/// Issue 21 item 7: a frame that the crop empties splits the sequence with a note; the evaluation
+/// goes on over both parts.
+#[test]
+fn a_frame_the_crop_empties_splits_the_evaluation_with_a_note() {
+    let dir = tempfile::tempdir().unwrap();
+    folder(dir.path(), 12, Some((6, vec![[5.0, 0.0, 8.0]])));
+    let o = icp_on_folder(dir.path());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("note: s: frame 000006 has no point left after the crop"),
+        "{err}"
+    );
+    let report = json(&o).to_string();
+    assert!(report.contains("s.1") && report.contains("s.2"), "{report}");
+}

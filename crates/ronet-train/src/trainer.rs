@@ -61,12 +61,15 @@ struct Setup {
     /// Sampling odds of the clips (`training.turn_weight_per_deg`); `None` = uniform.
     clip_weights: Option<Vec<f64>>,
     protocol: Protocol,
+    /// Where the data's sequences were split (gaps, jumps, frames the crop empties), for the log.
+    cuts: Vec<String>,
 }
 
 fn setup(config: &TrainConfig, config_path: &Path) -> Result<Setup> {
     let mut model_config = config.model_config(config_path)?;
     let preprocess = config.preprocess(&model_config);
-    let set = load_sequences(&config.data.root)?;
+    let set = load_sequences(&config.data.root)?.split_at_empty_frames(&preprocess)?;
+    let cuts = set.cuts.iter().map(|c| c.to_string()).collect();
     let train = config.data.training(&set)?;
     let validation = config.data.select(&set, SplitSelection::Validation)?;
     let clips = clip_refs(
@@ -102,6 +105,7 @@ fn setup(config: &TrainConfig, config_path: &Path) -> Result<Setup> {
         validation: Dataset::new(validation, preprocess)?,
         clips,
         protocol: Protocol::preset(config.validation.protocol),
+        cuts,
     })
 }
 
@@ -222,6 +226,23 @@ fn bars(progress: bool, epochs: usize) -> (MultiProgress, ProgressBar, ProgressB
 
 /// Trains as configured; see the module docs. With `resume`, continues from `run_dir/last/`.
 pub fn train(config: &TrainConfig, config_path: &Path, options: &TrainOptions) -> Result<Outcome> {
+    let mut started = false;
+    let result = train_run(config, config_path, options, &mut started);
+    if let (Err(error), true) = (&result, started) {
+        // Every error after the run began ends in its log too (a failed write of the log itself
+        // has already been reported by the error).
+        let _ = RunDir::new(&options.run_dir).log(&format!("error: {error}"));
+    }
+    result
+}
+
+/// [`train`]; sets `started` once the run directory is this process's (created and locked).
+fn train_run(
+    config: &TrainConfig,
+    config_path: &Path,
+    options: &TrainOptions,
+    started: &mut bool,
+) -> Result<Outcome> {
     let run = RunDir::new(&options.run_dir);
     // Held until the run ends: a second ronet-train into this directory is refused meanwhile.
     let lock = if run.path.is_dir() {
@@ -294,6 +315,7 @@ pub fn train(config: &TrainConfig, config_path: &Path, options: &TrainOptions) -
         Some(lock) => lock,
         None => run.lock()?,
     };
+    *started = true;
     let header = format!(
         "# ronet-train run config (from {}); `ronet-eval --ckpt {}` reads [data] and [crop]\n",
         config_path.display(),
@@ -357,6 +379,9 @@ pub fn train(config: &TrainConfig, config_path: &Path, options: &TrainOptions) -
         }
     );
     run.log(&started_line)?;
+    for cut in &setup.cuts {
+        run.log(&format!("note: {cut}"))?;
+    }
 
     let steps_per_epoch = {
         let all = setup.clips.len().div_ceil(t.batch_clips);
@@ -456,7 +481,6 @@ pub fn train(config: &TrainConfig, config_path: &Path, options: &TrainOptions) -
                     step: step + 1,
                     kept: run.last_complete(),
                 };
-                run.log(&format!("error: {message}"))?;
                 return Err(message);
             }
             let loss_t: f32 = parts.translation.clone().into_scalar();

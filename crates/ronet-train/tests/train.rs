@@ -17,18 +17,24 @@ fn data() -> &'static Path {
     &DATA
         .get_or_init(|| {
             let dir = tempfile::tempdir().unwrap();
-            let root = dir.path().join("synth");
-            let options = SynthOptions {
-                profile: ProfileName::VodLike,
-                custom: None,
-                sequences: 5,
-                frames: 120,
-                seed: 3,
-            };
-            generate(&root, &options, false).unwrap();
+            let root = synth_tree(dir.path());
             (dir, root)
         })
         .1
+}
+
+/// Writes the 5 × 120-frame synthetic tree into `dir/synth`.
+fn synth_tree(dir: &Path) -> PathBuf {
+    let root = dir.join("synth");
+    let options = SynthOptions {
+        profile: ProfileName::VodLike,
+        custom: None,
+        sequences: 5,
+        frames: 120,
+        seed: 3,
+    };
+    generate(&root, &options, false).unwrap();
+    root
 }
 
 /// The backend RNG that initialises parameters is process-wide: tests that compare runs must not
@@ -297,6 +303,41 @@ fn non_finite_loss_stops_and_keeps_the_last_good_checkpoint() {
     ronet_model::checkpoint::load(&run.join("last/model.bpk"), &Device::flex()).unwrap();
     let log = std::fs::read_to_string(run.join("train.log")).unwrap();
     assert!(log.contains("non-finite loss"), "{log}");
+}
+
+/// Issue 21 item 7: a frame that the crop leaves empty (here one in a training and one in the
+/// validation sequence) splits its sequence instead of stopping the run, and train.log says where.
+#[test]
+fn a_frame_the_crop_empties_is_split_around_and_logged() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let root = synth_tree(dir.path());
+    let set = ronet_data::load_sequences(&root).unwrap();
+    let frame_of = |name: &str, k: usize| {
+        let seq = set.sequences.iter().find(|s| s.name == name).unwrap();
+        seq.frames[k].radar_path.clone()
+    };
+    // One point 9 m up (the crop keeps -3..3 m): nothing is left of these frames.
+    let above: Vec<u8> = [5.0f32, 0.0, 9.0, 0.0, 0.0, 0.0, 0.0]
+        .iter()
+        .flat_map(|v| v.to_le_bytes())
+        .collect();
+    let (train_frame, validation_frame) = (frame_of("synth_00", 20), frame_of("synth_03", 112));
+    std::fs::write(&train_frame, &above).unwrap();
+    std::fs::write(&validation_frame, &above).unwrap();
+    let (config, path) = tiny(|c| {
+        c.data.root = root.clone();
+        c.training.epochs = 1;
+        c.validation.every_epochs = 1;
+    });
+    let run = dir.path().join("run");
+    train(&config, &path, &options(&run)).expect("the run goes on around the empty frames");
+    let log = std::fs::read_to_string(run.join("train.log")).unwrap();
+    for (sequence, frame) in [("synth_00", &train_frame), ("synth_03", &validation_frame)] {
+        let name = frame.file_stem().unwrap().to_str().unwrap();
+        let note = format!("note: {sequence}: frame {name} has no point left after the crop");
+        assert!(log.contains(&note), "{note}\n{log}");
+    }
 }
 
 #[test]

@@ -8,7 +8,7 @@ use clap::Parser;
 use ronet_data::output::{check_not_an_input, check_replaceable};
 use ronet_data::{
     CropConfig, DataConfig, PreprocessConfig, Sequence, SequenceSet, Split, SplitSelection,
-    load_sequences,
+    load_sequences, sequence::is_part_of,
 };
 use ronet_eval::baselines::run::evaluate_methods;
 use ronet_eval::baselines::{BaselineConfig, Method, mean_step};
@@ -209,14 +209,17 @@ fn from_files(
 }
 
 /// The evaluated sequences of `data` and the training sequences (for `constant-velocity`).
+/// Sequences are split at the frames the crop of `preprocess` empties (as training splits them).
 fn select_sequences(
     cli: &Cli,
     data: &DataConfig,
     selection: SplitSelection,
+    preprocess: &PreprocessConfig,
 ) -> anyhow::Result<(Vec<Sequence>, Vec<Sequence>)> {
     let root = &data.root;
-    let set: SequenceSet =
-        load_sequences(root).with_context(|| format!("reading {}", root.display()))?;
+    let set: SequenceSet = load_sequences(root)
+        .and_then(|set| set.split_at_empty_frames(preprocess))
+        .with_context(|| format!("reading {}", root.display()))?;
     for cut in &set.cuts {
         eprintln!("note: {cut}");
     }
@@ -227,12 +230,12 @@ fn select_sequences(
     })?;
     let chosen: Vec<Sequence> = chosen
         .into_iter()
-        .filter(|s| cli.seqs.is_empty() || cli.seqs.iter().any(|n| n == &s.name))
+        .filter(|s| cli.seqs.is_empty() || cli.seqs.iter().any(|n| is_part_of(&s.name, n)))
         .collect();
     if let Some(missing) = cli
         .seqs
         .iter()
-        .find(|n| !chosen.iter().any(|s| &s.name == *n))
+        .find(|n| !chosen.iter().any(|s| is_part_of(&s.name, n)))
     {
         bail!(
             "sequence `{missing}` is not among the `{}` sequences of {}",
@@ -319,7 +322,7 @@ fn from_checkpoint(cli: &Cli, ckpt: &Path, protocol: &Protocol) -> anyhow::Resul
         check_not_an_input(out, &[&data.root])?;
     }
     let selection = cli.split.map(SplitArg::selection).unwrap_or(data.test);
-    let (sequences, training) = select_sequences(cli, &data, selection)?;
+    let (sequences, training) = select_sequences(cli, &data, selection, &crop.preprocess(1, &[]))?;
     let device = cli.backend.device()?;
     let methods = parse_methods(cli)?;
     let config = baseline_config(cli, &training)?;
@@ -344,15 +347,10 @@ fn from_methods(cli: &Cli, root: &Path, protocol: &Protocol) -> anyhow::Result<E
         }
         other => other.selection(),
     };
-    let (sequences, training) = select_sequences(cli, &data, selection)?;
+    let preprocess = PreprocessConfig::default();
+    let (sequences, training) = select_sequences(cli, &data, selection, &preprocess)?;
     let config = baseline_config(cli, &training)?;
-    let (rows, tracks) = evaluate_methods(
-        &methods,
-        &config,
-        &sequences,
-        &PreprocessConfig::default(),
-        protocol,
-    )?;
+    let (rows, tracks) = evaluate_methods(&methods, &config, &sequences, &preprocess, protocol)?;
     let json = methods_json(&rows);
     Ok(Evaluated { rows, tracks, json })
 }

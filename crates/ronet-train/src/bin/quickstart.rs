@@ -96,7 +96,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     let ckpt = outcome.run_dir.join("model.bpk");
 
     eprintln!("[3/3] evaluating {} on the test split ...", ckpt.display());
-    let set = load_sequences(root)?;
+    let set = load_sequences(root)?.split_at_empty_frames(&config.crop.preprocess(1, &[]))?;
     let test = config.data.select(&set, config.data.test)?;
     let training = config.data.training(&set)?;
     let baselines = BaselineConfig {
