@@ -25,6 +25,30 @@ pub enum EvalError {
         content: String,
     },
 
+    #[error(
+        "{path}:{line}: timestamp {time} is not after the previous pose's {previous} (TUM times must increase)"
+    )]
+    TimeNotIncreasing {
+        path: PathBuf,
+        line: usize,
+        time: f64,
+        previous: f64,
+    },
+
+    #[error(
+        "sequence `{sequence}`: no estimate pose lies within {max_dt_s} s of a ground-truth pose \
+         (the estimate's times run {est_first}..{est_last} s, the ground truth's {gt_first}..{gt_last} s; \
+         --max-time-diff widens the tolerance)"
+    )]
+    NoTimeMatch {
+        sequence: String,
+        max_dt_s: f64,
+        est_first: f64,
+        est_last: f64,
+        gt_first: f64,
+        gt_last: f64,
+    },
+
     #[error("{path}:{line}: not a rotation: {message}")]
     NotARotation {
         path: PathBuf,

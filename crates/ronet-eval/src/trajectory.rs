@@ -146,6 +146,16 @@ fn parse_tum(path: &Path, text: &str) -> Result<Trajectory> {
         pose.fixed_view_mut::<3, 3>(0, 0).copy_from(r.matrix());
         pose.fixed_view_mut::<3, 1>(0, 3)
             .copy_from(&Vector3::new(v[1], v[2], v[3]));
+        if let Some(&previous) = times.last()
+            && v[0] <= previous
+        {
+            return Err(EvalError::TimeNotIncreasing {
+                path: path.to_owned(),
+                line: i + 1,
+                time: v[0],
+                previous,
+            });
+        }
         poses.push(pose);
         times.push(v[0]);
     }
@@ -153,6 +163,71 @@ fn parse_tum(path: &Path, text: &str) -> Result<Trajectory> {
         poses,
         timestamps: Some(times),
     })
+}
+
+/// The poses of `gt` and `est` at the same times, when both have timestamps (TUM): each
+/// ground-truth pose with the estimate pose nearest in time, if that is within `max_dt_s` and no
+/// nearer ground-truth pose claims it. Times are strictly increasing (checked on reading), so the
+/// pairs keep their order. Returns the paired `(gt, est)` and what was paired, or `None` when
+/// either trajectory has no timestamps (then poses pair by their order).
+pub fn associate_by_time(
+    sequence: &str,
+    gt: &Trajectory,
+    est: &Trajectory,
+    max_dt_s: f64,
+) -> Result<Option<(Trajectory, Trajectory, String)>> {
+    let (Some(gt_t), Some(est_t)) = (&gt.timestamps, &est.timestamps) else {
+        return Ok(None);
+    };
+    // For each estimate time, the nearest ground-truth index (both sorted: one merge pass).
+    let nearest = |times: &[f64], t: f64, from: usize| {
+        let mut j = from;
+        while j + 1 < times.len() && (times[j + 1] - t).abs() <= (times[j] - t).abs() {
+            j += 1;
+        }
+        j
+    };
+    let mut pairs: Vec<(usize, usize)> = Vec::new();
+    let mut g = 0;
+    for (e, &t) in est_t.iter().enumerate() {
+        g = nearest(gt_t, t, g);
+        let dt = (gt_t[g] - t).abs();
+        if dt > max_dt_s {
+            continue;
+        }
+        match pairs.last_mut() {
+            // Two estimates nearest to one ground-truth pose: the nearer one keeps it.
+            Some((last_g, last_e)) if *last_g == g => {
+                if dt < (gt_t[g] - est_t[*last_e]).abs() {
+                    *last_e = e;
+                }
+            }
+            _ => pairs.push((g, e)),
+        }
+    }
+    if pairs.is_empty() {
+        return Err(EvalError::NoTimeMatch {
+            sequence: sequence.to_owned(),
+            max_dt_s,
+            est_first: est_t[0],
+            est_last: *est_t.last().expect("not empty"),
+            gt_first: gt_t[0],
+            gt_last: *gt_t.last().expect("not empty"),
+        });
+    }
+    let pick = |traj: &Trajectory, times: &[f64], index: fn(&(usize, usize)) -> usize| Trajectory {
+        poses: pairs.iter().map(|p| traj.poses[index(p)]).collect(),
+        timestamps: Some(pairs.iter().map(|p| times[index(p)]).collect()),
+    };
+    let paired_gt = pick(gt, gt_t, |p| p.0);
+    let paired_est = pick(est, est_t, |p| p.1);
+    let note = format!(
+        "{sequence}: paired by timestamp (within {max_dt_s} s): {} of {} ground-truth and {} estimate poses",
+        pairs.len(),
+        gt.len(),
+        est.len()
+    );
+    Ok(Some((paired_gt, paired_est, note)))
 }
 
 /// The rotation nearest to `m` (nalgebra's iterative projection, bounded: its unbounded form never
@@ -203,6 +278,62 @@ mod tests {
         assert_eq!(t.timestamps.as_ref().unwrap()[3], 0.3);
         for (a, b) in t.poses.iter().zip(&traj.poses) {
             assert!((a - b).abs().max() < 1e-12);
+        }
+    }
+
+    fn timed(times: &[f64]) -> Trajectory {
+        Trajectory {
+            poses: times
+                .iter()
+                .map(|&t| pose_from_ypr(Vector3::new(t, 0.0, 0.0), 0.0, 0.0, 0.0))
+                .collect(),
+            timestamps: Some(times.to_vec()),
+        }
+    }
+
+    /// Issue 21 item 4: TUM poses pair by time, not by line.
+    #[test]
+    fn tum_poses_pair_by_timestamp() {
+        let gt = timed(&[0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9]);
+        // Every other pose, with a little clock jitter.
+        let est = timed(&[0.0, 0.201, 0.399, 0.6, 0.8]);
+        let (g, e, note) = associate_by_time("s", &gt, &est, 0.02).unwrap().unwrap();
+        assert_eq!(
+            g.timestamps.as_deref(),
+            Some(&[0.0, 0.2, 0.4, 0.6, 0.8][..])
+        );
+        assert_eq!(e.len(), 5);
+        assert!(
+            note.contains("5 of 10 ground-truth and 5 estimate poses"),
+            "{note}"
+        );
+        // A pose outside the tolerance is left out; two estimates near one pose: the nearer.
+        let est = timed(&[0.0, 0.15, 0.29, 0.3, 0.5]);
+        let (g, e, _) = associate_by_time("s", &gt, &est, 0.02).unwrap().unwrap();
+        assert_eq!(g.timestamps.as_deref(), Some(&[0.0, 0.3, 0.5][..]));
+        assert_eq!(e.timestamps.as_deref(), Some(&[0.0, 0.3, 0.5][..]));
+        // Shifted past the tolerance: nothing pairs, and the error says how the times differ.
+        let est = timed(&[100.0, 100.1]);
+        let err = associate_by_time("s", &gt, &est, 0.02).unwrap_err();
+        assert!(err.to_string().contains("100..100.1"), "{err}");
+        // Without timestamps on one side, poses pair by order.
+        let plain = Trajectory::from_poses(gt.poses.clone());
+        assert!(associate_by_time("s", &gt, &plain, 0.02).unwrap().is_none());
+    }
+
+    #[test]
+    fn tum_times_must_increase() {
+        let dir = tempfile::tempdir().unwrap();
+        for (name, text) in [
+            ("swapped.tum", "0.2 0 0 0 0 0 0 1\n0.1 0 0 0 0 0 0 1\n"),
+            ("repeated.tum", "0.1 0 0 0 0 0 0 1\n0.1 0 0 0 0 0 0 1\n"),
+        ] {
+            let err = Trajectory::read(&write(&dir, name, text), None).unwrap_err();
+            assert!(
+                matches!(err, EvalError::TimeNotIncreasing { line: 2, .. })
+                    && err.to_string().contains(name),
+                "{err}"
+            );
         }
     }
 

@@ -486,3 +486,45 @@ fn a_frame_the_crop_empties_splits_the_evaluation_with_a_note() {
     let report = json(&o).to_string();
     assert!(report.contains("s.1") && report.contains("s.2"), "{report}");
 }
+
+/// Issue 21 item 4: a TUM estimate with every other pose (correct times) scores as well as the
+/// full one (paired by line it scored t_rel 0.545 instead of 0.048), and says what was paired.
+#[test]
+fn a_tum_estimate_with_every_other_pose_pairs_by_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let (gt_dir, est_dir) = gt_and_est_dirs(dir.path());
+    let gt = curve(400, 0.002);
+    let est = curve(400, 0.0022);
+    let tum = |poses: Vec<Pose>, keep: &dyn Fn(usize) -> bool| {
+        let text = Trajectory::from_poses(poses).to_tum(10.0);
+        text.lines()
+            .enumerate()
+            .filter(|(k, _)| keep(*k))
+            .map(|(_, l)| format!("{l}\n"))
+            .collect::<String>()
+    };
+    std::fs::write(gt_dir.join("s.tum"), tum(gt, &|_| true)).unwrap();
+    let full = est_dir.join("full.tum");
+    std::fs::write(&full, tum(est.clone(), &|_| true)).unwrap();
+    let half = est_dir.join("half.tum");
+    std::fs::write(&half, tum(est, &|k| k % 2 == 0)).unwrap();
+    let gt_file = gt_dir.join("s.tum");
+    let score = |est: &Path| {
+        let report = json(&eval(&[
+            "--est".as_ref(),
+            est.as_os_str(),
+            "--gt".as_ref(),
+            gt_file.as_os_str(),
+            "--json".as_ref(),
+        ]));
+        let t_rel = report["mean"]["t_rel"].as_f64().unwrap();
+        (t_rel, report.to_string())
+    };
+    let (t_full, _) = score(&full);
+    let (t_half, text) = score(&half);
+    assert!(
+        (t_half - t_full).abs() < 0.1 * t_full,
+        "every other pose {t_half}, all poses {t_full}"
+    );
+    assert!(text.contains("200 of 400 ground-truth"), "{text}");
+}

@@ -16,6 +16,7 @@ use ronet_eval::inputs::{pair_by_name, read_collection};
 use ronet_eval::learned::evaluate_checkpoint;
 use ronet_eval::output::{RESULTS, SequenceTracks, results_markdown, write_outputs};
 use ronet_eval::report::{methods_json, report_json};
+use ronet_eval::trajectory::associate_by_time;
 use ronet_eval::{
     EvalError, EvalOptions, MethodReport, Preset, Protocol, SequenceInput, TrajectoryFormat,
     evaluate,
@@ -47,6 +48,10 @@ struct Cli {
     /// Ignore estimate poses beyond the end of the ground truth instead of failing.
     #[arg(long)]
     allow_longer: bool,
+    /// TUM estimate and ground truth are paired by timestamp: each ground-truth pose with the
+    /// estimate pose nearest in time, when within this many seconds (KITTI files pair by line).
+    #[arg(long, default_value_t = 0.02, value_name = "SECONDS")]
+    max_time_diff: f64,
     /// Write results.md/.csv/.json, protocol.toml, trajectories and plots to this folder, which may
     /// only be new, empty or an earlier --out (replaced whole; never a file or an input).
     #[arg(long)]
@@ -168,7 +173,25 @@ fn from_files(
         .with_context(|| format!("reading estimates {}", est_path.display()))?;
     let gt = read_collection(gt_path, cli.format)
         .with_context(|| format!("reading ground truth {}", gt_path.display()))?;
-    let pairs = pair_by_name(est, gt)?;
+    if !(cli.max_time_diff.is_finite() && cli.max_time_diff >= 0.0) {
+        bail!(
+            "--max-time-diff {}: expected a number of seconds >= 0",
+            cli.max_time_diff
+        );
+    }
+    let mut time_notes = Vec::new();
+    let pairs: Vec<_> = pair_by_name(est, gt)?
+        .into_iter()
+        .map(|(mut g, mut e)| {
+            if let Some((gt, est, note)) =
+                associate_by_time(&g.name, &g.trajectory, &e.trajectory, cli.max_time_diff)?
+            {
+                (g.trajectory, e.trajectory) = (gt, est);
+                time_notes.push(note);
+            }
+            Ok((g, e))
+        })
+        .collect::<ronet_eval::Result<_>>()?;
     let inputs: Vec<SequenceInput<'_>> = pairs
         .iter()
         .map(|(g, e)| SequenceInput {
@@ -177,13 +200,14 @@ fn from_files(
             est: &e.trajectory.poses,
         })
         .collect();
-    let report = evaluate(
+    let mut report = evaluate(
         &inputs,
         protocol,
         &EvalOptions {
             allow_longer: cli.allow_longer,
         },
     )?;
+    report.notes.splice(0..0, time_notes);
     let method = est_path
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
