@@ -2,6 +2,12 @@
 //! [`ModelConfig`]) beside it, both written atomically (temp file + rename), so a crash never leaves
 //! a half-written file under the final name. [`load`] rebuilds the exact network from the TOML and
 //! refuses weights that do not fit it.
+//!
+//! The TOML ends with a `[checksum]` table: the CRC-32 of the `.bpk` bytes and of the config as
+//! ronet writes it. [`load`] verifies both, so a corrupted weights file or an edited config (e.g.
+//! `features` in another order, which would load and silently compute something else) is refused.
+//! Checkpoints written before the table existed load unverified. To run a deliberately edited
+//! config, delete its `config_crc32` line.
 
 use std::path::{Path, PathBuf};
 
@@ -40,21 +46,92 @@ pub fn save(model: &CaoRonet, path: &Path) -> Result<()> {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;
+    let text = config.to_toml();
+    let checksum = format!(
+        "\n[checksum]\n# CRC-32 of {} and of the config above, verified on load\nweights_crc32 = \"{:08x}\"\nconfig_crc32 = \"{:08x}\"\n",
+        path.file_name()
+            .map(|n| n.to_string_lossy())
+            .unwrap_or_default(),
+        crc32fast::hash(&bytes),
+        crc32fast::hash(text.as_bytes())
+    );
     write_atomic(
         &config_path(path),
-        format!("{header}{}", config.to_toml()).as_bytes(),
+        format!("{header}{text}{checksum}").as_bytes(),
     )?;
     write_atomic(path, &bytes)?;
     Ok(())
 }
 
+/// The `[checksum]` table of a checkpoint's TOML (each value absent in older checkpoints).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+struct Checksums {
+    weights: Option<u32>,
+    config: Option<u32>,
+}
+
+/// Splits a checkpoint's TOML into the config and its checksums, verifying the config's.
+fn parse_checkpoint_toml(text: &str, config_file: &Path) -> Result<(ModelConfig, Checksums)> {
+    let origin = config_file.display().to_string();
+    let parse_error = |message: String| ModelError::ConfigParse {
+        path: config_file.into(),
+        message,
+    };
+    let mut table: toml::Table = toml::from_str(text).map_err(|e| parse_error(e.to_string()))?;
+    let mut sums = Checksums::default();
+    if let Some(value) = table.remove("checksum") {
+        let toml::Value::Table(sum_table) = value else {
+            return Err(parse_error("`checksum` must be a table".into()));
+        };
+        for (key, value) in sum_table {
+            let slot = match key.as_str() {
+                "weights_crc32" => &mut sums.weights,
+                "config_crc32" => &mut sums.config,
+                _ => return Err(parse_error(format!("unknown key `checksum.{key}`"))),
+            };
+            let hex = value.as_str().and_then(|s| u32::from_str_radix(s, 16).ok());
+            *slot = Some(hex.ok_or_else(|| {
+                parse_error(format!("`checksum.{key}` must be 8 hex digits in quotes"))
+            })?);
+        }
+    }
+    let config = ModelConfig::from_toml(&toml::to_string(&table).expect("a table"), &origin)?;
+    if let Some(recorded) = sums.config {
+        let found = crc32fast::hash(config.to_toml().as_bytes());
+        if found != recorded {
+            return Err(ModelError::ChecksumMismatch {
+                path: config_file.into(),
+                what: "the config",
+                found,
+                recorded,
+                hint: "a value was changed since the weights were saved, and the weights would \
+                       compute something else with it (to use an edited config on purpose, delete \
+                       the `config_crc32` line)",
+            });
+        }
+    }
+    Ok((config, sums))
+}
+
 /// Reads the config beside `path`, builds that network on `device` and loads the weights.
 pub fn load(path: &Path, device: &Device) -> Result<CaoRonet> {
-    let config = load_config(path)?;
+    let (config, sums) = read_config(path)?;
     let bytes = std::fs::read(path).map_err(|error| ModelError::Io {
         path: path.into(),
         error,
     })?;
+    if let Some(recorded) = sums.weights {
+        let found = crc32fast::hash(&bytes);
+        if found != recorded {
+            return Err(ModelError::ChecksumMismatch {
+                path: path.into(),
+                what: "the weights file",
+                found,
+                recorded,
+                hint: "it was corrupted or replaced after saving; use an intact copy",
+            });
+        }
+    }
     let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(bytes)).map_err(|e| {
         ModelError::BadWeights {
             path: path.into(),
@@ -71,8 +148,12 @@ pub fn load(path: &Path, device: &Device) -> Result<CaoRonet> {
         })
 }
 
-/// The [`ModelConfig`] stored beside the weights `path`.
+/// The [`ModelConfig`] stored beside the weights `path` (its checksum verified).
 pub fn load_config(path: &Path) -> Result<ModelConfig> {
+    Ok(read_config(path)?.0)
+}
+
+fn read_config(path: &Path) -> Result<(ModelConfig, Checksums)> {
     let config_file = config_path(path);
     if !config_file.is_file() {
         return Err(ModelError::MissingConfig {
@@ -80,9 +161,18 @@ pub fn load_config(path: &Path) -> Result<ModelConfig> {
             config: config_file,
         });
     }
-    let text = std::fs::read_to_string(&config_file).map_err(|error| ModelError::Io {
-        path: config_file.clone(),
+    read_config_with_checksums(&config_file)
+}
+
+/// A model config TOML: a checkpoint's (its `config_crc32` verified) or one written by hand.
+pub fn read_config_file(config_file: &Path) -> Result<ModelConfig> {
+    Ok(read_config_with_checksums(config_file)?.0)
+}
+
+fn read_config_with_checksums(config_file: &Path) -> Result<(ModelConfig, Checksums)> {
+    let text = std::fs::read_to_string(config_file).map_err(|error| ModelError::Io {
+        path: config_file.into(),
         error,
     })?;
-    ModelConfig::from_toml(&text, &config_file.display().to_string())
+    parse_checkpoint_toml(&text, config_file)
 }

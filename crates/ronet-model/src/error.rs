@@ -14,6 +14,17 @@ pub enum ModelError {
     ConfigParse { path: PathBuf, message: String },
     #[error("{weights}: no model config beside it (expected {config})")]
     MissingConfig { weights: PathBuf, config: PathBuf },
+    #[error(
+        "{path}: {what} does not match the checksum recorded when the checkpoint was saved \
+         (CRC-32 {found:08x}, recorded {recorded:08x}): {hint}"
+    )]
+    ChecksumMismatch {
+        path: PathBuf,
+        what: &'static str,
+        found: u32,
+        recorded: u32,
+        hint: &'static str,
+    },
     #[error("{path}: cannot read checkpoint weights: {message}")]
     BadWeights { path: PathBuf, message: String },
     #[error(

@@ -78,6 +78,13 @@ fn rejects_malformed_config_naming_the_file() {
     );
 }
 
+/// The checkpoint's TOML without its `[checksum]` table (as checkpoints were before it).
+fn strip_checksum(weights: &std::path::Path) {
+    let text = std::fs::read_to_string(config_path(weights)).unwrap();
+    let config = text.split("\n[checksum]").next().unwrap();
+    std::fs::write(config_path(weights), config).unwrap();
+}
+
 #[test]
 fn rejects_truncated_weights() {
     let dir = tempfile::tempdir().unwrap();
@@ -86,8 +93,78 @@ fn rejects_truncated_weights() {
     let bytes = std::fs::read(&path).unwrap();
     std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
     let err = load(&path, &Device::flex()).unwrap_err();
+    assert!(matches!(err, ModelError::ChecksumMismatch { .. }), "{err}");
+    assert!(err.to_string().contains("model.bpk"), "{err}");
+    // Without a checksum (an older checkpoint) the reader itself refuses the file.
+    strip_checksum(&path);
+    let err = load(&path, &Device::flex()).unwrap_err();
     assert!(matches!(err, ModelError::BadWeights { .. }), "{err}");
     assert!(err.to_string().contains("model.bpk"), "{err}");
+}
+
+/// Issue 21 item 10: 64 flipped bytes inside the weights loaded silently (t_rel 1190 instead of
+/// 1.60), and so did `features` swapped in model.toml. Both are refused; an older checkpoint
+/// without checksums still loads, and an edited config loads once its `config_crc32` is deleted.
+#[test]
+fn flipped_weight_bytes_and_an_edited_config_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("model.bpk");
+    let device = Device::flex();
+    let mut config = ModelConfig::tiny();
+    config.features = vec![ronet_data::Field::VR, ronet_data::Field::Rcs];
+    save(&config.init(&device), &path).unwrap();
+    let good = std::fs::read(&path).unwrap();
+    let mut flipped = good.clone();
+    let middle = flipped.len() / 2;
+    for b in &mut flipped[middle..middle + 64] {
+        *b ^= 0x5a;
+    }
+    std::fs::write(&path, &flipped).unwrap();
+    let err = load(&path, &device).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            ModelError::ChecksumMismatch {
+                what: "the weights file",
+                ..
+            }
+        ) && err.to_string().contains("model.bpk"),
+        "{err}"
+    );
+    std::fs::write(&path, &good).unwrap();
+    let toml_path = config_path(&path);
+    let text = std::fs::read_to_string(&toml_path).unwrap();
+    let swapped = text.replace(
+        r#"features = ["v_r", "rcs"]"#,
+        r#"features = ["rcs", "v_r"]"#,
+    );
+    assert_ne!(swapped, text);
+    std::fs::write(&toml_path, &swapped).unwrap();
+    let err = load(&path, &device).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            ModelError::ChecksumMismatch {
+                what: "the config",
+                ..
+            }
+        ) && err.to_string().contains("model.toml")
+            && err.to_string().contains("config_crc32"),
+        "{err}"
+    );
+    // On purpose: without the config line the edited config loads (the weights are still checked).
+    let kept: String = swapped
+        .lines()
+        .filter(|l| !l.starts_with("config_crc32"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    std::fs::write(&toml_path, kept).unwrap();
+    assert!(load(&path, &device).is_ok());
+    // Comments and layout are not the config: a re-indented, commented file still verifies.
+    std::fs::write(&toml_path, text.replace("preset = ", "# note\npreset = ")).unwrap();
+    assert!(load(&path, &device).is_ok());
+    strip_checksum(&path);
+    assert!(load(&path, &device).is_ok(), "an older checkpoint loads");
 }
 
 #[test]
@@ -98,7 +175,9 @@ fn rejects_weights_of_another_preset() {
     let small = dir.path().join("small.bpk");
     save(&ModelConfig::tiny().init(&device), &tiny).unwrap();
     save(&ModelConfig::small().init(&device), &small).unwrap();
-    // small's weights beside tiny's config, and the other way round.
+    // small's weights beside tiny's config, and the other way round (no checksums, which would
+    // refuse the pairing before the network does).
+    strip_checksum(&tiny);
     std::fs::copy(config_path(&tiny), config_path(&small)).unwrap();
     let err = load(&small, &device).unwrap_err();
     assert!(matches!(err, ModelError::Mismatch { .. }), "{err}");

@@ -91,11 +91,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Summary { preset, config } => {
             let config = match config {
-                Some(path) => {
-                    let text = std::fs::read_to_string(&path)
-                        .with_context(|| format!("reading {}", path.display()))?;
-                    ModelConfig::from_toml(&text, &path.display().to_string())?
-                }
+                Some(path) => checkpoint::read_config_file(&path)?,
                 None => ModelConfig::preset(&preset)?,
             };
             let model = config.init(&Device::flex());
