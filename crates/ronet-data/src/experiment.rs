@@ -83,6 +83,20 @@ impl Default for CropConfig {
 }
 
 impl CropConfig {
+    /// The ranges of `[crop]`: finite bounds with `z_min_m < z_max_m`.
+    pub fn check_ranges(&self, prefix: &str, r: &mut crate::ranges::Ranges) {
+        use crate::ranges::key;
+        let (lo, hi) = (self.z_min_m, self.z_max_m);
+        r.relation(
+            lo.is_finite() && hi.is_finite() && lo < hi,
+            format!(
+                "`{}` = {lo} and `{}` = {hi}: must be finite with z_min_m < z_max_m (else every frame is empty)",
+                key(prefix, "z_min_m"),
+                key(prefix, "z_max_m")
+            ),
+        );
+    }
+
     /// The full preprocessing for a model of `num_points` points with `features`.
     pub fn preprocess(&self, num_points: usize, features: &[Field]) -> PreprocessConfig {
         PreprocessConfig {

@@ -24,6 +24,7 @@ pub mod neighbors;
 pub mod output;
 pub mod preprocess;
 pub mod radar_sequence;
+pub mod ranges;
 pub mod samples;
 pub mod sequence;
 pub mod synth;

@@ -116,6 +116,19 @@ impl Default for AugmentConfig {
 
 impl AugmentConfig {
     /// No augmentation at all (evaluation).
+    /// The ranges of `[augment]`: standard deviations finite and >= 0.
+    pub fn check_ranges(&self, prefix: &str, r: &mut crate::ranges::Ranges) {
+        use crate::ranges::key;
+        for (name, v) in [
+            ("offset_translation_std_m", self.offset_translation_std_m),
+            ("offset_yaw_std_deg", self.offset_yaw_std_deg),
+            ("offset_pitch_std_deg", self.offset_pitch_std_deg),
+            ("offset_roll_std_deg", self.offset_roll_std_deg),
+        ] {
+            r.non_negative(&key(prefix, name), v);
+        }
+    }
+
     pub fn none() -> Self {
         Self {
             sequence_flip: false,

@@ -634,6 +634,7 @@ impl ModelConfig {
                     .into(),
             );
         }
+        self.check_ranges().map_err(ModelError::InvalidConfig)?;
         if window.mode == ClipWindowMode::CrossAttention
             && !self
                 .state_channels()
@@ -648,13 +649,86 @@ impl ModelConfig {
         Ok(())
     }
 
+    /// The numeric keys that [`Self::validate`]'s structural checks leave open, each in its range.
+    fn check_ranges(&self) -> std::result::Result<(), String> {
+        use ronet_data::ranges::Ranges;
+        let mut r = Ranges::new();
+        let widths = [
+            ("backbone.group_mlp", &self.backbone.group_mlp),
+            ("backbone.point_mlp", &self.backbone.point_mlp),
+            ("registration.mlp", &self.registration.mlp),
+            (
+                "propagation.set_abstraction.group_mlp",
+                &self.propagation.set_abstraction.group_mlp,
+            ),
+            (
+                "propagation.set_abstraction.point_mlp",
+                &self.propagation.set_abstraction.point_mlp,
+            ),
+            ("head.hidden", &self.head.hidden),
+        ];
+        for (key, widths) in widths {
+            r.relation(
+                widths.iter().all(|&w| w >= 1),
+                format!("`{key}` = {widths:?}: every width must be at least 1"),
+            );
+        }
+        for (key, sa) in [
+            ("backbone", &self.backbone),
+            (
+                "propagation.set_abstraction",
+                &self.propagation.set_abstraction,
+            ),
+        ] {
+            for (i, scale) in sa.scales.iter().enumerate() {
+                r.positive(
+                    &format!("{key}.scales[{i}].radius_m"),
+                    scale.radius_m as f64,
+                );
+            }
+        }
+        r.positive("completion.radius_m", self.completion.radius_m as f64);
+        r.at_least("completion.k", self.completion.k, 1);
+        r.at_least(
+            "registration.weight_hidden",
+            self.registration.weight_hidden,
+            1,
+        );
+        r.positive(
+            "aggregation.weight_eps_m",
+            self.aggregation.weight_eps_m as f64,
+        );
+        for (key, m) in [
+            ("aggregation.mamba", &self.aggregation.mamba),
+            ("clip_window.mamba", &self.clip_window.mamba),
+        ] {
+            r.at_least(&format!("{key}.d_state"), m.d_state, 1);
+            r.at_least(&format!("{key}.d_conv"), m.d_conv, 1);
+            r.at_least(&format!("{key}.expand"), m.expand, 1);
+        }
+        r.at_least("clip_window.ffn_ratio", self.clip_window.ffn_ratio, 1);
+        r.at_least(
+            "clip_window.attention_heads",
+            self.clip_window.attention_heads,
+            1,
+        );
+        r.non_negative(
+            "head.rotation_residual_scale",
+            self.head.rotation_residual_scale,
+        );
+        r.finish()
+    }
+
     /// Parses a `model.toml` text; `origin` names the file in errors.
     pub fn from_toml(text: &str, origin: &str) -> Result<ModelConfig> {
         let config: ModelConfig = toml::from_str(text).map_err(|e| ModelError::ConfigParse {
             path: origin.into(),
             message: e.to_string(),
         })?;
-        config.validate()?;
+        config.validate().map_err(|e| ModelError::ConfigParse {
+            path: origin.into(),
+            message: e.to_string(),
+        })?;
         Ok(config)
     }
 
@@ -727,5 +801,27 @@ mod tests {
                 .contains("large_scale_points")
         );
         assert!(ModelConfig::preset("huge").is_err());
+    }
+
+    /// Issue 21 item 11: numeric keys out of range are refused at load, naming the file and key.
+    #[test]
+    fn values_out_of_range_name_the_file_and_key() {
+        let text = ModelConfig::tiny().to_toml();
+        for (from, to, key) in [
+            (
+                "weight_eps_m = 0.1",
+                "weight_eps_m = -1.0",
+                "aggregation.weight_eps_m",
+            ),
+            ("d_state = 4", "d_state = 0", "aggregation.mamba.d_state"),
+            ("radius_m = 4.0", "radius_m = nan", "radius_m"),
+        ] {
+            let bad = text.replacen(from, to, 1);
+            assert_ne!(bad, text, "{from}");
+            let err = ModelConfig::from_toml(&bad, "m.toml")
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains("m.toml") && err.contains(key), "{key}: {err}");
+        }
     }
 }

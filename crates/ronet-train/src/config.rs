@@ -7,6 +7,7 @@ use std::path::Path;
 use burn::optim::decay::WeightDecayConfig;
 use burn::optim::grad_clipping::GradientClippingConfig;
 use burn::optim::{AdamConfig, AdamWConfig, ModuleOptimizer};
+use ronet_data::ranges::Ranges;
 use ronet_data::{AugmentConfig, CropConfig, DataConfig, PreprocessConfig};
 use ronet_eval::Preset;
 use ronet_model::ModelConfig;
@@ -194,45 +195,38 @@ impl TrainConfig {
         toml::to_string(self).expect("train config serialises")
     }
 
+    /// Every numeric key in its range (issue 21 item 11), all problems at once.
     fn check(&self) -> std::result::Result<(), String> {
-        let t = &self.training;
-        let o = &self.optimizer;
-        let checks = [
-            (t.epochs > 0, "training.epochs must be at least 1"),
-            (t.batch_clips > 0, "training.batch_clips must be at least 1"),
-            (t.clip_len > 0, "training.clip_len must be at least 1"),
-            (t.max_minutes >= 0.0, "training.max_minutes must be >= 0"),
-            (
-                t.turn_weight_per_deg >= 0.0 && t.turn_weight_per_deg.is_finite(),
-                "training.turn_weight_per_deg must be >= 0",
-            ),
-            (o.lr > 0.0 && o.lr.is_finite(), "optimizer.lr must be > 0"),
-            (
-                o.lr_decay > 0.0 && o.lr_decay <= 1.0,
-                "optimizer.lr_decay must be in (0, 1]",
-            ),
-            (o.weight_decay >= 0.0, "optimizer.weight_decay must be >= 0"),
-            (
-                o.grad_clip_norm >= 0.0,
-                "optimizer.grad_clip_norm must be >= 0",
-            ),
-            (
-                self.validation.every_epochs > 0,
-                "validation.every_epochs must be at least 1",
-            ),
-            (
-                self.validation.batch_pairs > 0,
-                "validation.batch_pairs must be at least 1",
-            ),
-            (
-                !self.data.validation.is_empty(),
-                "data.validation must name at least one sequence (model selection never uses the test split)",
-            ),
-        ];
-        match checks.iter().find(|(ok, _)| !ok) {
-            Some((_, message)) => Err((*message).to_owned()),
-            None => Ok(()),
-        }
+        let (t, o, v) = (&self.training, &self.optimizer, &self.validation);
+        let mut r = Ranges::new();
+        self.crop.check_ranges("crop", &mut r);
+        self.augment.check_ranges("augment", &mut r);
+        r.positive("optimizer.lr", o.lr);
+        r.within(
+            "optimizer.lr_decay",
+            o.lr_decay,
+            f64::MIN_POSITIVE,
+            1.0,
+            true,
+        );
+        r.non_negative("optimizer.weight_decay", o.weight_decay);
+        r.within("optimizer.beta_1", o.beta_1, 0.0, 1.0, false);
+        r.within("optimizer.beta_2", o.beta_2, 0.0, 1.0, false);
+        r.positive("optimizer.epsilon", o.epsilon);
+        r.non_negative("optimizer.grad_clip_norm", o.grad_clip_norm);
+        r.at_least("training.epochs", t.epochs, 1);
+        r.at_least("training.batch_clips", t.batch_clips, 1);
+        r.at_least("training.clip_len", t.clip_len, 1);
+        r.non_negative("training.max_minutes", t.max_minutes);
+        r.non_negative("training.turn_weight_per_deg", t.turn_weight_per_deg);
+        r.at_least("validation.every_epochs", v.every_epochs, 1);
+        r.at_least("validation.batch_pairs", v.batch_pairs, 1);
+        r.relation(
+            !self.data.validation.is_empty(),
+            "data.validation must name at least one sequence (model selection never uses the test split)"
+                .into(),
+        );
+        r.finish()
     }
 
     /// The model: the preset's config with `[model.overrides]` merged in, validated.

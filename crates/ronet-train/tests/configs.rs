@@ -113,3 +113,57 @@ fn unknown_keys_and_bad_values_name_the_file() {
     .to_string();
     assert!(err.contains("num_pointz"), "{err}");
 }
+
+/// Issue 21 item 11: `optimizer.beta_1 = 1.5` trained, and `z_min_m` above `z_max_m` only showed as
+/// "0 points left" on some frame. Every value is checked at load, naming the file and the key,
+/// all problems at once.
+#[test]
+fn values_out_of_range_are_refused_at_load() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+    let text = std::fs::read_to_string(root.join("tiny.toml")).unwrap();
+    let path = Path::new("bad.toml");
+    for (from, to, needles) in [
+        (
+            "beta_1 = 0.9",
+            "beta_1 = 1.5",
+            &["optimizer.beta_1", "1.5"][..],
+        ),
+        (
+            "z_min_m = -3.0",
+            "z_min_m = 5.0",
+            &["crop.z_min_m", "crop.z_max_m"][..],
+        ),
+        (
+            "epsilon = 1e-8",
+            "epsilon = 0.0",
+            &["optimizer.epsilon"][..],
+        ),
+        (
+            "offset_translation_std_m = 0.01",
+            "offset_translation_std_m = nan",
+            &["augment.offset_translation_std_m"][..],
+        ),
+        (
+            "max_minutes = 0.0",
+            "max_minutes = inf",
+            &["training.max_minutes"][..],
+        ),
+    ] {
+        let bad = text.replacen(from, to, 1);
+        assert_ne!(bad, text, "{from}");
+        let err = TrainConfig::parse(&bad, path).unwrap_err().to_string();
+        assert!(err.contains("bad.toml"), "{err}");
+        for needle in needles {
+            assert!(err.contains(needle), "{needle}: {err}");
+        }
+    }
+    // Two problems are both named.
+    let bad = text
+        .replace("beta_1 = 0.9", "beta_1 = 1.5")
+        .replace("epochs = 2", "epochs = 0");
+    let err = TrainConfig::parse(&bad, path).unwrap_err().to_string();
+    assert!(
+        err.contains("beta_1") && err.contains("training.epochs"),
+        "{err}"
+    );
+}

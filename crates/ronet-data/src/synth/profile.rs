@@ -106,10 +106,101 @@ impl Profile {
             path: path.to_owned(),
             error: e,
         })?;
-        toml::from_str(&text).map_err(|e| crate::DataError::InvalidArgument {
+        let invalid = |message: String| crate::DataError::InvalidArgument {
             path: path.to_owned(),
-            message: e.to_string(),
-        })
+            message,
+        };
+        let profile: Profile = toml::from_str(&text).map_err(|e| invalid(e.to_string()))?;
+        profile.check_ranges().map_err(invalid)?;
+        Ok(profile)
+    }
+
+    /// Every key in its range (issue 21 item 11): probabilities in [0, 1], sizes, rates and noise
+    /// levels >= 0 or > 0, `[lo, hi]` pairs ordered, biases and dB levels finite.
+    pub fn check_ranges(&self) -> Result<(), String> {
+        let mut r = crate::ranges::Ranges::new();
+        for (key, v) in [
+            ("cruise_speed_max_mps", self.cruise_speed_max_mps),
+            ("accel_mps2", self.accel_mps2),
+            ("decel_mps2", self.decel_mps2),
+            ("lateral_accel_max_mps2", self.lateral_accel_max_mps2),
+            ("scatterer_density_scale", self.scatterer_density_scale),
+            ("max_range_m", self.max_range_m),
+            ("ground_return_max_range_m", self.ground_return_max_range_m),
+        ] {
+            r.positive(key, v);
+        }
+        for (key, v) in [
+            ("cruise_speed_min_mps", self.cruise_speed_min_mps),
+            ("stops_per_min", self.stops_per_min),
+            ("pitch_roll_jitter_deg", self.pitch_roll_jitter_deg),
+            ("radar_lever_arm_m", self.radar_lever_arm_m),
+            ("moving_cars_per_100m", self.moving_cars_per_100m),
+            ("cyclists_per_100m", self.cyclists_per_100m),
+            ("pedestrians_per_100m", self.pedestrians_per_100m),
+            ("range_loss_db_per_decade", self.range_loss_db_per_decade),
+            ("detection_softness_db", self.detection_softness_db),
+            ("edge_gain_loss_db", self.edge_gain_loss_db),
+            ("range_noise_m", self.range_noise_m),
+            ("azimuth_noise_deg", self.azimuth_noise_deg),
+            ("elevation_noise_deg", self.elevation_noise_deg),
+            ("velocity_noise_mps", self.velocity_noise_mps),
+            ("rcs_fluctuation_db", self.rcs_fluctuation_db),
+            ("clutter_per_frame", self.clutter_per_frame),
+        ] {
+            r.non_negative(key, v);
+        }
+        for (key, v) in [
+            ("junction_turn_prob", self.junction_turn_prob),
+            ("facade_gap_prob", self.facade_gap_prob),
+            ("parked_car_prob", self.parked_car_prob),
+            ("facade_ghost_prob", self.facade_ghost_prob),
+            ("ground_ghost_prob", self.ground_ghost_prob),
+            ("ground_return_prob", self.ground_return_prob),
+            ("degraded_fraction", self.degraded_fraction),
+        ] {
+            r.within(key, v, 0.0, 1.0, true);
+        }
+        for (key, v) in [
+            ("rcs_threshold_at_5m_dbsm", self.rcs_threshold_at_5m_dbsm),
+            ("range_bias_m", self.range_bias_m),
+            ("azimuth_bias_deg", self.azimuth_bias_deg),
+            ("elevation_bias_deg", self.elevation_bias_deg),
+            ("ground_rcs_dbsm", self.ground_rcs_dbsm),
+        ] {
+            r.relation(v.is_finite(), format!("`{key}` = {v}: must be finite"));
+        }
+        for (key, [lo, hi]) in [
+            ("stop_duration_s", self.stop_duration_s),
+            ("straight_length_m", self.straight_length_m),
+            ("straight_radius_m", self.straight_radius_m),
+            ("curve_radius_m", self.curve_radius_m),
+            ("facade_offset_m", self.facade_offset_m),
+            ("pole_spacing_m", self.pole_spacing_m),
+            ("tree_spacing_m", self.tree_spacing_m),
+            ("bush_spacing_m", self.bush_spacing_m),
+        ] {
+            r.relation(
+                lo.is_finite() && hi.is_finite() && 0.0 < lo && lo <= hi,
+                format!("`{key}` = [{lo}, {hi}]: must be 0 < lo <= hi"),
+            );
+        }
+        r.relation(
+            self.cruise_speed_min_mps <= self.cruise_speed_max_mps,
+            format!(
+                "`cruise_speed_min_mps` = {} is above `cruise_speed_max_mps` = {}",
+                self.cruise_speed_min_mps, self.cruise_speed_max_mps
+            ),
+        );
+        r.at_least("rays", self.rays, 1);
+        r.within(
+            "azimuth_fov_deg",
+            self.azimuth_fov_deg,
+            f64::MIN_POSITIVE,
+            360.0,
+            true,
+        );
+        r.finish()
     }
 
     pub fn preset(name: ProfileName) -> Profile {
@@ -222,6 +313,33 @@ mod tests {
                 "{} differs from the preset",
                 path.display()
             );
+        }
+    }
+
+    /// Issue 21 item 11: a value out of its range is refused naming the file and the key.
+    #[test]
+    fn values_out_of_range_are_refused_naming_file_and_key() {
+        let dir = tempfile::tempdir().unwrap();
+        let good = toml::to_string(&Profile::preset(ProfileName::VodLike)).unwrap();
+        for (from, to, key) in [
+            (
+                "facade_gap_prob = 0.1",
+                "facade_gap_prob = 1.5",
+                "facade_gap_prob",
+            ),
+            ("rays = ", "rays = 0 #", "rays"),
+            ("range_noise_m = ", "range_noise_m = nan #", "range_noise_m"),
+            (
+                "curve_radius_m = [",
+                "curve_radius_m = [900.0, 10.0] #",
+                "curve_radius_m",
+            ),
+        ] {
+            assert!(good.contains(from), "{from}");
+            let path = dir.path().join("p.toml");
+            std::fs::write(&path, good.replacen(from, to, 1)).unwrap();
+            let err = Profile::read(&path).unwrap_err().to_string();
+            assert!(err.contains("p.toml") && err.contains(key), "{err}");
         }
     }
 }

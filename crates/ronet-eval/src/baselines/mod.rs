@@ -17,12 +17,15 @@ pub mod solver;
 
 use nalgebra::Vector3;
 use ronet_data::geometry::Pose;
+use ronet_data::ranges::{Ranges, key};
 use serde::{Deserialize, Serialize};
 
 use cloud::Cloud;
-use doppler::{DopplerConfig, DopplerIcpConfig, doppler_icp_step, doppler_step, ego_velocity};
+use doppler::{
+    DopplerConfig, DopplerIcpConfig, VelocityConfig, doppler_icp_step, doppler_step, ego_velocity,
+};
 use gicp::{GicpConfig, gicp};
-use icp::{Po2plConfig, Po2poConfig, icp_point_to_plane, icp_point_to_point};
+use icp::{IterationConfig, Po2plConfig, Po2poConfig, icp_point_to_plane, icp_point_to_point};
 use kiss::{Kiss, KissConfig};
 use ndt::{NdtConfig, ndt};
 
@@ -203,16 +206,110 @@ pub fn mean_step(sequences: &[ronet_data::Sequence]) -> Option<Pose> {
     })
 }
 
+impl IterationConfig {
+    fn check_ranges(&self, prefix: &str, r: &mut Ranges) {
+        let k = |name| key(prefix, name);
+        r.at_least(&k("max_iterations"), self.max_iterations, 1);
+        r.positive(&k("max_correspondence_m"), self.max_correspondence_m);
+        r.non_negative(
+            &k("convergence_translation_m"),
+            self.convergence_translation_m,
+        );
+        r.non_negative(
+            &k("convergence_rotation_deg"),
+            self.convergence_rotation_deg,
+        );
+        // A rigid motion needs three points; fewer is no estimate at all.
+        r.at_least(&k("min_correspondences"), self.min_correspondences, 3);
+        r.positive(&k("kernel_scale_m"), self.kernel_scale_m);
+    }
+}
+
+impl VelocityConfig {
+    fn check_ranges(&self, prefix: &str, r: &mut Ranges) {
+        let k = |name| key(prefix, name);
+        r.at_least(&k("ransac_iterations"), self.ransac_iterations, 1);
+        r.positive(&k("inlier_threshold_mps"), self.inlier_threshold_mps);
+        // Three radial velocities determine a 3-D velocity.
+        r.at_least(&k("min_inliers"), self.min_inliers, 3);
+        r.non_negative(&k("zero_velocity_mps"), self.zero_velocity_mps);
+    }
+}
+
 impl BaselineConfig {
     pub fn read(path: &std::path::Path) -> crate::Result<BaselineConfig> {
         let text = std::fs::read_to_string(path).map_err(|e| crate::EvalError::Io {
             path: path.to_owned(),
             error: e,
         })?;
-        toml::from_str(&text).map_err(|e| crate::EvalError::MalformedProtocol {
+        let malformed = |message: String| crate::EvalError::MalformedProtocol {
             path: path.to_owned(),
-            message: e.to_string(),
-        })
+            message,
+        };
+        let config: BaselineConfig = toml::from_str(&text).map_err(|e| malformed(e.to_string()))?;
+        config.check_ranges().map_err(malformed)?;
+        Ok(config)
+    }
+
+    /// Every numeric key in its range (issue 21 item 11): e.g. `kernel_scale_m = nan` silently
+    /// gave the zero-motion result, `max_iterations = 0` no estimate.
+    pub fn check_ranges(&self) -> Result<(), String> {
+        let mut r = Ranges::new();
+        r.at_least("input.max_points", self.input.max_points, 3);
+        self.icp_po2po
+            .iteration
+            .check_ranges("icp_po2po.iteration", &mut r);
+        let po2pl = &self.icp_po2pl;
+        po2pl.iteration.check_ranges("icp_po2pl.iteration", &mut r);
+        r.at_least("icp_po2pl.normal_neighbors", po2pl.normal_neighbors, 3);
+        r.within(
+            "icp_po2pl.planarity_ratio",
+            po2pl.planarity_ratio,
+            0.0,
+            1.0,
+            true,
+        );
+        let gicp = &self.gicp;
+        gicp.iteration.check_ranges("gicp.iteration", &mut r);
+        r.at_least("gicp.covariance_neighbors", gicp.covariance_neighbors, 3);
+        r.within("gicp.epsilon", gicp.epsilon, f64::MIN_POSITIVE, 1.0, true);
+        r.non_negative("gicp.range_noise_m", gicp.range_noise_m);
+        r.non_negative("gicp.angle_noise_deg", gicp.angle_noise_deg);
+        let ndt = &self.ndt;
+        ndt.iteration.check_ranges("ndt.iteration", &mut r);
+        r.positive("ndt.voxel_m", ndt.voxel_m);
+        r.at_least("ndt.min_points_per_voxel", ndt.min_points_per_voxel, 3);
+        r.within(
+            "ndt.eigenvalue_ratio",
+            ndt.eigenvalue_ratio,
+            f64::MIN_POSITIVE,
+            1.0,
+            true,
+        );
+        r.positive("ndt.eigenvalue_min_m2", ndt.eigenvalue_min_m2);
+        let kiss = &self.kiss;
+        r.positive("kiss.voxel_m", kiss.voxel_m);
+        r.at_least("kiss.max_points_per_voxel", kiss.max_points_per_voxel, 1);
+        r.positive("kiss.max_range_m", kiss.max_range_m);
+        r.positive("kiss.initial_threshold_m", kiss.initial_threshold_m);
+        r.non_negative("kiss.min_motion_m", kiss.min_motion_m);
+        r.at_least("kiss.max_iterations", kiss.max_iterations, 1);
+        r.non_negative("kiss.convergence_m", kiss.convergence_m);
+        let doppler = &self.doppler;
+        doppler.velocity.check_ranges("doppler.velocity", &mut r);
+        r.positive("doppler.frame_rate_hz", doppler.frame_rate_hz);
+        doppler
+            .icp
+            .iteration
+            .check_ranges("doppler.icp.iteration", &mut r);
+        let dicp = &self.doppler_icp;
+        dicp.velocity.check_ranges("doppler_icp.velocity", &mut r);
+        r.positive("doppler_icp.frame_rate_hz", dicp.frame_rate_hz);
+        dicp.icp
+            .iteration
+            .check_ranges("doppler_icp.icp.iteration", &mut r);
+        r.non_negative("doppler_icp.prior_weight", dicp.prior_weight);
+        r.finish()
     }
 
     pub fn to_toml(&self) -> String {
@@ -446,6 +543,50 @@ mod tests {
             fields: Vec::new(),
             frames: Vec::new(),
             poses,
+        }
+    }
+
+    /// Issue 21 item 11: `max_iterations = 0`, `kernel_scale_m = nan` (which silently gave the
+    /// zero-motion result), `max_correspondence_m = -1` and `max_points = 0` were accepted.
+    #[test]
+    fn baseline_values_out_of_range_are_refused_naming_file_and_key() {
+        let shipped =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/baselines.toml");
+        assert_eq!(
+            BaselineConfig::read(&shipped).unwrap(),
+            BaselineConfig::default()
+        );
+        let text = BaselineConfig::default().to_toml();
+        let dir = tempfile::tempdir().unwrap();
+        for (from, to, key) in [
+            (
+                "max_iterations = 20",
+                "max_iterations = 0",
+                "icp_po2po.iteration.max_iterations",
+            ),
+            (
+                "kernel_scale_m = 0.3",
+                "kernel_scale_m = nan",
+                "icp_po2po.iteration.kernel_scale_m",
+            ),
+            (
+                "max_correspondence_m = 1.5",
+                "max_correspondence_m = -1.0",
+                "icp_po2po.iteration.max_correspondence_m",
+            ),
+            ("max_points = 256", "max_points = 0", "input.max_points"),
+            (
+                "frame_rate_hz = 13.0",
+                "frame_rate_hz = 0.0",
+                "doppler.frame_rate_hz",
+            ),
+        ] {
+            let bad = text.replacen(from, to, 1);
+            assert_ne!(bad, text, "{from}");
+            let path = dir.path().join("b.toml");
+            std::fs::write(&path, bad).unwrap();
+            let err = BaselineConfig::read(&path).unwrap_err().to_string();
+            assert!(err.contains("b.toml") && err.contains(key), "{key}: {err}");
         }
     }
 

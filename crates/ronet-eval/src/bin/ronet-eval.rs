@@ -138,6 +138,11 @@ fn run_data(ckpt: &Path) -> anyhow::Result<Option<(PathBuf, RunData)>> {
             let mut parsed: RunData = toml::from_str(&text).map_err(|e| {
                 anyhow::anyhow!("{}: not a ronet-train run config: {e}", candidate.display())
             })?;
+            let mut ranges = ronet_data::ranges::Ranges::new();
+            parsed.crop.check_ranges("crop", &mut ranges);
+            ranges
+                .finish()
+                .map_err(|e| anyhow::anyhow!("{}: {e}", candidate.display()))?;
             let root = &parsed.data.root;
             if root.is_relative() && !root.exists() {
                 let run_dir = std::path::absolute(&candidate)?;
