@@ -114,7 +114,12 @@ impl Protocol {
                 path: path.to_owned(),
                 message: e.to_string(),
             })?;
-        protocol.validate()?;
+        protocol
+            .validate()
+            .map_err(|e| EvalError::MalformedProtocol {
+                path: path.to_owned(),
+                message: e.to_string(),
+            })?;
         Ok(protocol)
     }
 }
