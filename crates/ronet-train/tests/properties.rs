@@ -259,7 +259,7 @@ fn text_parsers_survive_mutated_inputs() {
             let traj = Trajectory::read(&path, None).map_err(|e| e.to_string())?;
             rigid_all(&traj.poses)?;
             match &traj.timestamps {
-                Some(ts) if ts.windows(2).any(|w| !(w[0] < w[1])) => {
+                Some(ts) if ts.windows(2).any(|w| w[0] >= w[1] || w[1].is_nan()) => {
                     Err("ACCEPTED times that do not increase".into())
                 }
                 _ => Ok(()),
