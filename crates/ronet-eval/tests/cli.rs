@@ -528,3 +528,39 @@ fn a_tum_estimate_with_every_other_pose_pairs_by_time() {
     );
     assert!(text.contains("200 of 400 ground-truth"), "{text}");
 }
+
+/// Issue 21 item 8: a run's config.toml holds `data.root` as the run was given it (relative to
+/// where ronet-train ran); `--ckpt` finds it from any working directory through the run folder's
+/// parents.
+#[test]
+fn ckpt_finds_a_relative_data_root_from_another_working_directory() {
+    let dir = tempfile::tempdir().unwrap();
+    let synth = ronet_data::synth::SynthOptions {
+        profile: ronet_data::synth::ProfileName::VodLike,
+        custom: None,
+        sequences: 2,
+        frames: 60,
+        seed: 5,
+    };
+    ronet_data::synth::generate(&dir.path().join("data/synth"), &synth, false).unwrap();
+    let run = dir.path().join("runs/tiny");
+    std::fs::create_dir_all(&run).unwrap();
+    let ckpt = run.join("model.bpk");
+    let device = burn::prelude::Device::flex();
+    ronet_model::checkpoint::save(&ronet_model::ModelConfig::tiny().init(&device), &ckpt)
+        .unwrap();
+    let config = "[data]\nroot = \"data/synth\"\ntrain = \"train\"\nvalidation = []\ntest = \"all\"\n\n\
+                  [crop]\nfov_crop = true\nz_min_m = -3.0\nz_max_m = 3.0\n";
+    std::fs::write(run.join("config.toml"), config).unwrap();
+    let elsewhere = tempfile::tempdir().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_ronet-eval"))
+        .current_dir(elsewhere.path())
+        .args(["--ckpt".as_ref(), ckpt.as_os_str(), "--json".as_ref()])
+        .output()
+        .unwrap();
+    let report = json(&out).to_string();
+    assert!(
+        report.contains("synth_00") && report.contains("\"method\":\"ronet\""),
+        "{report}"
+    );
+}
