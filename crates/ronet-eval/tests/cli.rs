@@ -547,8 +547,7 @@ fn ckpt_finds_a_relative_data_root_from_another_working_directory() {
     std::fs::create_dir_all(&run).unwrap();
     let ckpt = run.join("model.bpk");
     let device = burn::prelude::Device::flex();
-    ronet_model::checkpoint::save(&ronet_model::ModelConfig::tiny().init(&device), &ckpt)
-        .unwrap();
+    ronet_model::checkpoint::save(&ronet_model::ModelConfig::tiny().init(&device), &ckpt).unwrap();
     let config = "[data]\nroot = \"data/synth\"\ntrain = \"train\"\nvalidation = []\ntest = \"all\"\n\n\
                   [crop]\nfov_crop = true\nz_min_m = -3.0\nz_max_m = 3.0\n";
     std::fs::write(run.join("config.toml"), config).unwrap();
