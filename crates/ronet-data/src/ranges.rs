@@ -20,6 +20,11 @@ impl Ranges {
         }
     }
 
+    /// Finite (any sign).
+    pub fn finite(&mut self, key: &str, v: f64) {
+        self.require(v.is_finite(), key, v, "finite");
+    }
+
     /// Finite and > 0.
     pub fn positive(&mut self, key: &str, v: f64) {
         self.require(v.is_finite() && v > 0.0, key, v, "a finite number > 0");

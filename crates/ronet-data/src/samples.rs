@@ -115,7 +115,6 @@ impl Default for AugmentConfig {
 }
 
 impl AugmentConfig {
-    /// No augmentation at all (evaluation).
     /// The ranges of `[augment]`: standard deviations finite and >= 0.
     pub fn check_ranges(&self, prefix: &str, r: &mut crate::ranges::Ranges) {
         use crate::ranges::key;
@@ -129,6 +128,7 @@ impl AugmentConfig {
         }
     }
 
+    /// No augmentation at all (evaluation).
     pub fn none() -> Self {
         Self {
             sequence_flip: false,

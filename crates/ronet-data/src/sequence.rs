@@ -160,44 +160,32 @@ impl SequenceSet {
     pub fn split_at_empty_frames(mut self, preprocess: &PreprocessConfig) -> Result<SequenceSet> {
         let mut sequences = Vec::with_capacity(self.sequences.len());
         for seq in std::mem::take(&mut self.sequences) {
-            let mut parts: Vec<Vec<usize>> = vec![Vec::new()];
+            let mut slots = Vec::with_capacity(seq.len());
+            let mut any_empty = false;
             for (k, frame) in seq.frames.iter().enumerate() {
                 let cropped = preprocess.crop(&seq.read_frame(k)?, frame.calib.as_deref());
-                if cropped.is_empty() {
-                    self.cuts.push(SequenceCut {
-                        sequence: seq.name.clone(),
-                        reason: SplitReason::EmptyAfterCrop {
-                            frame: frame.name.clone(),
-                        },
-                    });
-                    parts.push(Vec::new());
+                any_empty |= cropped.is_empty();
+                slots.push(if cropped.is_empty() {
+                    Err(Unusable::Empty(frame.name.clone()))
                 } else {
-                    parts.last_mut().expect("never empty").push(k);
-                }
+                    Ok(Candidate {
+                        frame: frame.clone(),
+                        world_from_radar: seq.poses[k],
+                    })
+                });
             }
-            if parts.len() == 1 {
+            if !any_empty {
                 sequences.push(seq);
                 continue;
             }
-            let parts: Vec<Vec<usize>> = parts.into_iter().filter(|p| p.len() >= 2).collect();
-            let numbered = parts.len() > 1;
-            for (i, part) in parts.iter().enumerate() {
-                let first_from_seq = inverse(&seq.poses[part[0]]);
-                sequences.push(Sequence {
-                    name: if numbered {
-                        format!("{}.{}", seq.name, i + 1)
-                    } else {
-                        seq.name.clone()
-                    },
-                    split: seq.split,
-                    fields: seq.fields.clone(),
-                    frames: part.iter().map(|&k| seq.frames[k].clone()).collect(),
-                    poses: part
-                        .iter()
-                        .map(|&k| first_from_seq * seq.poses[k])
-                        .collect(),
-                });
-            }
+            // The steps between the kept frames were checked when the sequence was built, so only
+            // the empty frames cut it here.
+            let run = Run {
+                name: &seq.name,
+                split: seq.split,
+                fields: &seq.fields,
+            };
+            sequences.extend(split_runs(run, slots, &mut self.cuts));
         }
         self.sequences = sequences;
         Ok(self)
@@ -221,8 +209,16 @@ struct Candidate {
     world_from_radar: Pose,
 }
 
-/// A frame that is on disk, or the name of one that is missing.
-type Slot = std::result::Result<Candidate, String>;
+/// A frame that is on disk, or why one cannot be used.
+type Slot = std::result::Result<Candidate, Unusable>;
+
+/// A frame [`split_runs`] cuts a sequence at, by its name.
+enum Unusable {
+    /// Not on disk; consecutive missing frames make one cut.
+    Missing(String),
+    /// On disk, but the crop leaves no point of it.
+    Empty(String),
+}
 
 /// What [`split_runs`] cuts: a named run of frame slots.
 struct Run<'a> {
@@ -244,7 +240,16 @@ fn split_runs(run: Run<'_>, frames: Vec<Slot>, cuts: &mut Vec<SequenceCut>) -> V
     for slot in frames {
         let c = match slot {
             Ok(c) => c,
-            Err(frame) => {
+            Err(Unusable::Empty(frame)) => {
+                cuts.push(SequenceCut {
+                    sequence: name.to_owned(),
+                    reason: SplitReason::EmptyAfterCrop { frame },
+                });
+                runs.push(Vec::new());
+                previous_missing = false;
+                continue;
+            }
+            Err(Unusable::Missing(frame)) => {
                 match cuts.last_mut() {
                     Some(SequenceCut {
                         reason: SplitReason::MissingFrames { last, count, .. },
@@ -331,7 +336,7 @@ pub fn vod_sequences(root: &VodRoot, table: &ClipTable) -> Result<SequenceSet> {
         let mut frames = Vec::with_capacity(ids.len());
         for id in ids {
             if !root.has_frame(id) {
-                frames.push(Err(VodRoot::frame_name(id)));
+                frames.push(Err(Unusable::Missing(VodRoot::frame_name(id))));
                 continue;
             }
             let calib = root.read_calib(id)?;
@@ -368,7 +373,7 @@ pub fn folder_sequences(dir: &RadarSequenceDir, set: &mut SequenceSet) -> Result
     for (k, pose) in poses.into_iter().enumerate() {
         let path = dir.frame_path(k);
         if !path.is_file() {
-            frames.push(Err(RadarSequenceDir::frame_name(k)));
+            frames.push(Err(Unusable::Missing(RadarSequenceDir::frame_name(k))));
             continue;
         }
         frames.push(Ok(Candidate {

@@ -28,11 +28,12 @@ pub fn config_path(weights: &Path) -> PathBuf {
 /// Writes `path` (weights, should end in `.bpk`) and its config TOML beside it.
 pub fn save(model: &CaoRonet, path: &Path) -> Result<()> {
     let config = model.config();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy())
+        .unwrap_or_default();
     let header = format!(
-        "# ronet-model checkpoint config for {} ({} parameters)\n",
-        path.file_name()
-            .map(|n| n.to_string_lossy())
-            .unwrap_or_default(),
+        "# ronet-model checkpoint config for {name} ({} parameters)\n",
         crate::summary::count_trainable(model)
     );
     // `valid()` first: it folds the BatchNorm running statistics' pending update into their value
@@ -48,10 +49,7 @@ pub fn save(model: &CaoRonet, path: &Path) -> Result<()> {
         })?;
     let text = config.to_toml();
     let checksum = format!(
-        "\n[checksum]\n# CRC-32 of {} and of the config above, verified on load\nweights_crc32 = \"{:08x}\"\nconfig_crc32 = \"{:08x}\"\n",
-        path.file_name()
-            .map(|n| n.to_string_lossy())
-            .unwrap_or_default(),
+        "\n[checksum]\n# CRC-32 of {name} and of the config above, verified on load\nweights_crc32 = \"{:08x}\"\nconfig_crc32 = \"{:08x}\"\n",
         crc32fast::hash(&bytes),
         crc32fast::hash(text.as_bytes())
     );

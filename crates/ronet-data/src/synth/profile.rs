@@ -168,7 +168,7 @@ impl Profile {
             ("elevation_bias_deg", self.elevation_bias_deg),
             ("ground_rcs_dbsm", self.ground_rcs_dbsm),
         ] {
-            r.relation(v.is_finite(), format!("`{key}` = {v}: must be finite"));
+            r.finite(key, v);
         }
         for (key, [lo, hi]) in [
             ("stop_duration_s", self.stop_duration_s),
