@@ -241,7 +241,7 @@ impl Profile {
             range_noise_m: 0.08,
             azimuth_noise_deg: 0.2,
             elevation_noise_deg: 0.3,
-            // Calibrated against icp-po2po and kiss on the real clips (README, "Results"): white
+            // Calibrated against icp-po2po and kiss on the real clips (docs/measurements.md): white
             // elevation noise alone (1°) made frame-to-frame ICP rotation twice as bad as on real
             // data, and kiss translation three times too good.
             range_bias_m: 0.0,

@@ -55,7 +55,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         eprintln!("[1/3] synthetic data: using {}", root.display());
     } else {
         // A tree from an older simulator (or other settings) is replaced: the results below are
-        // only comparable to the README's on the data the current simulator writes.
+        // only comparable to docs/measurements.md's on the data the current simulator writes.
         let replace = root.join(META_FILE).is_file();
         let verb = if replace {
             "regenerating (it is from another simulator version or other settings)"
