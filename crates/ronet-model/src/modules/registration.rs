@@ -91,12 +91,15 @@ impl Registration {
         let q_t = Tensor::cat(vec![target_f.clone(), target_xyz.clone()], 2); // [B, P2, q]
         let q_j = gather_groups(q_t.clone(), idx.clone()); // [B, P1, K, q]
 
-        // σ: unbiased std over all n·K·q entries of each sample (OFFICIAL_CODE_NOTES §2.5).
-        let diff: Tensor<2> =
-            (q_j - q_i.clone().unsqueeze_dim::<4>(2)).reshape([batch, p1 * self.k * q_dim]);
+        // σ: unbiased std over all n·K·q entries of each sample (OFFICIAL_CODE_NOTES §2.5), summed
+        // axis by axis. One reduce over the difference reshaped to `[B, P1·K·q]` came out wrong on
+        // wgpu (Burn 0.22.1's fused reduce of that reshaped broadcast: σ less than half the true one
+        // on the `paper` network; the parity test on wgpu caught it), and shorter sums round less.
+        let diff = q_j - q_i.clone().unsqueeze_dim::<4>(2); // [B, P1, K, q]
         let count = (p1 * self.k * q_dim) as f64;
-        let mean = diff.clone().mean_dim(1);
-        let var = (diff - mean).powi_scalar(2).sum_dim(1) / (count - 1.0).max(1.0);
+        let total = |t: Tensor<4>| t.sum_dim(3).sum_dim(2).sum_dim(1); // [B, 1, 1, 1]
+        let mean = total(diff.clone()) / count;
+        let var = total((diff - mean).powi_scalar(2)) / (count - 1.0).max(1.0);
         // var = 0 for identical neighbourhoods (padding): keep sqrt off 0 for a finite gradient.
         let inv_sigma = ((var + SIGMA_EPS * SIGMA_EPS).sqrt() + SIGMA_EPS)
             .recip()
