@@ -97,6 +97,9 @@ pub enum DataError {
     MalformedSequenceToml { path: PathBuf, message: String },
 
     #[error("{path}: {message}")]
+    MalformedTimestamps { path: PathBuf, message: String },
+
+    #[error("{path}: {message}")]
     MalformedClipsToml { path: PathBuf, message: String },
 
     #[error("{path}: {count} poses for {frames} frames")]

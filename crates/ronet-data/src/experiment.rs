@@ -56,6 +56,11 @@ pub struct DataConfig {
     pub root: PathBuf,
     /// Where training sequences come from; the validation sequences are always left out.
     pub train: SplitSelection,
+    /// When given, training takes only these sequences of `train`, by name (every part of a
+    /// sequence split at a gap or an empty frame counts as the sequence): e.g. some sensors of a
+    /// folder of radar-sequence folders.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub train_sequences: Vec<String>,
     /// Sequences held out of training and used for model selection, by name. Never test sequences.
     pub validation: Vec<String>,
     /// What `ronet-eval --ckpt` evaluates by default (never touched by training).
@@ -110,9 +115,30 @@ impl CropConfig {
 }
 
 impl DataConfig {
-    /// The training sequences: those of `train`, the validation ones left out.
+    /// The training sequences: those of `train` (only those of `train_sequences` when given), the
+    /// validation ones left out.
     pub fn training(&self, set: &SequenceSet) -> Result<Vec<Sequence>> {
-        self.pick(set, self.train, true)
+        let chosen = self.pick(set, self.train, true)?;
+        if self.train_sequences.is_empty() {
+            return Ok(chosen);
+        }
+        for name in &self.train_sequences {
+            if !chosen.iter().any(|s| is_part_of(&s.name, name)) {
+                let known: Vec<&str> = chosen.iter().map(|s| s.name.as_str()).collect();
+                return Err(DataError::InvalidArgument {
+                    path: self.root.clone(),
+                    message: format!(
+                        "`train_sequences` names `{name}`, which is not a `{}` sequence besides the validation ones (those are: {})",
+                        self.train.name(),
+                        known.join(", ")
+                    ),
+                });
+            }
+        }
+        Ok(chosen
+            .into_iter()
+            .filter(|s| self.train_sequences.iter().any(|n| is_part_of(&s.name, n)))
+            .collect())
     }
 
     /// The sequences of `set` that `selection` takes (`all` includes the validation ones). Fails
@@ -218,6 +244,7 @@ mod tests {
         DataConfig {
             root: "root".into(),
             train: SplitSelection::Train,
+            train_sequences: Vec::new(),
             validation: validation.iter().map(|s| s.to_string()).collect(),
             test: SplitSelection::Test,
         }
@@ -225,6 +252,28 @@ mod tests {
 
     fn names(s: &[Sequence]) -> Vec<&str> {
         s.iter().map(|s| s.name.as_str()).collect()
+    }
+
+    #[test]
+    fn train_sequences_narrow_the_training_set_by_name() {
+        let cfg = DataConfig {
+            train: SplitSelection::All,
+            train_sequences: vec!["a".into(), "d".into()],
+            ..config(&["b"])
+        };
+        assert_eq!(names(&cfg.training(&set()).unwrap()), ["a", "d"]);
+        // A validation sequence (or one not in the root) cannot be named for training.
+        for bad in ["b", "nowhere"] {
+            let cfg = DataConfig {
+                train_sequences: vec![bad.into()],
+                ..cfg.clone()
+            };
+            let err = cfg.training(&set()).unwrap_err().to_string();
+            assert!(
+                err.contains(&format!("`{bad}`")) && err.contains("root"),
+                "{err}"
+            );
+        }
     }
 
     #[test]

@@ -35,6 +35,34 @@ pub struct SequenceInfo {
     pub last_frame: String,
     pub path_length_m: f64,
     pub fields: String,
+    /// `max z − min z` over the sequence's raw points: 0 for a 2-D sensor (no elevation).
+    pub z_span_m: f32,
+    /// The median frame rate from the frames' times (`timestamps.txt` where the folder has one).
+    pub rate_hz: f64,
+    /// The longest time between consecutive frames, in seconds.
+    pub max_gap_s: f64,
+}
+
+impl SequenceInfo {
+    /// A sequence whose points all have the same z: a 2-D sensor, or data with the elevation
+    /// dropped (what every 3-D method then cannot observe: z, roll and pitch).
+    pub fn has_no_elevation(&self) -> bool {
+        self.z_span_m <= 1e-3
+    }
+}
+
+/// Range of z over the raw points of each sequence, by name.
+type ZRanges = std::collections::HashMap<String, (f32, f32)>;
+
+fn add_z(ranges: &mut ZRanges, sequence: &str, cloud: &crate::cloud::PointCloud) {
+    let entry = ranges
+        .entry(sequence.to_owned())
+        .or_insert((f32::INFINITY, f32::NEG_INFINITY));
+    for i in 0..cloud.len() {
+        let z = cloud.xyz(i)[2];
+        entry.0 = entry.0.min(z);
+        entry.1 = entry.1.max(z);
+    }
 }
 
 /// Everything `inspect` reports.
@@ -53,9 +81,10 @@ pub fn inspect(path: &Path, preprocess: &PreprocessConfig) -> Result<InspectRepo
     let root = DataRoot::open(path)?;
     let set = root.sequences()?;
     let mut acc = StatsAccumulator::default();
+    let mut z_ranges = ZRanges::new();
     let frames = match &root {
-        DataRoot::Vod(vod) => vod_frames(vod, &set, preprocess, &mut acc)?,
-        DataRoot::Folders(_) => folder_frames(&set, preprocess, &mut acc)?,
+        DataRoot::Vod(vod) => vod_frames(vod, &set, preprocess, &mut acc, &mut z_ranges)?,
+        DataRoot::Folders(_) => folder_frames(&set, preprocess, &mut acc, &mut z_ranges)?,
     };
     for seq in &set.sequences {
         for w in seq.poses.windows(2) {
@@ -65,14 +94,26 @@ pub fn inspect(path: &Path, preprocess: &PreprocessConfig) -> Result<InspectRepo
     let sequences = set
         .sequences
         .iter()
-        .map(|s| SequenceInfo {
-            sequence: s.name.clone(),
-            split: s.split.name(),
-            frames: s.len(),
-            first_frame: s.frames[0].name.clone(),
-            last_frame: s.frames[s.len() - 1].name.clone(),
-            path_length_m: s.path_length_m(),
-            fields: field_list(&s.fields),
+        .map(|s| {
+            let mut dts: Vec<f64> = s
+                .frames
+                .windows(2)
+                .map(|w| w[1].time_s - w[0].time_s)
+                .collect();
+            dts.sort_by(f64::total_cmp);
+            let (lo, hi) = z_ranges.get(&s.name).copied().unwrap_or((0.0, 0.0));
+            SequenceInfo {
+                sequence: s.name.clone(),
+                split: s.split.name(),
+                frames: s.len(),
+                first_frame: s.frames[0].name.clone(),
+                last_frame: s.frames[s.len() - 1].name.clone(),
+                path_length_m: s.path_length_m(),
+                fields: field_list(&s.fields),
+                z_span_m: if hi >= lo { hi - lo } else { 0.0 },
+                rate_hz: 1.0 / dts[dts.len() / 2],
+                max_gap_s: dts[dts.len() - 1],
+            }
         })
         .collect();
     Ok(InspectReport {
@@ -112,6 +153,7 @@ fn vod_frames(
     set: &SequenceSet,
     preprocess: &PreprocessConfig,
     acc: &mut StatsAccumulator,
+    z_ranges: &mut ZRanges,
 ) -> Result<Vec<FrameInfo>> {
     let owner: std::collections::HashMap<&str, &str> = set
         .sequences
@@ -130,6 +172,9 @@ fn vod_frames(
         acc.add_frame(&raw, &cropped, None);
         let name = VodRoot::frame_name(id);
         let sequence = owner.get(name.as_str()).map(|s| s.to_string());
+        if let Some(seq) = &sequence {
+            add_z(z_ranges, seq, &raw);
+        }
         out.push(frame_info(
             name,
             sequence,
@@ -145,11 +190,13 @@ fn folder_frames(
     set: &SequenceSet,
     preprocess: &PreprocessConfig,
     acc: &mut StatsAccumulator,
+    z_ranges: &mut ZRanges,
 ) -> Result<Vec<FrameInfo>> {
     let mut out = Vec::new();
     for seq in &set.sequences {
         for (k, frame) in seq.frames.iter().enumerate() {
             let raw = seq.read_frame(k)?;
+            add_z(z_ranges, &seq.name, &raw);
             let cropped = preprocess.crop(&raw, frame.calib.as_deref());
             acc.add_frame(&raw, &cropped, None);
             out.push(frame_info(
@@ -234,14 +281,42 @@ impl InspectReport {
         }
         let _ = writeln!(
             out,
-            "\n{} sequences:\n| sequence | split | frames | first | last | path (m) |\n|---|---|---|---|---|---|",
+            "\n{} sequences:\n| sequence | split | frames | first | last | path (m) | rate (Hz) | longest gap (s) | elevation |\n|---|---|---|---|---|---|---|---|---|",
             self.sequences.len()
         );
         for s in &self.sequences {
+            let elevation = if s.has_no_elevation() {
+                "none (2-D: z is constant)".to_owned()
+            } else {
+                format!("z span {:.1} m", s.z_span_m)
+            };
             let _ = writeln!(
                 out,
-                "| {} | {} | {} | {} | {} | {:.1} |",
-                s.sequence, s.split, s.frames, s.first_frame, s.last_frame, s.path_length_m
+                "| {} | {} | {} | {} | {} | {:.1} | {:.2} | {:.3} | {} |",
+                s.sequence,
+                s.split,
+                s.frames,
+                s.first_frame,
+                s.last_frame,
+                s.path_length_m,
+                s.rate_hz,
+                s.max_gap_s,
+                elevation
+            );
+        }
+        let flat: Vec<&str> = self
+            .sequences
+            .iter()
+            .filter(|s| s.has_no_elevation())
+            .map(|s| s.sequence.as_str())
+            .collect();
+        if !flat.is_empty() {
+            let _ = writeln!(
+                out,
+                "note: {} of {} sequences have no elevation ({}): a 2-D sensor; z, roll and pitch cannot be observed from them",
+                flat.len(),
+                self.sequences.len(),
+                flat.join(", ")
             );
         }
         for c in &self.cuts {

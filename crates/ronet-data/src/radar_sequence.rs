@@ -5,6 +5,7 @@
 //! <seq>/frames/NNNNNN.bin  float32 LE, len(fields) values per point
 //! <seq>/poses.txt          KITTI 3x4 row-major per line: pose of frame k in frame 0
 //! <seq>/calib.txt          optional KITTI-style calib (P2, Tr_velo_to_cam) enabling the FoV crop
+//! <seq>/timestamps.txt     optional: the time of each frame in seconds, one per line, increasing
 //! ```
 
 use std::path::{Path, PathBuf};
@@ -108,6 +109,54 @@ impl RadarSequenceDir {
             });
         }
         Ok(poses)
+    }
+
+    pub fn timestamps_path(&self) -> PathBuf {
+        self.dir.join("timestamps.txt")
+    }
+
+    /// The time of each frame in seconds: `timestamps.txt` when the folder has one (one number per
+    /// frame of `sequence.toml`, finite and strictly increasing), else `k / frame_rate_hz`.
+    pub fn read_times(&self) -> Result<Vec<f64>> {
+        let path = self.timestamps_path();
+        if !path.is_file() {
+            let rate = self.meta.frame_rate_hz;
+            return Ok((0..self.meta.frames).map(|k| k as f64 / rate).collect());
+        }
+        let text = std::fs::read_to_string(&path).map_err(|e| DataError::io(&path, e))?;
+        let bad = |message: String| DataError::MalformedTimestamps {
+            path: path.clone(),
+            message,
+        };
+        let mut times = Vec::with_capacity(self.meta.frames);
+        for (i, line) in text.lines().enumerate() {
+            let line = line.trim();
+            if line.is_empty() {
+                continue;
+            }
+            let t: f64 = line
+                .parse()
+                .ok()
+                .filter(|t: &f64| t.is_finite())
+                .ok_or_else(|| bad(format!("line {}: `{line}` is not a time in seconds", i + 1)))?;
+            if let Some(&prev) = times.last()
+                && t <= prev
+            {
+                return Err(bad(format!(
+                    "line {}: {t} does not come after {prev}; times must increase",
+                    i + 1
+                )));
+            }
+            times.push(t);
+        }
+        if times.len() != self.meta.frames {
+            return Err(bad(format!(
+                "{} times for the {} frames of sequence.toml",
+                times.len(),
+                self.meta.frames
+            )));
+        }
+        Ok(times)
     }
 
     /// `calib.txt` if the folder has one.

@@ -17,6 +17,13 @@ use crate::vod::{Calib, VodRoot};
 /// The largest plausible motion between consecutive frames; a bigger step splits the sequence.
 pub const MAX_STEP_M: f64 = 3.0;
 pub const MAX_STEP_DEG: f64 = 15.0;
+/// A time gap between consecutive frames of more than this many times the sequence's median
+/// spacing splits it like a missing frame (a short drop-out, e.g. nuScenes' 0.16 s at 13 Hz, is
+/// bridged with the real dt instead).
+pub const MAX_GAP_FACTOR: f64 = 2.5;
+/// The frame rate of VoD's radar (and of the synthetic VoD trees), which store no timestamps: frame
+/// `id` is at `id / VOD_FRAME_RATE_HZ` seconds.
+pub const VOD_FRAME_RATE_HZ: f64 = 13.0;
 
 /// One frame of a sequence: where its points are and how they map into the camera.
 #[derive(Debug, Clone)]
@@ -26,6 +33,9 @@ pub struct FrameRef {
     pub radar_path: PathBuf,
     /// Camera calibration for the FoV crop; `None` where the source has none (already cropped data).
     pub calib: Option<Arc<Calib>>,
+    /// When the scan was taken, in seconds (`timestamps.txt` of a radar-sequence folder, else the
+    /// frame's index over the nominal frame rate).
+    pub time_s: f64,
 }
 
 /// Consecutive frames with poses: `poses[k]` is radar frame k in radar frame 0 (`first_from_radar_k`).
@@ -89,6 +99,14 @@ pub enum SplitReason {
     },
     /// The crop left frame `frame` without a point.
     EmptyAfterCrop { frame: String },
+    /// No scan for `gap_s` seconds between frames `from` and `to`, more than [`MAX_GAP_FACTOR`]
+    /// times the sequence's median spacing `median_s`.
+    TimeGap {
+        from: String,
+        to: String,
+        gap_s: f64,
+        median_s: f64,
+    },
 }
 
 /// One place where a sequence was cut instead of bridged.
@@ -134,6 +152,17 @@ impl std::fmt::Display for SequenceCut {
             SplitReason::EmptyAfterCrop { frame } => write!(
                 f,
                 "{}: frame {frame} has no point left after the crop; sequence split there",
+                self.sequence
+            ),
+            SplitReason::TimeGap {
+                from,
+                to,
+                gap_s,
+                median_s,
+            } => write!(
+                f,
+                "{}: no scan for {gap_s:.3} s from frame {from} to {to} (more than \
+                 {MAX_GAP_FACTOR}x the median spacing of {median_s:.4} s); sequence split there",
                 self.sequence
             ),
         }
@@ -184,6 +213,8 @@ impl SequenceSet {
                 name: &seq.name,
                 split: seq.split,
                 fields: &seq.fields,
+                // The gaps were cut when the sequence was built.
+                median_spacing_s: None,
             };
             sequences.extend(split_runs(run, slots, &mut self.cuts));
         }
@@ -225,6 +256,25 @@ struct Run<'a> {
     name: &'a str,
     split: Split,
     fields: &'a [Field],
+    /// The median time between consecutive frames (adjacent slots both on disk), which
+    /// [`MAX_GAP_FACTOR`] times cuts at; `None` with fewer than two such frames.
+    median_spacing_s: Option<f64>,
+}
+
+/// The median time between consecutive slots that are both usable.
+fn median_spacing(slots: &[Slot]) -> Option<f64> {
+    let mut dts: Vec<f64> = slots
+        .windows(2)
+        .filter_map(|w| match (&w[0], &w[1]) {
+            (Ok(a), Ok(b)) => Some(b.frame.time_s - a.frame.time_s),
+            _ => None,
+        })
+        .collect();
+    if dts.is_empty() {
+        return None;
+    }
+    dts.sort_by(f64::total_cmp);
+    Some(dts[dts.len() / 2])
 }
 
 /// Splits runs of frames at missing frames and implausible pose steps. Runs shorter than two frames
@@ -234,6 +284,7 @@ fn split_runs(run: Run<'_>, frames: Vec<Slot>, cuts: &mut Vec<SequenceCut>) -> V
         name,
         split,
         fields,
+        median_spacing_s,
     } = run;
     let mut runs: Vec<Vec<Candidate>> = vec![Vec::new()];
     let mut previous_missing = false;
@@ -278,6 +329,21 @@ fn split_runs(run: Run<'_>, frames: Vec<Slot>, cuts: &mut Vec<SequenceCut>) -> V
         previous_missing = false;
         let run = runs.last_mut().expect("runs is never empty");
         if let Some(prev) = run.last() {
+            let gap_s = c.frame.time_s - prev.frame.time_s;
+            if let Some(median_s) = median_spacing_s.filter(|m| gap_s > MAX_GAP_FACTOR * m) {
+                cuts.push(SequenceCut {
+                    sequence: name.to_owned(),
+                    reason: SplitReason::TimeGap {
+                        from: prev.frame.name.clone(),
+                        to: c.frame.name.clone(),
+                        gap_s,
+                        median_s,
+                    },
+                });
+                runs.push(Vec::new());
+                runs.last_mut().expect("runs is never empty").push(c);
+                continue;
+            }
             let step = inverse(&prev.world_from_radar) * c.world_from_radar;
             let (step_m, step_deg) = (
                 translation(&step).norm(),
@@ -352,6 +418,7 @@ pub fn vod_sequences(root: &VodRoot, table: &ClipTable) -> Result<SequenceSet> {
                     name: VodRoot::frame_name(id),
                     radar_path: root.radar_path(id),
                     calib: Some(calib),
+                    time_s: f64::from(id) / VOD_FRAME_RATE_HZ,
                 },
             }));
         }
@@ -359,6 +426,7 @@ pub fn vod_sequences(root: &VodRoot, table: &ClipTable) -> Result<SequenceSet> {
             name: &clip.name,
             split: clip.split,
             fields: &Field::VOD,
+            median_spacing_s: median_spacing(&frames),
         };
         set.sequences.extend(split_runs(run, frames, &mut set.cuts));
     }
@@ -368,9 +436,10 @@ pub fn vod_sequences(root: &VodRoot, table: &ClipTable) -> Result<SequenceSet> {
 /// Builds the sequences of one radar-sequence folder (§2.3).
 pub fn folder_sequences(dir: &RadarSequenceDir, set: &mut SequenceSet) -> Result<()> {
     let poses = dir.read_poses()?;
+    let times = dir.read_times()?;
     let calib = dir.read_calib()?.map(Arc::new);
     let mut frames = Vec::with_capacity(poses.len());
-    for (k, pose) in poses.into_iter().enumerate() {
+    for (k, (pose, time_s)) in poses.into_iter().zip(times).enumerate() {
         let path = dir.frame_path(k);
         if !path.is_file() {
             frames.push(Err(Unusable::Missing(RadarSequenceDir::frame_name(k))));
@@ -382,6 +451,7 @@ pub fn folder_sequences(dir: &RadarSequenceDir, set: &mut SequenceSet) -> Result
                 name: RadarSequenceDir::frame_name(k),
                 radar_path: path,
                 calib: calib.clone(),
+                time_s,
             },
         }));
     }
@@ -389,6 +459,7 @@ pub fn folder_sequences(dir: &RadarSequenceDir, set: &mut SequenceSet) -> Result
         name: &dir.meta.name,
         split: dir.meta.split,
         fields: &dir.fields,
+        median_spacing_s: median_spacing(&frames),
     };
     set.sequences.extend(split_runs(run, frames, &mut set.cuts));
     Ok(())

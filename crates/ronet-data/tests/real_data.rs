@@ -125,3 +125,51 @@ fn vod_real_xyz_clips_load_with_their_frame_counts() {
     let pair = data.pair(0, 0).unwrap();
     assert_eq!(pair.source.positions.len(), 256);
 }
+
+/// The real Doppler sequences (issue 18): the 2-D sensors are reported as such, their real scan
+/// times are read (nuScenes drops scans, bridged: no sequence is split), and v_r is present.
+#[test]
+fn doppler_real_sequences_are_2d_with_real_times() {
+    let Some(root) = shared_data("doppler-real") else {
+        return;
+    };
+    let set = load_sequences(&root).unwrap();
+    assert!(set.cuts.is_empty(), "{:?}", set.cuts);
+    assert_eq!(set.sequences.len(), 7);
+    for seq in &set.sequences {
+        assert!(seq.fields.contains(&Field::VR), "{}", seq.name);
+        let dts: Vec<f64> = seq
+            .frames
+            .windows(2)
+            .map(|w| w[1].time_s - w[0].time_s)
+            .collect();
+        let max = dts.iter().copied().fold(0.0, f64::max);
+        let min = dts.iter().copied().fold(f64::INFINITY, f64::min);
+        assert!(min > 0.05 && max < 0.2, "{}: dt {min}..{max}", seq.name);
+    }
+    // nuScenes scene-0061 drops scans: its longest gap is about twice its spacing.
+    let nus = &set.sequences[0];
+    assert_eq!(nus.name, "nus_0061_front");
+    let gaps: Vec<f64> = nus
+        .frames
+        .windows(2)
+        .map(|w| w[1].time_s - w[0].time_s)
+        .collect();
+    assert!(gaps.iter().any(|&g| g > 0.12), "{gaps:?}");
+
+    let out = Command::new(env!("CARGO_BIN_EXE_ronet-data"))
+        .arg("inspect")
+        .arg(&root)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    assert!(
+        text.contains("7 of 7 sequences have no elevation"),
+        "{text}"
+    );
+    assert!(
+        text.contains("| rs105_radar2 |") && text.contains("none (2-D"),
+        "{text}"
+    );
+}

@@ -280,6 +280,7 @@ fn a_frame_the_crop_empties_splits_the_sequence() {
     let data = ronet_data::DataConfig {
         root: dir.path().to_owned(),
         train: ronet_data::SplitSelection::All,
+        train_sequences: Vec::new(),
         validation: vec!["s".into()],
         test: ronet_data::SplitSelection::Test,
     };
@@ -297,6 +298,63 @@ fn a_frame_the_crop_empties_splits_the_sequence() {
         .unwrap();
     assert_eq!(set.sequences[0].name, "t");
     assert!(set.cuts.is_empty());
+}
+
+/// `timestamps.txt` gives each frame its time; a drop-out of up to 2.5x the median spacing is
+/// bridged (the frames keep their real times), a longer one splits the sequence and is reported.
+#[test]
+fn timestamps_give_frame_times_and_long_gaps_split() {
+    let dir = tempfile::tempdir().unwrap();
+    let frames = vec![vec![[5.0f32, 0.0, 0.0]]; 8];
+    write_folder(dir.path(), "s", &straight_poses(8, 0.25), &frames);
+    // Without the file: k / frame_rate_hz.
+    let set = load_sequences(dir.path()).unwrap();
+    assert_eq!(set.sequences[0].frames[3].time_s, 3.0 / 13.0);
+    // 0.1 s spacing, a 0.2 s drop-out after frame 2 (bridged), a 0.3 s one after frame 5 (split).
+    let times = [10.0, 10.1, 10.2, 10.4, 10.5, 10.6, 10.9, 11.0];
+    let text: String = times.iter().map(|t| format!("{t}\n")).collect();
+    std::fs::write(dir.path().join("timestamps.txt"), text).unwrap();
+    let set = load_sequences(dir.path()).unwrap();
+    let parts: Vec<Vec<f64>> = set
+        .sequences
+        .iter()
+        .map(|s| s.frames.iter().map(|f| f.time_s).collect())
+        .collect();
+    assert_eq!(parts, [times[..6].to_vec(), times[6..].to_vec()]);
+    assert_eq!(set.cuts.len(), 1);
+    let SplitReason::TimeGap {
+        gap_s, median_s, ..
+    } = set.cuts[0].reason
+    else {
+        panic!("{:?}", set.cuts)
+    };
+    assert!((gap_s - 0.3).abs() < 1e-9 && (median_s - 0.1).abs() < 1e-9);
+    let said = set.cuts[0].to_string();
+    assert!(said.contains("000005") && said.contains("000006"), "{said}");
+}
+
+#[test]
+fn malformed_timestamps_name_the_file_and_line() {
+    for (text, expected) in [
+        ("0.0\n0.1\nabc\n", "line 3"),
+        ("0.0\n0.1\n0.1\n", "line 3"),
+        ("0.0\n0.2\n0.1\n", "line 3"),
+        ("0.0\ninf\n0.2\n", "line 2"),
+        ("0.0\n0.1\n", "2 times for the 3 frames"),
+    ] {
+        let dir = folder_with_edit("poses.txt", |t| t.to_owned());
+        std::fs::write(dir.path().join("timestamps.txt"), text).unwrap();
+        let err = load_sequences(dir.path()).unwrap_err();
+        assert!(
+            matches!(err, DataError::MalformedTimestamps { .. }),
+            "{err:?}"
+        );
+        let said = err.to_string();
+        assert!(
+            said.contains("timestamps.txt") && said.contains(expected),
+            "{text:?}: {said}"
+        );
+    }
 }
 
 /// A three-frame radar-sequence folder whose `file` is rewritten by `edit`.

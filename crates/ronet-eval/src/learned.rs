@@ -102,6 +102,7 @@ pub fn evaluate_checkpoint(
                 name: s.name.clone(),
                 gt: s.poses.clone(),
                 estimates: Vec::new(),
+                times: Some(s.frames.iter().map(|f| f.time_s).collect()),
             })
             .collect();
         (Vec::new(), tracks)

@@ -22,6 +22,6 @@ pub mod report;
 pub mod trajectory;
 
 pub use error::{EvalError, Result};
-pub use metric::{Alignment, Averaging, Preset, Protocol};
+pub use metric::{Alignment, Averaging, Preset, Protocol, RotationForm};
 pub use report::{EvalOptions, MethodReport, Report, SequenceInput, evaluate};
 pub use trajectory::{Trajectory, TrajectoryFormat};

@@ -4,8 +4,9 @@
 //! first index with `dist[l] > dist[f] + len` (`dist` = cumulative ground-truth path length); the
 //! segment is skipped if there is none, or if the estimate has no pose `l`. Then
 //! `E = inv(inv(P_est[f]) · P_est[l]) · (inv(P_gt[f]) · P_gt[l])`, `t_err = ‖E_t‖ / len` (m/m) and
-//! `r_err = acos(clamp((tr(E_R) − 1) / 2, −1, 1)) / len` (rad/m, reported in deg/m; computed in the
-//! equivalent atan2 form, see [`relative_error`]).
+//! `r_err = acos(clamp((tr(E_R) − 1) / 2, −1, 1)) / len` (rad/m, reported in deg/m), every inverse a
+//! general 4×4 inverse of the matrices as read, as the paper's evaluation tool computes them
+//! ([`RotationForm::Tool`]); [`RotationForm::Rigid`] is the accurate form for exact rotations.
 
 use nalgebra::Vector3;
 use ronet_data::geometry::{Pose, inverse, rotation, transform_vector, translation};
@@ -51,6 +52,42 @@ pub enum Preset {
     Kitti,
 }
 
+/// How a segment's error `E = inv(Δ_est) · Δ_gt` is computed.
+///
+/// Trajectories stored as text are rounded (KITTI files usually to 6 digits), so their rotation
+/// blocks are not exactly orthonormal, and the two forms differ: a block scaled by `1 + ε` gives the
+/// tool form an angle of about `√(3ε)` (1.7e-3 rad for ε = 1e-6) where the rigid form gives 0. On
+/// the authors' published trajectories the difference is up to 0.5 % of r_rel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum RotationForm {
+    /// The paper's tool (`evaluation_delft.py`) and the KITTI devkit: `inv` a general 4×4 inverse,
+    /// `acos(clamp((E₀₀ + E₁₁ + E₂₂ − 1) / 2))` and `‖E_t‖` on the raw entries (in double precision;
+    /// the devkit's C++ takes the angle in single precision).
+    #[default]
+    Tool,
+    /// `E_R = R_estᵀ R_gt`, `E_t = R_estᵀ (t_gt − t_est)`, the angle in the atan2 form: the same for
+    /// exact rotations, accurate near zero and exactly 0 for equal deltas.
+    Rigid,
+}
+
+impl RotationForm {
+    pub fn name(self) -> &'static str {
+        match self {
+            RotationForm::Tool => "tool",
+            RotationForm::Rigid => "rigid",
+        }
+    }
+
+    /// Translation (m) and rotation angle (rad) of `E = inv(delta_est) · delta_gt`.
+    pub fn error(self, delta_est: &Pose, delta_gt: &Pose) -> (f64, f64) {
+        match self {
+            RotationForm::Tool => tool_error(delta_est, delta_gt),
+            RotationForm::Rigid => relative_error(delta_est, delta_gt),
+        }
+    }
+}
+
 /// Everything that defines the metric; written to `protocol.toml` beside every result.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -61,6 +98,9 @@ pub struct Protocol {
     pub step_frames: usize,
     pub averaging: Averaging,
     pub ate_alignment: Alignment,
+    /// Absent from protocol files written before it existed: the tool's form, as the presets.
+    #[serde(default)]
+    pub rotation_form: RotationForm,
 }
 
 impl Protocol {
@@ -72,6 +112,7 @@ impl Protocol {
                 step_frames: 13,
                 averaging: Averaging::SequenceMean,
                 ate_alignment: Alignment::Se3,
+                rotation_form: RotationForm::Tool,
             },
             Preset::Kitti => Protocol {
                 preset: "kitti".into(),
@@ -79,6 +120,7 @@ impl Protocol {
                 step_frames: 10,
                 averaging: Averaging::Pooled,
                 ate_alignment: Alignment::Se3,
+                rotation_form: RotationForm::Tool,
             },
         }
     }
@@ -136,7 +178,17 @@ pub struct Segment {
     pub r_err: f64,
 }
 
-/// Translation (m) and rotation angle (rad) of `E = inv(delta_est) · delta_gt`.
+/// [`RotationForm::Tool`]: `E = inv(delta_est) · delta_gt` with the general inverse,
+/// `(‖E_t‖, acos(clamp((E₀₀ + E₁₁ + E₂₂ − 1) / 2, −1, 1)))`. A singular `delta_est` (no inverse)
+/// falls back to the rigid inverse.
+pub fn tool_error(delta_est: &Pose, delta_gt: &Pose) -> (f64, f64) {
+    let e = inverse(delta_est) * delta_gt;
+    let d = 0.5 * (e[(0, 0)] + e[(1, 1)] + e[(2, 2)] - 1.0);
+    (translation(&e).norm(), d.clamp(-1.0, 1.0).acos())
+}
+
+/// [`RotationForm::Rigid`]: translation (m) and rotation angle (rad) of
+/// `E = inv(delta_est) · delta_gt`.
 ///
 /// With rotations `R_e`, `R_g` this is `E_R = R_eᵀ R_g`, `E_t = R_eᵀ (t_g − t_e)`, and the angle is
 /// `atan2(‖vee(E_R − E_Rᵀ)‖ / 2, (tr E_R − 1) / 2)`: the same value as the devkit's
@@ -178,7 +230,9 @@ pub fn segments(gt: &[Pose], est: &[Pose], protocol: &Protocol) -> Vec<Segment> 
             if last >= gt.len() || last >= est.len() {
                 continue;
             }
-            let (t, r) = relative_error(&(est_inv * est[last]), &(gt_inv * gt[last]));
+            let (t, r) = protocol
+                .rotation_form
+                .error(&(est_inv * est[last]), &(gt_inv * gt[last]));
             out.push(Segment {
                 first,
                 last,

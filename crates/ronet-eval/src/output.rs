@@ -19,6 +19,8 @@ pub struct SequenceTracks {
     pub gt: Vec<Pose>,
     /// (method, estimated poses)
     pub estimates: Vec<(String, Vec<Pose>)>,
+    /// Each frame's time in seconds where known (the data's scan times): the TUM files carry them.
+    pub times: Option<Vec<f64>>,
 }
 
 /// Frame rate used for TUM timestamps of trajectories without their own.
@@ -42,11 +44,12 @@ pub fn results_markdown(rows: &[MethodReport]) -> String {
     if let Some(first) = rows.first() {
         let p = &first.report.protocol;
         out.push_str(&format!(
-            "Protocol `{}`: segments {:?} m, first frames every {}, averaging {}; t_rel in m/m, r_rel in deg/m.\n\n",
+            "Protocol `{}`: segments {:?} m, first frames every {}, averaging {}, rotation form {}; t_rel in m/m, r_rel in deg/m.\n\n",
             p.preset,
             p.segment_lengths_m,
             p.step_frames,
-            p.averaging.name()
+            p.averaging.name(),
+            p.rotation_form.name()
         ));
     }
     out.push_str(&markdown_table(rows));
@@ -106,7 +109,14 @@ pub fn write_outputs(
     }
     for seq in tracks {
         for (method, poses) in &seq.estimates {
-            let traj = Trajectory::from_poses(poses.clone());
+            let traj = Trajectory {
+                poses: poses.clone(),
+                timestamps: seq
+                    .times
+                    .as_ref()
+                    .filter(|t| t.len() >= poses.len())
+                    .map(|t| t[..poses.len()].to_vec()),
+            };
             let texts = [
                 ("kitti", "txt", traj.to_kitti()),
                 ("tum", "tum", traj.to_tum(TUM_FRAME_RATE_HZ)),

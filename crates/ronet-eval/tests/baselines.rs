@@ -11,7 +11,7 @@ use ronet_eval::baselines::doppler::{
 };
 use ronet_eval::baselines::gicp::{GicpConfig, gicp};
 use ronet_eval::baselines::icp::{
-    Po2plConfig, Po2poConfig, icp_point_to_plane, icp_point_to_point,
+    Po2plConfig, Po2poConfig, Solution, icp_point_to_plane, icp_point_to_point,
 };
 use ronet_eval::baselines::kiss::{Kiss, KissConfig};
 use ronet_eval::baselines::ndt::{NdtConfig, ndt};
@@ -98,7 +98,7 @@ fn error(estimate: &Pose, truth: &Pose) -> (f64, f64) {
     (translation(&e).norm(), rotation_angle(&e).to_degrees())
 }
 
-type Register = fn(&Cloud, &Cloud, &Pose) -> Result<Pose, BaselineError>;
+type Register = fn(&Cloud, &Cloud, &Pose) -> Result<Solution, BaselineError>;
 
 fn methods() -> Vec<(&'static str, Register)> {
     vec![
@@ -119,7 +119,8 @@ fn every_method_recovers_a_known_transform() {
     let (s, t) = (Cloud::new(p.source.clone()), Cloud::new(p.target.clone()));
     for (name, register) in methods() {
         let est = register(&s, &t, &Pose::identity()).unwrap();
-        let (dt, dr) = error(&est, &p.truth);
+        assert!(est.unobservable.is_empty(), "{name}: {}", est.unobservable);
+        let (dt, dr) = error(&est.pose, &p.truth);
         // Stated tolerances: 2 cm and 0.1° on noise-free data from an identity guess.
         assert!(dt < 0.02 && dr < 0.1, "{name}: {dt:.4} m, {dr:.4} deg");
     }
@@ -130,7 +131,7 @@ fn methods_tolerate_noise_and_20_percent_outliers() {
     let p = pair(0.2, 0.05, 2);
     let (s, t) = (Cloud::new(p.source.clone()), Cloud::new(p.target.clone()));
     for (name, register) in methods() {
-        let est = register(&s, &t, &Pose::identity()).unwrap();
+        let est = register(&s, &t, &Pose::identity()).unwrap().pose;
         let (dt, dr) = error(&est, &p.truth);
         // Stated tolerances with 5 cm noise and 20 % clutter: 10 cm and 0.5°.
         assert!(dt < 0.10 && dr < 0.5, "{name}: {dt:.4} m, {dr:.4} deg");
@@ -157,9 +158,9 @@ fn kiss_tracks_a_constant_motion_with_outliers() {
                 0.0,
             );
         }
-        let step = kiss.push(&Cloud::new(frame)).unwrap();
+        let step = kiss.push(&Cloud::new(frame), k as f64 / 13.0).unwrap();
         if let Some(t) = step {
-            let (dt, dr) = error(&t, &inverse(&motion));
+            let (dt, dr) = error(&t.pose, &inverse(&motion));
             assert!(dt < 0.05 && dr < 0.2, "frame {k}: {dt:.4} m, {dr:.4} deg");
         }
         pose *= motion;
@@ -209,9 +210,11 @@ fn doppler_icp_recovers_the_transform() {
         &v,
         &v,
         &Pose::identity(),
+        1.0 / 13.0,
         &DopplerIcpConfig::default(),
     )
-    .unwrap();
+    .unwrap()
+    .pose;
     let (dt, dr) = error(&est, &p.truth);
     assert!(dt < 0.05 && dr < 0.5, "{dt:.4} m, {dr:.4} deg");
 }
@@ -221,6 +224,7 @@ fn frame(points: Vec<Vector3<f64>>) -> RadarFrame {
     RadarFrame {
         cloud: Cloud::new(points),
         radial_velocity: Some(vec![-1.0; n]),
+        time_s: 0.0,
     }
 }
 
@@ -273,4 +277,169 @@ fn degenerate_input_gives_an_error_or_the_constant_velocity_guess_never_nan() {
     let err =
         icp_point_to_point(&two, &two, &Pose::identity(), &Po2poConfig::default()).unwrap_err();
     assert!(err.to_string().contains("too few"), "{err}");
+}
+
+/// A drive at a constant 8 m/s along x with one dropped scan (0.1 s spacing, 0.2 s after frame 2):
+/// the Doppler methods integrate over the real 0.2 s, and a frame that cannot be registered after
+/// the drop-out gets the constant-velocity guess scaled to it (twice the last step).
+#[test]
+fn real_frame_times_set_the_doppler_integral_and_the_constant_velocity_guess() {
+    use ronet_eval::baselines::run::{FrameData, run_sequence};
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let world = scene(&mut rng);
+    let speed = 8.0;
+    let times = [0.0, 0.1, 0.2, 0.4, 0.5];
+    let frame = |t: f64| {
+        let radar_from_world = inverse(&pose_from_ypr(
+            Vector3::new(speed * t, 0.0, 0.0),
+            0.0,
+            0.0,
+            0.0,
+        ));
+        let points: Vec<Vector3<f64>> = world
+            .iter()
+            .map(|p| transform(&radar_from_world, p))
+            .collect();
+        // Static points seen from a radar moving at v: v_r = −r̂ · v.
+        let v = Vector3::new(speed, 0.0, 0.0);
+        let radial_velocity = Some(points.iter().map(|p| -p.normalize().dot(&v)).collect());
+        FrameData {
+            points,
+            radial_velocity,
+            time_s: t,
+        }
+    };
+    let frames: Vec<FrameData> = times.iter().map(|&t| frame(t)).collect();
+    let forward = |poses: &[Pose], k: usize| translation(&(inverse(&poses[k]) * poses[k + 1])).x;
+    for method in [Method::Doppler, Method::DopplerIcp] {
+        let run = run_sequence(method, &BaselineConfig::default(), &frames);
+        assert!(run.fallbacks.is_empty(), "{method:?}: {:?}", run.fallbacks);
+        for (k, dt) in [(1, 0.1), (2, 0.2), (3, 0.1)] {
+            let d = forward(&run.poses, k);
+            assert!(
+                (d - speed * dt).abs() < 0.02,
+                "{method:?} step {k}: {d} m over {dt} s"
+            );
+        }
+    }
+    // Frame 3 has too few points to register (the steps into and out of it fall back): the guess
+    // is the last registered step (0.1 s) scaled to 0.2 s, then to 0.1 s.
+    let mut frames = frames;
+    frames[3].points.truncate(2);
+    frames[3].radial_velocity = None;
+    let run = run_sequence(Method::IcpPo2po, &BaselineConfig::default(), &frames);
+    let fell_back: Vec<usize> = run.fallbacks.iter().map(|f| f.0).collect();
+    assert_eq!(fell_back, [3, 4], "{:?}", run.fallbacks);
+    for (k, dt) in [(2, 0.2), (3, 0.1)] {
+        let d = forward(&run.poses, k);
+        assert!((d - speed * dt).abs() < 0.02, "guess over {dt} s: {d} m");
+    }
+}
+
+/// `scene` flattened onto z = 0, as a 2-D radar sees it, and moved within the plane.
+fn planar_pair(seed: u64) -> Pair {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut world = scene(&mut rng);
+    // Drop the stacked pole points: a flat scan sees each pole once.
+    world.dedup_by(|a, b| (a.x - b.x).abs() < 1e-9 && (a.y - b.y).abs() < 1e-9);
+    for p in &mut world {
+        p.z = 0.0;
+    }
+    let motion = pose_from_ypr(Vector3::new(0.6, 0.05, 0.0), 1.5f64.to_radians(), 0.0, 0.0);
+    let truth = inverse(&motion);
+    let target = world.iter().map(|p| transform(&truth, p)).collect();
+    Pair {
+        source: world,
+        target,
+        truth,
+    }
+}
+
+/// Issue 18: on a planar scan the plane's normals leave the in-plane motion unobservable; ronet's
+/// point-to-plane takes line normals within the plane there, and recovers the motion at least as
+/// well as point-to-point; GICP likewise; nothing is NaN.
+#[test]
+fn planar_scans_are_registered_within_their_plane() {
+    let p = planar_pair(4);
+    let (s, t) = (Cloud::new(p.source.clone()), Cloud::new(p.target.clone()));
+    assert!(s.scan_plane().is_some());
+    let po2po = icp_point_to_point(&s, &t, &Pose::identity(), &Po2poConfig::default()).unwrap();
+    let (po2po_t, _) = error(&po2po.pose, &p.truth);
+    for (name, register) in methods() {
+        let est = register(&s, &t, &Pose::identity()).unwrap();
+        let (dt, dr) = error(&est.pose, &p.truth);
+        assert!(dt.is_finite() && dr.is_finite(), "{name}");
+        if name == "icp-po2pl" || name == "gicp" {
+            assert!(
+                dt <= po2po_t + 0.01 && dr < 0.2,
+                "{name}: {dt:.4} m, {dr:.4} deg (po2po {po2po_t:.4} m)"
+            );
+        }
+        // Nothing moves the estimate out of the scan's plane.
+        let z = translation(&est.pose).z;
+        assert!(z.abs() < 1e-6, "{name}: z = {z}");
+    }
+}
+
+/// A corridor: two walls along x (normals ±y only). Point-to-plane cannot see the motion along
+/// the corridor (nor z and pitch): it reports them and keeps them from the guess instead of fitting.
+#[test]
+fn a_corridor_keeps_the_unobservable_motion_from_the_guess() {
+    let mut walls = Vec::new();
+    for i in 0..60 {
+        for h in 0..4 {
+            let x = 2.0 + i as f64 * 0.8;
+            walls.push(Vector3::new(x, 4.0, 0.3 + 0.7 * h as f64));
+            walls.push(Vector3::new(x + 0.4, -4.0, 0.1 + 0.7 * h as f64));
+        }
+    }
+    let motion = pose_from_ypr(Vector3::new(0.6, 0.05, 0.0), 0.5f64.to_radians(), 0.0, 0.0);
+    let truth = inverse(&motion);
+    let target: Vec<Vector3<f64>> = walls.iter().map(|p| transform(&truth, p)).collect();
+    let (s, t) = (Cloud::new(walls), Cloud::new(target));
+    // The guess: the right lateral motion and yaw, 0.5 m forward instead of 0.6.
+    let guess = inverse(&pose_from_ypr(
+        Vector3::new(0.5, 0.05, 0.0),
+        0.5f64.to_radians(),
+        0.0,
+        0.0,
+    ));
+    let est = icp_point_to_plane(&s, &t, &guess, &Po2plConfig::default()).unwrap();
+    assert!(est.unobservable.contains("x"), "{}", est.unobservable);
+    let forward = -translation(&est.pose).x;
+    assert!(
+        (forward - 0.5).abs() < 0.02,
+        "kept {forward} m forward, the guess had 0.5"
+    );
+    let lateral = translation(&(inverse(&est.pose) * truth)).y;
+    assert!(
+        lateral.abs() < 0.01,
+        "the observable lateral motion is fitted: {lateral}"
+    );
+    // Through the odometer the degeneracy is reported with the step.
+    let cfg = BaselineConfig::default();
+    let mut odo = odometer(Method::IcpPo2pl, &cfg);
+    assert!(odo.push(frame(s.points.clone())).is_none());
+    let step = odo.push(frame(t.points.clone())).unwrap();
+    assert!(
+        step.fallback.is_none() && step.unobservable.contains("x"),
+        "{step:?}"
+    );
+}
+
+/// Collinear points (a fence): the rotation about the line is unobservable for point-to-point;
+/// reported, finite, and the motion along the fence's normal is still fitted.
+#[test]
+fn a_collinear_scan_reports_the_rotation_about_its_line() {
+    let fence: Vec<Vector3<f64>> = (0..40)
+        .map(|i| Vector3::new(3.0 + i as f64 * 0.5, 3.0, 0.5))
+        .collect();
+    let truth = inverse(&pose_from_ypr(Vector3::new(0.0, 0.2, 0.0), 0.0, 0.0, 0.0));
+    let target: Vec<Vector3<f64>> = fence.iter().map(|p| transform(&truth, p)).collect();
+    let (s, t) = (Cloud::new(fence), Cloud::new(target));
+    let est = icp_point_to_point(&s, &t, &Pose::identity(), &Po2poConfig::default()).unwrap();
+    assert!(!est.unobservable.is_empty());
+    assert!(est.pose.iter().all(|v| v.is_finite()));
+    let lateral = translation(&est.pose).y;
+    assert!((lateral + 0.2).abs() < 0.01, "{lateral}");
 }

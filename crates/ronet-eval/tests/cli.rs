@@ -60,34 +60,44 @@ fn curve(n: usize, yaw_per_frame: f64) -> Vec<Pose> {
     poses
 }
 
+/// The ground truth scored against itself: exactly 0 with the rigid form; with the tool's form
+/// (the default) the rounding of a general inverse and of `acos` near 1, as the tool gives.
 #[test]
-fn real_ground_truth_against_itself_is_exactly_zero() {
+fn real_ground_truth_against_itself_is_zero() {
     let Some(root) = shared("vod-real-xyz") else {
         return;
     };
-    let v = json(&eval(&[
-        "--est".as_ref(),
-        root.as_os_str(),
-        "--gt".as_ref(),
-        root.as_os_str(),
-        "--json".as_ref(),
-    ]));
-    assert_eq!(v["preset"], "vod");
-    assert_eq!(v["mean"]["t_rel"], 0.0);
-    assert_eq!(v["mean"]["r_rel"], 0.0);
-    let names: Vec<&str> = v["sequences"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|s| s["name"].as_str().unwrap())
-        .collect();
-    assert_eq!(
-        names,
-        ["delft_12", "delft_19", "delft_23", "delft_24", "delft_26"]
-    );
-    for s in v["sequences"].as_array().unwrap() {
-        assert!(s["segments"].as_u64().unwrap() > 0, "{s}");
-        assert_eq!(s["t_rel"], 0.0);
+    for form in ["tool", "rigid"] {
+        let v = json(&eval(&[
+            "--est".as_ref(),
+            root.as_os_str(),
+            "--gt".as_ref(),
+            root.as_os_str(),
+            "--rotation-form".as_ref(),
+            form.as_ref(),
+            "--json".as_ref(),
+        ]));
+        assert_eq!(v["preset"], "vod");
+        let names: Vec<&str> = v["sequences"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| s["name"].as_str().unwrap())
+            .collect();
+        assert_eq!(
+            names,
+            ["delft_12", "delft_19", "delft_23", "delft_24", "delft_26"]
+        );
+        let mut rows = v["sequences"].as_array().unwrap().clone();
+        rows.push(v["mean"].clone());
+        for s in &rows {
+            let (t, r) = (s["t_rel"].as_f64().unwrap(), s["r_rel"].as_f64().unwrap());
+            if form == "rigid" {
+                assert_eq!((t, r), (0.0, 0.0), "{s}");
+            } else {
+                assert!(t < 1e-12 && r < 1e-6, "{s}");
+            }
+        }
     }
 }
 

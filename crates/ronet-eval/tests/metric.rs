@@ -48,8 +48,20 @@ fn identical_trajectories_score_exactly_zero() {
             )
         })
         .collect();
+    // The tool's acos form gives ~1e-9 rad/m where the deltas are equal up to rounding (as the
+    // tool does); the rigid form gives exactly 0.
     let r = one("s", &gt, &gt, &vod());
     assert!(r.sequences[0].segments > 50);
+    assert!(
+        r.mean.t_rel.unwrap() < 1e-12 && r.mean.r_rel.unwrap() < 1e-6,
+        "{:?}",
+        r.mean
+    );
+    let rigid = Protocol {
+        rotation_form: ronet_eval::RotationForm::Rigid,
+        ..vod()
+    };
+    let r = one("s", &gt, &gt, &rigid);
     assert_eq!((r.mean.t_rel, r.mean.r_rel), (Some(0.0), Some(0.0)));
 }
 
@@ -153,8 +165,13 @@ fn perturbing_one_relative_pose_changes_only_the_segments_that_contain_it() {
     let k0 = 200;
     let kick = pose_from_ypr(Vector3::new(0.2, -0.1, 0.0), 0.02, 0.0, 0.0);
     let est = perturbed(&gt, |k, t| if k == k0 { t * kick } else { t });
-    let base = segments(&gt, &gt, &vod());
-    let hit = segments(&gt, &est, &vod());
+    // The rigid form: exactly unchanged outside (the tool's acos form moves by ~1e-9 there).
+    let rigid = Protocol {
+        rotation_form: ronet_eval::RotationForm::Rigid,
+        ..vod()
+    };
+    let base = segments(&gt, &gt, &rigid);
+    let hit = segments(&gt, &est, &rigid);
     assert_eq!(base.len(), hit.len());
     let (mut inside, mut outside) = (0, 0);
     for (a, b) in base.iter().zip(&hit) {
@@ -318,4 +335,97 @@ fn invalid_protocols_are_rejected() {
     assert!(evaluate(&[], &p, &EvalOptions::default()).is_err());
     let p = vod();
     assert_eq!(toml::from_str::<Protocol>(&p.to_toml()).unwrap(), p);
+}
+
+/// A planar drive written as KITTI text with 6 decimals: each rotation block becomes
+/// `[[c', −s', 0], [s', c', 0], [0, 0, 1]]` with `c'`, `s'` the rounded cos and sin of the yaw, i.e.
+/// `ρ · Rot(θ')` in the plane (`ρ = √(c'² + s'²)`, `θ' = atan2(s', c')`). For a segment from `f` to
+/// `l` against the exact ground truth, with `δ = (θ_l − θ_f) − (θ'_l − θ'_f)`, the hand computation
+/// gives: the tool's form (general inverse, acos of the raw trace) `acos(clamp((ρ_f / ρ_l) · cos δ))`,
+/// the rigid form `|δ|` (the scales cancel).
+#[test]
+fn rounded_text_rotations_get_the_tools_rotation_error() {
+    use ronet_eval::RotationForm;
+    let yaw = |k: usize| 0.0173 * k as f64 + 0.3 * (0.05 * k as f64).sin();
+    let gt: Vec<Pose> = (0..400)
+        .map(|k| {
+            let k_f = k as f64;
+            pose_from_ypr(
+                Vector3::new(k_f, 4.0 * (0.02 * k_f).sin(), 0.0),
+                yaw(k),
+                0.0,
+                0.0,
+            )
+        })
+        .collect();
+    let text: String = gt
+        .iter()
+        .map(|p| {
+            let row = |r: usize| (0..4).map(move |c| format!("{:.6}", p[(r, c)]));
+            (0..3).flat_map(row).collect::<Vec<_>>().join(" ") + "\n"
+        })
+        .collect();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("rounded.txt");
+    std::fs::write(&path, text).unwrap();
+    let est = Trajectory::read(&path, None).unwrap().poses;
+
+    let scale = |p: &Pose| p[(0, 0)].hypot(p[(1, 0)]);
+    let angle = |p: &Pose| p[(1, 0)].atan2(p[(0, 0)]);
+    let mut tool_rel = Vec::new();
+    let mut rigid_rel = Vec::new();
+    for form in [RotationForm::Tool, RotationForm::Rigid] {
+        let protocol = Protocol {
+            rotation_form: form,
+            ..vod()
+        };
+        let segs = segments(&gt, &est, &protocol);
+        assert!(segs.len() > 150, "{}", segs.len());
+        for s in &segs {
+            let (f, l) = (&est[s.first], &est[s.last]);
+            let delta = (yaw(s.last) - yaw(s.first)) - (angle(l) - angle(f));
+            let delta = delta.sin().atan2(delta.cos()); // the yaws wrap at ±π
+            let expected = match form {
+                RotationForm::Tool => (scale(f) / scale(l) * delta.cos()).clamp(-1.0, 1.0).acos(),
+                RotationForm::Rigid => delta.abs(),
+            };
+            let got = s.r_err * s.length_m;
+            // acos near 1 turns rounding of the trace (~1e-16) into ~1e-8 at an angle of 0.
+            assert!(
+                (got - expected).abs() < 5e-8,
+                "{form:?} {}..{}: {got:e} vs {expected:e}",
+                s.first,
+                s.last
+            );
+            match form {
+                RotationForm::Tool => tool_rel.push(s.r_err),
+                RotationForm::Rigid => rigid_rel.push(s.r_err),
+            }
+        }
+    }
+    // The rounding alone costs the tool's form far more than the rigid form.
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    assert!(
+        mean(&tool_rel) > 10.0 * mean(&rigid_rel),
+        "{} {}",
+        mean(&tool_rel),
+        mean(&rigid_rel)
+    );
+}
+
+#[test]
+fn both_presets_use_the_tools_form_and_old_protocol_files_still_read() {
+    use ronet_eval::RotationForm;
+    for preset in [Preset::Vod, Preset::Kitti] {
+        assert_eq!(Protocol::preset(preset).rotation_form, RotationForm::Tool);
+    }
+    let old = "preset = \"vod\"\nsegment_lengths_m = [20.0]\nstep_frames = 13\n\
+               averaging = \"sequence-mean\"\nate_alignment = \"se3\"\n";
+    let p: Protocol = toml::from_str(old).unwrap();
+    assert_eq!(p.rotation_form, RotationForm::Tool);
+    let rigid = Protocol {
+        rotation_form: RotationForm::Rigid,
+        ..vod()
+    };
+    assert!(rigid.to_toml().contains("rotation_form = \"rigid\""));
 }

@@ -34,7 +34,7 @@ use stats::{RealismStats, StatsAccumulator};
 use world::World;
 
 /// VoD's radar runs at about 13 Hz.
-pub const FRAME_RATE_HZ: f64 = 13.0;
+pub const FRAME_RATE_HZ: f64 = crate::sequence::VOD_FRAME_RATE_HZ;
 
 /// What to generate.
 #[derive(Debug, Clone, Serialize)]

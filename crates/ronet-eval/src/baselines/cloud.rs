@@ -79,6 +79,17 @@ impl Cloud {
             .collect()
     }
 
+    /// The normal of the plane every point lies on, for a planar scan (a 2-D sensor: z = 0), else
+    /// `None`: the spread across it is at most 1e-6 of the spread within it.
+    pub fn scan_plane(&self) -> Option<Vector3<f64>> {
+        if self.len() < 3 {
+            return None;
+        }
+        let (_, c) = mean_covariance(self.points.iter());
+        let (values, vectors) = sorted_eigen(&c);
+        (values[1] > 0.0 && values[0] <= 1e-6 * values[1]).then(|| vectors.column(0).into_owned())
+    }
+
     /// Mean and covariance of each point's `k` nearest neighbours (itself included).
     pub fn local_covariances(&self, k: usize) -> Vec<(Vector3<f64>, Matrix3<f64>)> {
         self.points
@@ -163,15 +174,21 @@ pub fn sorted_eigen(c: &Matrix3<f64>) -> (Vector3<f64>, Matrix3<f64>) {
 }
 
 /// A covariance with its eigenvalues floored at `min_ratio` of the largest (and at `min_abs`), so
-/// that its inverse exists; `plane_to_plane` replaces them by (ε, 1, 1) as GICP does.
+/// that its inverse exists; `plane_to_plane` replaces them by (ε, 1, 1) as GICP does. In a planar
+/// scan (`scan_plane`, a 2-D sensor) every neighbourhood is flat along the scan's normal, which
+/// says nothing about the scene: there the shape is the line within the scan plane, (1, ε, 1) for
+/// (scan normal, in-plane normal, line), so the registration sees the scene's structure.
 pub fn regularise(
     c: &Matrix3<f64>,
     min_ratio: f64,
     min_abs: f64,
     plane_to_plane: bool,
+    scan_plane: Option<&Vector3<f64>>,
 ) -> Matrix3<f64> {
     let (values, vectors) = sorted_eigen(c);
-    let v = if plane_to_plane {
+    let v = if plane_to_plane && scan_plane.is_some() {
+        Vector3::new(1.0, min_ratio, 1.0)
+    } else if plane_to_plane {
         Vector3::new(min_ratio, 1.0, 1.0)
     } else {
         let floor = (values[2] * min_ratio).max(min_abs);

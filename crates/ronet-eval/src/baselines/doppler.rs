@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use super::BaselineError;
 use super::cloud::Cloud;
-use super::icp::{Po2poConfig, gauss_newton, icp_point_to_point};
+use super::icp::{Po2poConfig, Solution, gauss_newton, icp_point_to_point};
 use super::solver::skew;
 
 /// Ego-velocity estimation parameters.
@@ -109,24 +109,12 @@ pub fn ego_velocity(
 }
 
 /// `doppler` parameters.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct DopplerConfig {
     pub velocity: VelocityConfig,
-    /// Frame interval for integrating velocity (VoD's radar runs at about 13 Hz).
-    pub frame_rate_hz: f64,
     /// The rotation comes from point-to-point ICP with these settings.
     pub icp: Po2poConfig,
-}
-
-impl Default for DopplerConfig {
-    fn default() -> Self {
-        Self {
-            velocity: VelocityConfig::default(),
-            frame_rate_hz: 13.0,
-            icp: Po2poConfig::default(),
-        }
-    }
 }
 
 /// `k_from_k+1` translation from the velocities of both frames: `d = dt · (v_k + R v_{k+1}) / 2`.
@@ -149,19 +137,25 @@ pub fn compose(target_from_source_rotation: &Matrix3<f64>, d: &Vector3<f64>) -> 
     inverse(&k_from_next)
 }
 
-/// `doppler`: rotation from ICP, translation from the two frames' Doppler velocities.
+/// `doppler`: rotation from ICP, translation from the two frames' Doppler velocities integrated
+/// over the `dt` seconds between the scans.
 pub fn doppler_step(
     source: &Cloud,
     target: &Cloud,
     v_k: &Vector3<f64>,
     v_next: &Vector3<f64>,
     guess: &Pose,
+    dt: f64,
     cfg: &DopplerConfig,
-) -> Result<Pose, BaselineError> {
+) -> Result<Solution, BaselineError> {
     let icp = icp_point_to_point(source, target, guess, &cfg.icp)?;
-    let r = rotation(&icp);
-    let d = doppler_translation(v_k, v_next, &r.transpose(), 1.0 / cfg.frame_rate_hz);
-    Ok(compose(&r, &d))
+    let r = rotation(&icp.pose);
+    let d = doppler_translation(v_k, v_next, &r.transpose(), dt);
+    // The translation is measured; only the rotation's directions can be unobservable.
+    Ok(Solution {
+        pose: compose(&r, &d),
+        unobservable: icp.unobservable.rotation_only(),
+    })
 }
 
 /// `doppler-icp` parameters.
@@ -169,7 +163,6 @@ pub fn doppler_step(
 #[serde(deny_unknown_fields, default)]
 pub struct DopplerIcpConfig {
     pub velocity: VelocityConfig,
-    pub frame_rate_hz: f64,
     pub icp: Po2poConfig,
     /// Weight of the Doppler translation prior, in units of one point correspondence per m².
     pub prior_weight: f64,
@@ -179,23 +172,23 @@ impl Default for DopplerIcpConfig {
     fn default() -> Self {
         Self {
             velocity: VelocityConfig::default(),
-            frame_rate_hz: 13.0,
             icp: Po2poConfig::default(),
             prior_weight: 400.0,
         }
     }
 }
 
-/// ICP started from, and pulled towards, the Doppler translation.
+/// ICP started from, and pulled towards, the Doppler translation over the `dt` seconds between
+/// the scans.
 pub fn doppler_icp_step(
     source: &Cloud,
     target: &Cloud,
     v_k: &Vector3<f64>,
     v_next: &Vector3<f64>,
     guess: &Pose,
+    dt: f64,
     cfg: &DopplerIcpConfig,
-) -> Result<Pose, BaselineError> {
-    let dt = 1.0 / cfg.frame_rate_hz;
+) -> Result<Solution, BaselineError> {
     let r = rotation(guess);
     let prior = compose(&r, &doppler_translation(v_k, v_next, &r.transpose(), dt));
     let t_prior = translation(&prior);

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use super::BaselineError;
 use super::cloud::{Cloud, regularise};
-use super::icp::{IterationConfig, gauss_newton};
+use super::icp::{IterationConfig, Solution, gauss_newton};
 use super::solver::point_jacobian;
 use super::transform;
 
@@ -60,6 +60,7 @@ pub fn sensor_covariance(
 }
 
 fn covariances(cloud: &Cloud, cfg: &GicpConfig) -> Vec<Matrix3<f64>> {
+    let plane = cloud.scan_plane();
     cloud
         .local_covariances(cfg.covariance_neighbors)
         .into_iter()
@@ -67,9 +68,10 @@ fn covariances(cloud: &Cloud, cfg: &GicpConfig) -> Vec<Matrix3<f64>> {
         .map(|((_, c), p)| {
             let mut cov = if cfg.plane_to_plane {
                 // The plane shape scaled by the neighbourhood's size, so units stay metres².
-                regularise(&c, cfg.epsilon, 1e-6, true) * (c.trace().max(1e-4) / 2.0)
+                regularise(&c, cfg.epsilon, 1e-6, true, plane.as_ref())
+                    * (c.trace().max(1e-4) / 2.0)
             } else {
-                regularise(&c, cfg.epsilon, 1e-4, false)
+                regularise(&c, cfg.epsilon, 1e-4, false, plane.as_ref())
             };
             if cfg.sensor_noise {
                 cov += sensor_covariance(p, cfg.range_noise_m, cfg.angle_noise_deg);
@@ -85,7 +87,7 @@ pub fn gicp(
     target: &Cloud,
     guess: &Pose,
     cfg: &GicpConfig,
-) -> Result<Pose, BaselineError> {
+) -> Result<Solution, BaselineError> {
     let cs = covariances(source, cfg);
     let ct = covariances(target, cfg);
     let it = &cfg.iteration;

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use super::BaselineError;
 use super::cloud::{Cloud, sorted_eigen};
-use super::solver::{NormalEquations, exp_se3, point_jacobian};
+use super::solver::{NormalEquations, Unobservable, exp_se3, point_jacobian};
 
 /// Robust kernel on the residual norm.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -67,14 +67,24 @@ impl Default for IterationConfig {
     }
 }
 
+/// A registration's result: the pose, and which directions the scans could not determine (left at
+/// the guess; empty when every direction was observable).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Solution {
+    pub pose: Pose,
+    pub unobservable: Unobservable,
+}
+
 /// Iterates `accumulate` (which fills the normal equations at the current estimate and returns the
-/// number of correspondences) until the increment is small.
+/// number of correspondences) until the increment is small; the unobservable directions are those
+/// of the last iteration.
 pub fn gauss_newton(
     guess: &Pose,
     cfg: &IterationConfig,
     mut accumulate: impl FnMut(&Pose, &mut NormalEquations) -> usize,
-) -> Result<Pose, BaselineError> {
+) -> Result<Solution, BaselineError> {
     let mut t = *guess;
+    let mut unobservable = Unobservable::default();
     for _ in 0..cfg.max_iterations {
         let mut ne = NormalEquations::default();
         let found = accumulate(&t, &mut ne);
@@ -84,7 +94,8 @@ pub fn gauss_newton(
                 needed: cfg.min_correspondences,
             });
         }
-        let delta = ne.step(1e-4);
+        let (delta, axes) = ne.step(1e-4);
+        unobservable = axes;
         if !delta.iter().all(|v| v.is_finite()) {
             return Err(BaselineError::NotFinite);
         }
@@ -97,7 +108,10 @@ pub fn gauss_newton(
             break;
         }
     }
-    Ok(t)
+    Ok(Solution {
+        pose: t,
+        unobservable,
+    })
 }
 
 /// Point-to-point parameters.
@@ -113,7 +127,7 @@ pub fn icp_point_to_point(
     target: &Cloud,
     guess: &Pose,
     cfg: &Po2poConfig,
-) -> Result<Pose, BaselineError> {
+) -> Result<Solution, BaselineError> {
     let it = &cfg.iteration;
     let max_d2 = it.max_correspondence_m.powi(2);
     gauss_newton(guess, it, |t, ne| {
@@ -150,8 +164,12 @@ impl Default for Po2plConfig {
     }
 }
 
-/// Unit normals of the points whose neighbourhood is planar (`None` elsewhere).
+/// Unit normals of the points whose neighbourhood is planar (`None` elsewhere). In a planar scan
+/// (a 2-D sensor, [`Cloud::scan_plane`]) every neighbourhood is flat along the scan's normal, and
+/// such normals would leave the motion within the plane unobservable: there a normal is the
+/// in-plane normal of a neighbourhood that is a line in the plane (point-to-line, as 2-D ICP).
 pub fn normals(cloud: &Cloud, k: usize, planarity_ratio: f64) -> Vec<Option<Vector3<f64>>> {
+    let planar_scan = cloud.scan_plane().is_some();
     cloud
         .local_covariances(k)
         .into_iter()
@@ -160,6 +178,11 @@ pub fn normals(cloud: &Cloud, k: usize, planarity_ratio: f64) -> Vec<Option<Vect
                 return None;
             }
             let (values, vectors) = sorted_eigen(&c);
+            if planar_scan {
+                // values[0] ≈ 0 along the scan normal; the line's normal is the middle one.
+                return (values[2] > 1e-9 && values[1] < planarity_ratio * values[2])
+                    .then(|| vectors.column(1).into_owned());
+            }
             (values[1] > 1e-9 && values[0] < planarity_ratio * values[1])
                 .then(|| vectors.column(0).into_owned())
         })
@@ -172,7 +195,7 @@ pub fn icp_point_to_plane(
     target: &Cloud,
     guess: &Pose,
     cfg: &Po2plConfig,
-) -> Result<Pose, BaselineError> {
+) -> Result<Solution, BaselineError> {
     let normals = normals(target, cfg.normal_neighbors, cfg.planarity_ratio);
     let it = &cfg.iteration;
     let max_d2 = it.max_correspondence_m.powi(2);

@@ -10,7 +10,8 @@ use ronet_data::geometry::{Pose, inverse, rotation_angle, translation};
 use serde::{Deserialize, Serialize};
 
 use super::cloud::Cloud;
-use super::icp::{IterationConfig, Kernel, gauss_newton};
+use super::icp::{IterationConfig, Kernel, Solution, gauss_newton};
+use super::solver::Unobservable;
 use super::{BaselineError, transform};
 
 /// KISS parameters.
@@ -118,6 +119,8 @@ pub struct Kiss {
     map: VoxelMap,
     threshold: AdaptiveThreshold,
     poses: Vec<Pose>,
+    /// The time of each of `poses`, in seconds.
+    times: Vec<f64>,
 }
 
 impl Kiss {
@@ -128,11 +131,13 @@ impl Kiss {
         }
     }
 
-    /// The last pose and the constant-velocity prediction of the next one.
-    fn predict(&self) -> (Pose, Pose) {
+    /// The last pose and the constant-velocity prediction of the one at `time_s` (the last step
+    /// scaled to the time since the last frame).
+    fn predict(&self, time_s: f64) -> (Pose, Pose) {
         let n = self.poses.len();
         let velocity = if n >= 2 {
-            inverse(&self.poses[n - 2]) * self.poses[n - 1]
+            let factor = (time_s - self.times[n - 1]) / (self.times[n - 1] - self.times[n - 2]);
+            super::scale_step(&(inverse(&self.poses[n - 2]) * self.poses[n - 1]), factor)
         } else {
             Pose::identity()
         };
@@ -141,21 +146,27 @@ impl Kiss {
     }
 
     /// Adds a frame at `pose` and returns the step from the previous one (None for the first).
-    fn accept(&mut self, frame: &Cloud, pose: Pose, last: Pose) -> Option<Pose> {
+    fn accept(&mut self, frame: &Cloud, time_s: f64, pose: Pose, last: Pose) -> Option<Pose> {
         self.map
             .add(frame.points.iter().map(|p| transform(&pose, p)), &self.cfg);
         self.map
             .remove_far(&translation(&pose), self.cfg.max_range_m);
         self.poses.push(pose);
+        self.times.push(time_s);
         (self.poses.len() > 1).then(|| inverse(&pose) * last)
     }
 
-    /// Registers a frame (radar coordinates) against the local map and returns `target_from_source`
-    /// for the step from the previous frame (None for the first).
-    pub fn push(&mut self, frame: &Cloud) -> Result<Option<Pose>, BaselineError> {
-        let (last, prediction) = self.predict();
+    /// Registers a frame (radar coordinates) taken at `time_s` against the local map and returns
+    /// `target_from_source` for the step from the previous frame (None for the first).
+    pub fn push(&mut self, frame: &Cloud, time_s: f64) -> Result<Option<Solution>, BaselineError> {
+        let (last, prediction) = self.predict(time_s);
         if self.poses.is_empty() || self.map.voxels.is_empty() {
-            return Ok(self.accept(frame, prediction, last));
+            return Ok(self
+                .accept(frame, time_s, prediction, last)
+                .map(|pose| Solution {
+                    pose,
+                    unobservable: Unobservable::default(),
+                }));
         }
         let cfg = &self.cfg;
         let sigma = self.threshold.value(cfg.initial_threshold_m);
@@ -170,7 +181,7 @@ impl Kiss {
             kernel_scale_m: sigma / 3.0,
         };
         let max_d2 = it.max_correspondence_m.powi(2);
-        let estimate = gauss_newton(&prediction, &it, |t, ne| {
+        let solved = gauss_newton(&prediction, &it, |t, ne| {
             let mut found = 0;
             for (pt, j, d2) in map.matches(&frame.points, t, max_d2) {
                 let w = it.kernel.weight(d2, it.kernel_scale_m);
@@ -179,18 +190,24 @@ impl Kiss {
             }
             found
         })?;
+        let estimate = solved.pose;
         super::check_step(&(inverse(&estimate) * last))?;
         self.threshold.update(
             &(inverse(&prediction) * estimate),
             cfg.max_range_m,
             cfg.min_motion_m,
         );
-        Ok(self.accept(frame, estimate, last))
+        Ok(self
+            .accept(frame, time_s, estimate, last)
+            .map(|pose| Solution {
+                pose,
+                unobservable: solved.unobservable,
+            }))
     }
 
     /// Keeps going after a frame that could not be registered: the prediction stands in for its pose.
-    pub fn push_prediction(&mut self, frame: &Cloud) -> Option<Pose> {
-        let (last, prediction) = self.predict();
-        self.accept(frame, prediction, last)
+    pub fn push_prediction(&mut self, frame: &Cloud, time_s: f64) -> Option<Pose> {
+        let (last, prediction) = self.predict(time_s);
+        self.accept(frame, time_s, prediction, last)
     }
 }

@@ -25,9 +25,12 @@ use doppler::{
     DopplerConfig, DopplerIcpConfig, VelocityConfig, doppler_icp_step, doppler_step, ego_velocity,
 };
 use gicp::{GicpConfig, gicp};
-use icp::{IterationConfig, Po2plConfig, Po2poConfig, icp_point_to_plane, icp_point_to_point};
+use icp::{
+    IterationConfig, Po2plConfig, Po2poConfig, Solution, icp_point_to_plane, icp_point_to_point,
+};
 use kiss::{Kiss, KissConfig};
 use ndt::{NdtConfig, ndt};
+use solver::Unobservable;
 
 /// Why one registration failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -297,14 +300,12 @@ impl BaselineConfig {
         r.non_negative("kiss.convergence_m", kiss.convergence_m);
         let doppler = &self.doppler;
         doppler.velocity.check_ranges("doppler.velocity", &mut r);
-        r.positive("doppler.frame_rate_hz", doppler.frame_rate_hz);
         doppler
             .icp
             .iteration
             .check_ranges("doppler.icp.iteration", &mut r);
         let dicp = &self.doppler_icp;
         dicp.velocity.check_ranges("doppler_icp.velocity", &mut r);
-        r.positive("doppler_icp.frame_rate_hz", dicp.frame_rate_hz);
         dicp.icp
             .iteration
             .check_ranges("doppler_icp.icp.iteration", &mut r);
@@ -323,6 +324,25 @@ pub struct RadarFrame {
     pub cloud: Cloud,
     /// Raw radial velocity per point, where the data has it.
     pub radial_velocity: Option<Vec<f64>>,
+    /// When the scan was taken, in seconds: the constant-velocity guess and the Doppler
+    /// integration use the real time between scans.
+    pub time_s: f64,
+}
+
+/// `step` for an interval `factor` times as long: translation and rotation angle scaled (the
+/// constant-velocity guess across a dropped scan). Unchanged within 1e-9 of 1, so nominal frame
+/// times that differ only by rounding leave it bit-identical.
+pub fn scale_step(step: &Pose, factor: f64) -> Pose {
+    if (factor - 1.0).abs() <= 1e-9 || !factor.is_finite() {
+        return *step;
+    }
+    let r = crate::trajectory::nearest_rotation(&step.fixed_view::<3, 3>(0, 0).into_owned());
+    let mut out = Pose::identity();
+    out.fixed_view_mut::<3, 3>(0, 0)
+        .copy_from(nalgebra::Rotation3::new(r.scaled_axis() * factor).matrix());
+    out.fixed_view_mut::<3, 1>(0, 3)
+        .copy_from(&(ronet_data::geometry::translation(step) * factor));
+    out
 }
 
 /// One step of an odometer: the motion from the previous frame.
@@ -331,13 +351,24 @@ pub struct Step {
     pub target_from_source: Pose,
     /// Set when the step could not be registered and is the constant-velocity guess.
     pub fallback: Option<BaselineError>,
+    /// The directions the registration could not determine, kept from the guess.
+    pub unobservable: Unobservable,
 }
 
 impl Step {
-    fn registered(t: Pose) -> Step {
+    fn registered(solution: Solution) -> Step {
+        Step {
+            target_from_source: solution.pose,
+            fallback: None,
+            unobservable: solution.unobservable,
+        }
+    }
+
+    fn predicted(t: Pose) -> Step {
         Step {
             target_from_source: t,
             fallback: None,
+            unobservable: Unobservable::default(),
         }
     }
 
@@ -345,6 +376,7 @@ impl Step {
         Step {
             target_from_source: guess,
             fallback: Some(why),
+            unobservable: Unobservable::default(),
         }
     }
 }
@@ -355,15 +387,16 @@ pub trait Odometer {
     fn push(&mut self, frame: RadarFrame) -> Option<Step>;
 }
 
-/// A registration function: (source, its velocity, target, its velocity, guess) → target_from_source;
-/// called only with at least 3 points on each side.
+/// A registration function: (source, its velocity, target, its velocity, guess, seconds between
+/// the two scans) → target_from_source; called only with at least 3 points on each side.
 type RegisterFn<'a> = dyn Fn(
         &Cloud,
         Option<&Vector3<f64>>,
         &Cloud,
         Option<&Vector3<f64>>,
         &Pose,
-    ) -> Result<Pose, BaselineError>
+        f64,
+    ) -> Result<Solution, BaselineError>
     + 'a;
 
 /// Frame-to-frame registration with a constant-velocity initial guess (and, for the Doppler
@@ -373,7 +406,9 @@ struct FrameToFrame<'a> {
     velocity_config: Option<doppler::VelocityConfig>,
     previous: Option<RadarFrame>,
     previous_velocity: Option<Vector3<f64>>,
+    /// The last registered step and the seconds it took (None before the first).
     last_step: Pose,
+    last_dt: Option<f64>,
     frames: u64,
 }
 
@@ -388,6 +423,7 @@ impl<'a> FrameToFrame<'a> {
             previous: None,
             previous_velocity: None,
             last_step: Pose::identity(),
+            last_dt: None,
             frames: 0,
         }
     }
@@ -406,7 +442,11 @@ impl Odometer for FrameToFrame<'_> {
         let previous_velocity = std::mem::replace(&mut self.previous_velocity, velocity_ok);
         let previous = self.previous.replace(frame)?;
         let current = self.previous.as_ref().expect("just stored");
-        let guess = self.last_step;
+        let dt = current.time_s - previous.time_s;
+        let guess = match self.last_dt {
+            Some(last_dt) => scale_step(&self.last_step, dt / last_dt),
+            None => self.last_step,
+        };
         let (source, target) = (&previous.cloud, &current.cloud);
         let result = if source.len() < 3 || target.len() < 3 {
             Err(BaselineError::TooFewPoints {
@@ -423,12 +463,14 @@ impl Odometer for FrameToFrame<'_> {
                 target,
                 velocity_ok.as_ref(),
                 &guess,
+                dt,
             )
         };
-        Some(match result.and_then(|t| check_step(&t).map(|()| t)) {
-            Ok(t) => {
-                self.last_step = t;
-                Step::registered(t)
+        Some(match result.and_then(|s| check_step(&s.pose).map(|()| s)) {
+            Ok(s) => {
+                self.last_step = s.pose;
+                self.last_dt = Some(dt);
+                Step::registered(s)
             }
             Err(e) => Step::guessed(guess, e),
         })
@@ -447,13 +489,13 @@ impl Odometer for KissOdometer {
                 needed: 3,
             })
         } else {
-            self.0.push(&frame.cloud)
+            self.0.push(&frame.cloud, frame.time_s)
         };
         match result {
             Ok(step) => step.map(Step::registered),
             Err(e) => self
                 .0
-                .push_prediction(&frame.cloud)
+                .push_prediction(&frame.cloud, frame.time_s)
                 .map(|guess| Step::guessed(guess, e)),
         }
     }
@@ -467,7 +509,7 @@ struct Repeat {
 
 impl Odometer for Repeat {
     fn push(&mut self, _frame: RadarFrame) -> Option<Step> {
-        std::mem::replace(&mut self.started, true).then(|| Step::registered(self.step))
+        std::mem::replace(&mut self.started, true).then(|| Step::predicted(self.step))
     }
 }
 
@@ -477,9 +519,9 @@ impl Odometer for Repeat {
 /// For `constant-velocity` without `cfg.mean_step` (the runner fills it in or refuses first).
 pub fn odometer<'a>(method: Method, cfg: &'a BaselineConfig) -> Box<dyn Odometer + 'a> {
     fn geometric<'a>(
-        f: impl Fn(&Cloud, &Cloud, &Pose) -> Result<Pose, BaselineError> + 'a,
+        f: impl Fn(&Cloud, &Cloud, &Pose) -> Result<Solution, BaselineError> + 'a,
     ) -> FrameToFrame<'a> {
-        let step: Box<RegisterFn<'a>> = Box::new(move |s, _, t, _, g| f(s, t, g));
+        let step: Box<RegisterFn<'a>> = Box::new(move |s, _, t, _, g, _| f(s, t, g));
         FrameToFrame::new(step, None)
     }
     match method {
@@ -508,7 +550,7 @@ pub fn odometer<'a>(method: Method, cfg: &'a BaselineConfig) -> Box<dyn Odometer
             } else {
                 cfg.doppler_icp.velocity.clone()
             };
-            let step: Box<RegisterFn<'a>> = Box::new(move |s, vs, t, vt, g| {
+            let step: Box<RegisterFn<'a>> = Box::new(move |s, vs, t, vt, g, dt| {
                 let (Some(vs), Some(vt)) = (vs, vt) else {
                     return Err(BaselineError::TooFewCorrespondences {
                         found: 0,
@@ -516,9 +558,9 @@ pub fn odometer<'a>(method: Method, cfg: &'a BaselineConfig) -> Box<dyn Odometer
                     });
                 };
                 if method == Method::Doppler {
-                    doppler_step(s, t, vs, vt, g, &cfg.doppler)
+                    doppler_step(s, t, vs, vt, g, dt, &cfg.doppler)
                 } else {
-                    doppler_icp_step(s, t, vs, vt, g, &cfg.doppler_icp)
+                    doppler_icp_step(s, t, vs, vt, g, dt, &cfg.doppler_icp)
                 }
             });
             Box::new(FrameToFrame::new(step, Some(velocity)))
@@ -576,9 +618,9 @@ mod tests {
             ),
             ("max_points = 256", "max_points = 0", "input.max_points"),
             (
-                "frame_rate_hz = 13.0",
-                "frame_rate_hz = 0.0",
-                "doppler.frame_rate_hz",
+                "prior_weight = 400.0",
+                "prior_weight = -1.0",
+                "doppler_icp.prior_weight",
             ),
         ] {
             let bad = text.replacen(from, to, 1);
@@ -619,6 +661,7 @@ mod tests {
         let frame = || RadarFrame {
             cloud: Cloud::new(Vec::new()),
             radial_velocity: None,
+            time_s: 0.0,
         };
         for (method, expected) in [
             (Method::ZeroMotion, Pose::identity()),

@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use super::BaselineError;
 use super::cloud::{Cloud, mean_covariance, regularise};
-use super::icp::{IterationConfig, gauss_newton};
+use super::icp::{IterationConfig, Solution, gauss_newton};
 use super::solver::point_jacobian;
 use super::transform;
 
@@ -70,7 +70,13 @@ pub fn voxel_gaussians(
         .filter(|(_, pts)| pts.len() >= cfg.min_points_per_voxel)
         .filter_map(|(k, pts)| {
             let (mean, cov) = mean_covariance(pts.iter());
-            let cov = regularise(&cov, cfg.eigenvalue_ratio, cfg.eigenvalue_min_m2, false);
+            let cov = regularise(
+                &cov,
+                cfg.eigenvalue_ratio,
+                cfg.eigenvalue_min_m2,
+                false,
+                None,
+            );
             cov.try_inverse().map(|inv| (k, (mean, inv)))
         })
         .collect()
@@ -82,7 +88,7 @@ pub fn ndt(
     target: &Cloud,
     guess: &Pose,
     cfg: &NdtConfig,
-) -> Result<Pose, BaselineError> {
+) -> Result<Solution, BaselineError> {
     let grid = voxel_gaussians(target, cfg);
     if grid.is_empty() {
         return Err(BaselineError::TooFewPoints {

@@ -21,6 +21,7 @@ use crate::trajectory::Trajectory;
 pub struct FrameData {
     pub points: Vec<Vector3<f64>>,
     pub radial_velocity: Option<Vec<f64>>,
+    pub time_s: f64,
 }
 
 impl FrameData {
@@ -28,6 +29,7 @@ impl FrameData {
         RadarFrame {
             cloud: Cloud::new(self.points.clone()),
             radial_velocity: self.radial_velocity.clone(),
+            time_s: self.time_s,
         }
     }
 }
@@ -57,6 +59,7 @@ pub fn load_frames(
             Ok(FrameData {
                 points,
                 radial_velocity,
+                time_s: seq.frames[k].time_s,
             })
         })
         .collect()
@@ -70,6 +73,8 @@ pub struct SequenceRun {
     pub frames: usize,
     /// (step index, reason) of every step that fell back to the constant-velocity guess.
     pub fallbacks: Vec<(usize, String)>,
+    /// (step index, axes) of every registered step with directions it could not determine.
+    pub unobservable: Vec<(usize, String)>,
 }
 
 /// Runs `method` over the frames of one sequence.
@@ -77,6 +82,7 @@ pub fn run_sequence(method: Method, cfg: &BaselineConfig, frames: &[FrameData]) 
     let mut odo = odometer(method, cfg);
     let mut steps = Vec::with_capacity(frames.len());
     let mut fallbacks = Vec::new();
+    let mut unobservable = Vec::new();
     let mut seconds = 0.0;
     for (k, data) in frames.iter().enumerate() {
         let frame = data.to_frame();
@@ -87,6 +93,9 @@ pub fn run_sequence(method: Method, cfg: &BaselineConfig, frames: &[FrameData]) 
             if let Some(why) = step.fallback {
                 fallbacks.push((k, why.to_string()));
             }
+            if !step.unobservable.is_empty() {
+                unobservable.push((k, step.unobservable.to_string()));
+            }
             steps.push(step.target_from_source);
         }
     }
@@ -95,6 +104,7 @@ pub fn run_sequence(method: Method, cfg: &BaselineConfig, frames: &[FrameData]) 
         seconds,
         frames: frames.len(),
         fallbacks,
+        unobservable,
     }
 }
 
@@ -137,6 +147,7 @@ pub fn evaluate_methods(
             name: seq.name.clone(),
             gt: seq.poses.clone(),
             estimates,
+            times: Some(seq.frames.iter().map(|f| f.time_s).collect()),
         });
     }
     let mut reports = Vec::with_capacity(methods.len());
@@ -157,6 +168,14 @@ pub fn evaluate_methods(
                     "{}: {} of {} steps kept the constant-velocity guess (first at frame {k}: {why})",
                     seq.name,
                     run.fallbacks.len(),
+                    run.frames.saturating_sub(1)
+                ));
+            }
+            if let Some((k, axes)) = run.unobservable.first() {
+                report.notes.push(format!(
+                    "{}: {} of {} steps could not determine some directions and kept them from the guess (degenerate geometry; first at frame {k}: {axes})",
+                    seq.name,
+                    run.unobservable.len(),
                     run.frames.saturating_sub(1)
                 ));
             }

@@ -18,8 +18,8 @@ use ronet_eval::output::{RESULTS, SequenceTracks, results_markdown, write_output
 use ronet_eval::report::{methods_json, report_json};
 use ronet_eval::trajectory::associate_by_time;
 use ronet_eval::{
-    EvalError, EvalOptions, MethodReport, Preset, Protocol, SequenceInput, TrajectoryFormat,
-    evaluate,
+    EvalError, EvalOptions, MethodReport, Preset, Protocol, RotationForm, SequenceInput,
+    TrajectoryFormat, evaluate,
 };
 use ronet_model::Backend;
 
@@ -42,6 +42,9 @@ struct Cli {
     /// A protocol file (as written to protocol.toml) instead of the preset.
     #[arg(long)]
     protocol: Option<PathBuf>,
+    /// How a segment's rotation error is computed (default: the preset's or protocol file's, `tool`).
+    #[arg(long, value_enum)]
+    rotation_form: Option<RotationForm>,
     /// Trajectory file format (detected from the first line when not given).
     #[arg(long, value_enum)]
     format: Option<TrajectoryFormat>,
@@ -224,6 +227,7 @@ fn from_files(
             name: g.name.clone(),
             gt: g.trajectory.poses.clone(),
             estimates: vec![(method.clone(), e.trajectory.poses.clone())],
+            times: e.trajectory.timestamps.clone(),
         })
         .collect();
     Ok(Evaluated {
@@ -330,6 +334,7 @@ fn from_checkpoint(cli: &Cli, ckpt: &Path, protocol: &Protocol) -> anyhow::Resul
             DataConfig {
                 root: root.clone(),
                 train: SplitSelection::Train,
+                train_sequences: Vec::new(),
                 validation: Vec::new(),
                 test: SplitSelection::Test,
             },
@@ -367,6 +372,7 @@ fn from_methods(cli: &Cli, root: &Path, protocol: &Protocol) -> anyhow::Result<E
     let data = DataConfig {
         root: root.to_owned(),
         train: SplitSelection::Train,
+        train_sequences: Vec::new(),
         validation: Vec::new(),
         test: SplitSelection::Test,
     };
@@ -412,10 +418,13 @@ fn mode_conflict(
 
 fn run() -> anyhow::Result<()> {
     let cli = Cli::parse();
-    let protocol = match &cli.protocol {
+    let mut protocol = match &cli.protocol {
         Some(path) => Protocol::read(path)?,
         None => Protocol::preset(cli.preset),
     };
+    if let Some(form) = cli.rotation_form {
+        protocol.rotation_form = form;
+    }
     if let Some(out) = &cli.out {
         // Before any work: an --out that ronet may not replace, or that is one of the command's
         // inputs, fails now rather than after the evaluation.
