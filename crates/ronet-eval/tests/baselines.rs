@@ -443,3 +443,63 @@ fn a_collinear_scan_reports_the_rotation_about_its_line() {
     let lateral = translation(&est.pose).y;
     assert!((lateral + 0.2).abs() < 0.01, "{lateral}");
 }
+
+/// kiss-doppler on a drive past a moving car: the car's points (radial velocities that no static
+/// point would have) are dropped, and the steps follow the true motion, including across a
+/// dropped scan.
+#[test]
+fn kiss_doppler_drops_moving_points_and_tracks_the_motion() {
+    use ronet_eval::baselines::kiss::{KissDopplerConfig, static_points};
+    use ronet_eval::baselines::run::{FrameData, run_sequence};
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let world = scene(&mut rng);
+    let speed = 6.0;
+    let car_velocity = Vector3::new(-8.0, 0.0, 0.0); // oncoming, in the world
+    let times: Vec<f64> = (0..30)
+        .map(|k| 0.1 * k as f64 + if k > 14 { 0.1 } else { 0.0 })
+        .collect();
+    let frame = |t: f64| {
+        let world_from_radar = pose_from_ypr(Vector3::new(speed * t, 0.0, 0.0), 0.0, 0.0, 0.0);
+        let radar_from_world = inverse(&world_from_radar);
+        let v = Vector3::new(speed, 0.0, 0.0);
+        let mut points = Vec::new();
+        let mut radial_velocity = Vec::new();
+        for p in &world {
+            let q = transform(&radar_from_world, p);
+            radial_velocity.push(-q.normalize().dot(&v));
+            points.push(q);
+        }
+        for i in 0..15 {
+            let p = Vector3::new(30.0 + 0.3 * i as f64, -1.5, 0.5) + car_velocity * t;
+            let q = transform(&radar_from_world, &p);
+            radial_velocity.push(q.normalize().dot(&(car_velocity - v)));
+            points.push(q);
+        }
+        FrameData {
+            points,
+            radial_velocity: Some(radial_velocity),
+            time_s: t,
+        }
+    };
+    let frames: Vec<FrameData> = times.iter().map(|&t| frame(t)).collect();
+    let cfg = KissDopplerConfig::default();
+    let f = &frames[3];
+    let (kept, information) = static_points(
+        &f.points,
+        f.radial_velocity.as_ref().unwrap(),
+        &Vector3::new(speed, 0.0, 0.0),
+        &cfg,
+    );
+    assert_eq!(kept.len(), world.len(), "the 15 car points are dropped");
+    assert!(information.determinant() > 0.0);
+    let run = run_sequence(Method::KissDoppler, &BaselineConfig::default(), &frames);
+    assert!(run.fallbacks.is_empty(), "{:?}", run.fallbacks);
+    for k in 1..frames.len() - 1 {
+        let step = translation(&(inverse(&run.poses[k]) * run.poses[k + 1])).x;
+        let truth = speed * (times[k + 1] - times[k]);
+        assert!(
+            (step - truth).abs() < 0.02,
+            "step {k}: {step} m, true {truth} m"
+        );
+    }
+}

@@ -5,13 +5,14 @@
 
 use std::collections::HashMap;
 
-use nalgebra::Vector3;
-use ronet_data::geometry::{Pose, inverse, rotation_angle, translation};
+use nalgebra::{Matrix3, Vector3};
+use ronet_data::geometry::{Pose, inverse, rotation, rotation_angle, translation};
 use serde::{Deserialize, Serialize};
 
 use super::cloud::Cloud;
+use super::doppler::VelocityConfig;
 use super::icp::{IterationConfig, Kernel, Solution, gauss_newton};
-use super::solver::Unobservable;
+use super::solver::{Jacobian3, Unobservable, skew};
 use super::{BaselineError, transform};
 
 /// KISS parameters.
@@ -41,6 +42,109 @@ impl Default for KissConfig {
             convergence_m: 1e-4,
         }
     }
+}
+
+/// `kiss-doppler` parameters: KISS's, the ego-velocity estimate's, and the sensor's noise levels.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct KissDopplerConfig {
+    pub kiss: KissConfig,
+    pub velocity: VelocityConfig,
+    /// σ of a point's position (m): the scale of the geometric residuals against the Doppler term,
+    /// and the floor of the adaptive threshold.
+    pub position_noise_m: f64,
+    /// σ of a radial velocity as the Doppler term counts it (m/s): its weight. The raw noise of a
+    /// radar's v_r is ~0.1 m/s, but what a frame's points share (scan timing, mounting angle,
+    /// multipath) makes the ego velocity far less certain than that over √N points; 1.0 was best
+    /// on the real sequences (docs/doppler-real.md: 0.1 0.0835 / 0.1257 mean, 0.3 0.0672 / 0.0972,
+    /// 1.0 0.0878 / 0.1307 with the forward radars best, 3.0 0.1105 / 0.1591).
+    pub velocity_noise_mps: f64,
+    /// A point whose v_r misses the one the ego velocity implies by more than this (m/s) is
+    /// moving, and is neither registered nor mapped.
+    pub moving_threshold_mps: f64,
+}
+
+impl Default for KissDopplerConfig {
+    fn default() -> Self {
+        Self {
+            kiss: KissConfig::default(),
+            velocity: VelocityConfig::default(),
+            position_noise_m: 0.2,
+            velocity_noise_mps: 1.0,
+            moving_threshold_mps: 0.5,
+        }
+    }
+}
+
+/// What kiss-doppler keeps of a frame's velocity: the ego velocity, its information
+/// `Σ r̂ r̂ᵀ / σ_v²` over the static points, and the frame's time.
+#[derive(Debug, Clone, Copy)]
+pub struct FrameVelocity {
+    pub velocity: Vector3<f64>,
+    pub information: Matrix3<f64>,
+    pub time_s: f64,
+}
+
+/// The static points of a frame (`|v_r + r̂ · v| ≤ moving_threshold_mps`) and the velocity's
+/// information `Σ r̂ r̂ᵀ / σ_v²` over them.
+pub fn static_points(
+    points: &[Vector3<f64>],
+    v_r: &[f64],
+    velocity: &Vector3<f64>,
+    cfg: &KissDopplerConfig,
+) -> (Vec<Vector3<f64>>, Matrix3<f64>) {
+    let velocity_noise_mps = cfg.velocity_noise_mps;
+    let mut kept = Vec::with_capacity(points.len());
+    let mut information = Matrix3::zeros();
+    for (p, v) in points.iter().zip(v_r) {
+        let dir = p / p.norm().max(1e-6);
+        if (v + dir.dot(velocity)).abs() <= cfg.moving_threshold_mps {
+            kept.push(*p);
+            information += dir * dir.transpose();
+        }
+    }
+    (kept, information / velocity_noise_mps.powi(2))
+}
+
+/// The step's translation from two frames' velocities (`doppler_translation` over the real dt) with
+/// its information relative to a point correspondence of noise `position_noise_m`:
+/// `cov(d) = dt²/4 · (I_k⁻¹ + R I_{k+1}⁻¹ Rᵀ)`, each `I` kept invertible (a 2-D sensor has no
+/// information along its normal), then `σ_p² · cov⁻¹`.
+pub fn doppler_step_between(
+    previous: &FrameVelocity,
+    current: &FrameVelocity,
+    previous_from_current: &Matrix3<f64>,
+    cfg: &KissDopplerConfig,
+) -> Option<DopplerStep> {
+    let dt = current.time_s - previous.time_s;
+    let inv = |i: &Matrix3<f64>| (i + Matrix3::identity() * 1e-6).try_inverse();
+    let (a, b) = (inv(&previous.information)?, inv(&current.information)?);
+    let r = previous_from_current;
+    let cov = (a + r * b * r.transpose()) * (dt * dt / 4.0);
+    let information = cov.try_inverse()? * cfg.position_noise_m.powi(2);
+    let translation =
+        super::doppler::doppler_translation(&previous.velocity, &current.velocity, r, dt);
+    (translation
+        .iter()
+        .chain(information.iter())
+        .all(|v| v.is_finite())
+        && dt > 0.0)
+        .then_some(DopplerStep {
+            translation,
+            information,
+            min_threshold_m: cfg.position_noise_m,
+        })
+}
+
+/// A measured translation of the step to the next frame (`previous_from_current`, in the previous
+/// frame's coordinates) and its information matrix in units of one point correspondence (KISS's
+/// point residuals have unit weight), for kiss-doppler.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DopplerStep {
+    pub translation: Vector3<f64>,
+    pub information: Matrix3<f64>,
+    /// The adaptive threshold never goes below this (the sensor's position noise).
+    pub min_threshold_m: f64,
 }
 
 type Key = (i64, i64, i64);
@@ -104,6 +208,15 @@ impl AdaptiveThreshold {
     }
 
     fn value(&self, initial: f64) -> f64 {
+        self.value_at_least(initial, 0.0)
+    }
+
+    /// The threshold, never below `floor` (kiss-doppler: the sensor's position noise).
+    fn value_at_least(&self, initial: f64, floor: f64) -> f64 {
+        self.unfloored(initial).max(floor)
+    }
+
+    fn unfloored(&self, initial: f64) -> f64 {
         if self.samples == 0 {
             initial
         } else {
@@ -131,18 +244,27 @@ impl Kiss {
         }
     }
 
-    /// The last pose and the constant-velocity prediction of the one at `time_s` (the last step
-    /// scaled to the time since the last frame).
-    fn predict(&self, time_s: f64) -> (Pose, Pose) {
+    /// The constant-velocity step to the frame at `time_s` (`previous_from_current`: the last
+    /// step scaled to the time since the last frame; the identity before two frames).
+    pub fn predicted_step(&self, time_s: f64) -> Pose {
         let n = self.poses.len();
-        let velocity = if n >= 2 {
+        if n >= 2 {
             let factor = (time_s - self.times[n - 1]) / (self.times[n - 1] - self.times[n - 2]);
             super::scale_step(&(inverse(&self.poses[n - 2]) * self.poses[n - 1]), factor)
         } else {
             Pose::identity()
-        };
+        }
+    }
+
+    /// The last pose and the prediction of the one at `time_s`: the constant-velocity step, with
+    /// its translation replaced by the Doppler one where given.
+    fn predict(&self, time_s: f64, doppler: Option<&DopplerStep>) -> (Pose, Pose) {
+        let mut step = self.predicted_step(time_s);
+        if let Some(d) = doppler {
+            step.fixed_view_mut::<3, 1>(0, 3).copy_from(&d.translation);
+        }
         let last = self.poses.last().copied().unwrap_or_else(Pose::identity);
-        (last, last * velocity)
+        (last, last * step)
     }
 
     /// Adds a frame at `pose` and returns the step from the previous one (None for the first).
@@ -159,7 +281,18 @@ impl Kiss {
     /// Registers a frame (radar coordinates) taken at `time_s` against the local map and returns
     /// `target_from_source` for the step from the previous frame (None for the first).
     pub fn push(&mut self, frame: &Cloud, time_s: f64) -> Result<Option<Solution>, BaselineError> {
-        let (last, prediction) = self.predict(time_s);
+        self.push_guided(frame, time_s, None)
+    }
+
+    /// [`Self::push`] with a measured translation of the step (kiss-doppler): it replaces the
+    /// constant-velocity one in the prediction and pulls the registration with its information.
+    pub fn push_guided(
+        &mut self,
+        frame: &Cloud,
+        time_s: f64,
+        doppler: Option<&DopplerStep>,
+    ) -> Result<Option<Solution>, BaselineError> {
+        let (last, prediction) = self.predict(time_s, doppler);
         if self.poses.is_empty() || self.map.voxels.is_empty() {
             return Ok(self
                 .accept(frame, time_s, prediction, last)
@@ -169,7 +302,12 @@ impl Kiss {
                 }));
         }
         let cfg = &self.cfg;
-        let sigma = self.threshold.value(cfg.initial_threshold_m);
+        let sigma = match doppler {
+            Some(d) => self
+                .threshold
+                .value_at_least(cfg.initial_threshold_m, d.min_threshold_m),
+            None => self.threshold.value(cfg.initial_threshold_m),
+        };
         let map = Cloud::new(self.map.points());
         let it = IterationConfig {
             max_iterations: cfg.max_iterations,
@@ -187,6 +325,18 @@ impl Kiss {
                 let w = it.kernel.weight(d2, it.kernel_scale_m);
                 ne.add_point(&pt, &(pt - map.points[j]), w);
                 found += 1;
+            }
+            if let Some(d) = doppler {
+                // The step's translation in the last frame, R_lastᵀ (t − t_last), against the
+                // measured one; the pose's translation moves as t' = t + ω × t + v.
+                let r_last_t = rotation(&last).transpose();
+                let tt = translation(t);
+                let residual = r_last_t * (tt - translation(&last)) - d.translation;
+                let mut jac = Jacobian3::zeros();
+                jac.fixed_view_mut::<3, 3>(0, 0)
+                    .copy_from(&(r_last_t * -skew(&tt)));
+                jac.fixed_view_mut::<3, 3>(0, 3).copy_from(&r_last_t);
+                ne.add3(&jac, &residual, &d.information);
             }
             found
         })?;
@@ -206,8 +356,13 @@ impl Kiss {
     }
 
     /// Keeps going after a frame that could not be registered: the prediction stands in for its pose.
-    pub fn push_prediction(&mut self, frame: &Cloud, time_s: f64) -> Option<Pose> {
-        let (last, prediction) = self.predict(time_s);
+    pub fn push_prediction(
+        &mut self,
+        frame: &Cloud,
+        time_s: f64,
+        doppler: Option<&DopplerStep>,
+    ) -> Option<Pose> {
+        let (last, prediction) = self.predict(time_s, doppler);
         self.accept(frame, time_s, prediction, last)
     }
 }

@@ -28,7 +28,7 @@ use gicp::{GicpConfig, gicp};
 use icp::{
     IterationConfig, Po2plConfig, Po2poConfig, Solution, icp_point_to_plane, icp_point_to_point,
 };
-use kiss::{Kiss, KissConfig};
+use kiss::{FrameVelocity, Kiss, KissConfig, KissDopplerConfig};
 use ndt::{NdtConfig, ndt};
 use solver::Unobservable;
 
@@ -93,6 +93,7 @@ pub enum Method {
     Kiss,
     Doppler,
     DopplerIcp,
+    KissDoppler,
     /// Predictor without a sensor: identity every step.
     ZeroMotion,
     /// Predictor without a sensor: the mean step of the training split every step.
@@ -100,7 +101,7 @@ pub enum Method {
 }
 
 impl Method {
-    pub const ALL: [Method; 7] = [
+    pub const ALL: [Method; 8] = [
         Method::IcpPo2po,
         Method::IcpPo2pl,
         Method::Gicp,
@@ -108,6 +109,7 @@ impl Method {
         Method::Kiss,
         Method::Doppler,
         Method::DopplerIcp,
+        Method::KissDoppler,
     ];
 
     /// The sensorless predictors, the floor a learned model must beat.
@@ -122,6 +124,7 @@ impl Method {
             Method::Kiss => "kiss",
             Method::Doppler => "doppler",
             Method::DopplerIcp => "doppler-icp",
+            Method::KissDoppler => "kiss-doppler",
             Method::ZeroMotion => "zero-motion",
             Method::ConstantVelocity => "constant-velocity",
         }
@@ -147,7 +150,10 @@ impl Method {
 
     /// True for the methods that need radial velocities.
     pub fn needs_velocity(self) -> bool {
-        matches!(self, Method::Doppler | Method::DopplerIcp)
+        matches!(
+            self,
+            Method::Doppler | Method::DopplerIcp | Method::KissDoppler
+        )
     }
 }
 
@@ -177,6 +183,7 @@ pub struct BaselineConfig {
     pub kiss: KissConfig,
     pub doppler: DopplerConfig,
     pub doppler_icp: DopplerIcpConfig,
+    pub kiss_doppler: KissDopplerConfig,
     /// The step `constant-velocity` repeats: the mean step of the data's training split, filled in
     /// by the runner ([`mean_step`]); not a parameter.
     #[serde(skip)]
@@ -225,6 +232,19 @@ impl IterationConfig {
         // A rigid motion needs three points; fewer is no estimate at all.
         r.at_least(&k("min_correspondences"), self.min_correspondences, 3);
         r.positive(&k("kernel_scale_m"), self.kernel_scale_m);
+    }
+}
+
+impl KissConfig {
+    fn check_ranges(&self, prefix: &str, r: &mut Ranges) {
+        let k = |name| key(prefix, name);
+        r.positive(&k("voxel_m"), self.voxel_m);
+        r.at_least(&k("max_points_per_voxel"), self.max_points_per_voxel, 1);
+        r.positive(&k("max_range_m"), self.max_range_m);
+        r.positive(&k("initial_threshold_m"), self.initial_threshold_m);
+        r.non_negative(&k("min_motion_m"), self.min_motion_m);
+        r.at_least(&k("max_iterations"), self.max_iterations, 1);
+        r.non_negative(&k("convergence_m"), self.convergence_m);
     }
 }
 
@@ -290,14 +310,13 @@ impl BaselineConfig {
             true,
         );
         r.positive("ndt.eigenvalue_min_m2", ndt.eigenvalue_min_m2);
-        let kiss = &self.kiss;
-        r.positive("kiss.voxel_m", kiss.voxel_m);
-        r.at_least("kiss.max_points_per_voxel", kiss.max_points_per_voxel, 1);
-        r.positive("kiss.max_range_m", kiss.max_range_m);
-        r.positive("kiss.initial_threshold_m", kiss.initial_threshold_m);
-        r.non_negative("kiss.min_motion_m", kiss.min_motion_m);
-        r.at_least("kiss.max_iterations", kiss.max_iterations, 1);
-        r.non_negative("kiss.convergence_m", kiss.convergence_m);
+        self.kiss.check_ranges("kiss", &mut r);
+        let kd = &self.kiss_doppler;
+        kd.kiss.check_ranges("kiss_doppler.kiss", &mut r);
+        kd.velocity.check_ranges("kiss_doppler.velocity", &mut r);
+        r.positive("kiss_doppler.position_noise_m", kd.position_noise_m);
+        r.positive("kiss_doppler.velocity_noise_mps", kd.velocity_noise_mps);
+        r.positive("kiss_doppler.moving_threshold_mps", kd.moving_threshold_mps);
         let doppler = &self.doppler;
         doppler.velocity.check_ranges("doppler.velocity", &mut r);
         doppler
@@ -495,7 +514,76 @@ impl Odometer for KissOdometer {
             Ok(step) => step.map(Step::registered),
             Err(e) => self
                 .0
-                .push_prediction(&frame.cloud, frame.time_s)
+                .push_prediction(&frame.cloud, frame.time_s, None)
+                .map(|guess| Step::guessed(guess, e)),
+        }
+    }
+}
+
+/// KISS with the Doppler ego velocity: moving points dropped by their radial velocity, the step's
+/// translation from the two frames' velocities as the prediction and as a term of the registration
+/// (weighted by the velocities' information, relative to the position noise), the adaptive
+/// threshold floored at the position noise. A frame without a velocity estimate is plain KISS.
+struct KissDopplerOdometer<'a> {
+    kiss: Kiss,
+    cfg: &'a KissDopplerConfig,
+    previous: Option<FrameVelocity>,
+    frames: u64,
+}
+
+impl Odometer for KissDopplerOdometer<'_> {
+    fn push(&mut self, frame: RadarFrame) -> Option<Step> {
+        let cfg = self.cfg;
+        let velocity = frame
+            .radial_velocity
+            .as_ref()
+            .filter(|v_r| frame.cloud.len() >= 3 && v_r.len() == frame.cloud.len())
+            .and_then(|v_r| {
+                let v = ego_velocity(&frame.cloud.points, v_r, &cfg.velocity, self.frames).ok()?;
+                let (kept, information) = kiss::static_points(&frame.cloud.points, v_r, &v, cfg);
+                let current = FrameVelocity {
+                    velocity: v,
+                    information,
+                    time_s: frame.time_s,
+                };
+                Some((Cloud::new(kept), current))
+            });
+        self.frames += 1;
+        let (cloud, doppler) = match velocity {
+            Some((kept, current)) => {
+                let rotation = self
+                    .kiss
+                    .predicted_step(frame.time_s)
+                    .fixed_view::<3, 3>(0, 0)
+                    .into_owned();
+                let doppler = self
+                    .previous
+                    .replace(current)
+                    .and_then(|p| kiss::doppler_step_between(&p, &current, &rotation, cfg));
+                let cloud = if kept.len() >= 3 { kept } else { frame.cloud };
+                (cloud, doppler)
+            }
+            None => {
+                self.previous = None;
+                (frame.cloud, None)
+            }
+        };
+        let n = cloud.len();
+        let result = if n < 3 {
+            Err(BaselineError::TooFewPoints {
+                source_points: n,
+                target_points: n,
+                needed: 3,
+            })
+        } else {
+            self.kiss
+                .push_guided(&cloud, frame.time_s, doppler.as_ref())
+        };
+        match result {
+            Ok(step) => step.map(Step::registered),
+            Err(e) => self
+                .kiss
+                .push_prediction(&cloud, frame.time_s, doppler.as_ref())
                 .map(|guess| Step::guessed(guess, e)),
         }
     }
@@ -534,6 +622,12 @@ pub fn odometer<'a>(method: Method, cfg: &'a BaselineConfig) -> Box<dyn Odometer
         Method::Gicp => Box::new(geometric(move |s, t, g| gicp(s, t, g, &cfg.gicp))),
         Method::Ndt => Box::new(geometric(move |s, t, g| ndt(s, t, g, &cfg.ndt))),
         Method::Kiss => Box::new(KissOdometer(Kiss::new(cfg.kiss.clone()))),
+        Method::KissDoppler => Box::new(KissDopplerOdometer {
+            kiss: Kiss::new(cfg.kiss_doppler.kiss.clone()),
+            cfg: &cfg.kiss_doppler,
+            previous: None,
+            frames: 0,
+        }),
         Method::ZeroMotion => Box::new(Repeat {
             step: Pose::identity(),
             started: false,

@@ -63,8 +63,8 @@ struct Cli {
     #[arg(long)]
     json: bool,
     /// Classical methods to run, comma-separated: icp-po2po, icp-po2pl, gicp, ndt, kiss, doppler,
-    /// doppler-icp (or `all` for these seven), and the sensorless predictors zero-motion and
-    /// constant-velocity (the mean step of the data's training sequences).
+    /// doppler-icp, kiss-doppler (or `all` for these eight), and the sensorless predictors
+    /// zero-motion and constant-velocity (the mean step of the data's training sequences).
     #[arg(long, value_delimiter = ',')]
     method: Vec<String>,
     /// A CAO-RONet checkpoint (`runs/NAME/model.bpk`, with `model.toml` beside it): runs the
