@@ -500,23 +500,33 @@ struct KissOdometer(Kiss);
 
 impl Odometer for KissOdometer {
     fn push(&mut self, frame: RadarFrame) -> Option<Step> {
-        let n = frame.cloud.len();
-        let result = if n < 3 {
-            Err(BaselineError::TooFewPoints {
-                source_points: n,
-                target_points: n,
-                needed: 3,
-            })
-        } else {
-            self.0.push(&frame.cloud, frame.time_s)
-        };
-        match result {
-            Ok(step) => step.map(Step::registered),
-            Err(e) => self
-                .0
-                .push_prediction(&frame.cloud, frame.time_s, None)
-                .map(|guess| Step::guessed(guess, e)),
-        }
+        kiss_step(&mut self.0, &frame.cloud, frame.time_s, None)
+    }
+}
+
+/// One frame through KISS (guided by a Doppler step where given); a frame that cannot be
+/// registered keeps the prediction.
+fn kiss_step(
+    kiss: &mut Kiss,
+    cloud: &Cloud,
+    time_s: f64,
+    doppler: Option<&kiss::DopplerStep>,
+) -> Option<Step> {
+    let n = cloud.len();
+    let result = if n < 3 {
+        Err(BaselineError::TooFewPoints {
+            source_points: n,
+            target_points: n,
+            needed: 3,
+        })
+    } else {
+        kiss.push_guided(cloud, time_s, doppler)
+    };
+    match result {
+        Ok(step) => step.map(Step::registered),
+        Err(e) => kiss
+            .push_prediction(cloud, time_s, doppler)
+            .map(|guess| Step::guessed(guess, e)),
     }
 }
 
@@ -568,24 +578,7 @@ impl Odometer for KissDopplerOdometer<'_> {
                 (frame.cloud, None)
             }
         };
-        let n = cloud.len();
-        let result = if n < 3 {
-            Err(BaselineError::TooFewPoints {
-                source_points: n,
-                target_points: n,
-                needed: 3,
-            })
-        } else {
-            self.kiss
-                .push_guided(&cloud, frame.time_s, doppler.as_ref())
-        };
-        match result {
-            Ok(step) => step.map(Step::registered),
-            Err(e) => self
-                .kiss
-                .push_prediction(&cloud, frame.time_s, doppler.as_ref())
-                .map(|guess| Step::guessed(guess, e)),
-        }
+        kiss_step(&mut self.kiss, &cloud, frame.time_s, doppler.as_ref())
     }
 }
 
