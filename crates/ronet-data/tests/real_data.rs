@@ -173,3 +173,32 @@ fn doppler_real_sequences_are_2d_with_real_times() {
         "{text}"
     );
 }
+
+/// The bands the `auto-2d` synthetic profile is checked against hold for the real forward-looking
+/// 2-D sequences they were taken from.
+#[test]
+fn real_forward_2d_sequences_are_inside_their_own_targets() {
+    let Some(root) = shared_data("doppler-real") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    for name in [
+        "rs105_radar2",
+        "rs105_radar3",
+        "nus_0061_front",
+        "nus_0103_front",
+        "nus_0655_front",
+    ] {
+        std::os::unix::fs::symlink(root.join(name), dir.path().join(name)).unwrap();
+    }
+    let mut stats = ronet_data::inspect::inspect(dir.path(), &PreprocessConfig::default())
+        .unwrap()
+        .stats;
+    stats.target = ronet_data::synth::stats::RealTarget::Automotive2d;
+    assert!(
+        stats.within_targets(),
+        "outside: {:?}\n{}",
+        stats.failures(),
+        stats.to_table()
+    );
+}

@@ -292,3 +292,27 @@ fn refuses_to_overwrite_without_force_and_force_replaces_only_a_synth_tree() {
     .unwrap_err();
     assert!(err.to_string().contains("at least 1 sequence"), "{err}");
 }
+
+/// Issue 18 item 4: the 2-D automotive profile's statistics are inside the bands of the real 2-D
+/// radars (tests/real_data.rs checks the real sequences themselves against the same bands), and
+/// every point lies on the sensor's plane.
+#[test]
+fn auto_2d_statistics_are_inside_the_real_2d_targets() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("s");
+    let report = generate(&root, &options(ProfileName::Auto2d, 5, 300, 0), false).unwrap();
+    assert_eq!(
+        report.stats.target,
+        ronet_data::synth::stats::RealTarget::Automotive2d
+    );
+    assert!(
+        report.stats.within_targets(),
+        "outside: {:?}\n{}",
+        report.stats.failures(),
+        report.stats.to_table()
+    );
+    let set = load_sequences(&root).unwrap();
+    let cloud = set.sequences[0].read_frame(10).unwrap();
+    assert!(cloud.len() > 50);
+    assert!((0..cloud.len()).all(|i| cloud.xyz(i)[2] == 0.0));
+}

@@ -206,7 +206,10 @@ pub fn generate(out: &Path, options: &SynthOptions, replace: bool) -> Result<Syn
         .map(|i| simulate_sequence(&profile, options.frames, options.seed, i))
         .collect();
     let staged = StagedDir::new(out, SYNTH_TREE)?;
-    let stats = write_tree(staged.path(), &table, &sequences, options)?;
+    let mut stats = write_tree(staged.path(), &table, &sequences, options)?;
+    if profile.planar {
+        stats.target = stats::RealTarget::Automotive2d;
+    }
     staged.publish()?;
     Ok(SynthReport {
         out: out.to_owned(),
@@ -241,6 +244,8 @@ fn write_tree(
         std::fs::create_dir_all(dir).map_err(|e| DataError::io(dir, e))?;
     }
     let crop = PreprocessConfig::default();
+    // The real 2-D sequences have no camera, so their statistics have no FoV crop: neither here.
+    let fov = (!options.profile().planar).then_some(&calib);
     let mut acc = StatsAccumulator::default();
     for (clip, frames) in table.clips.iter().zip(sequences) {
         // Fixed, arbitrary map and UTM anchors per sequence, like VoD's.
@@ -264,7 +269,7 @@ fn write_tree(
             };
             write_file(&vod.pose_path(id), poses.to_vod_text().as_bytes())?;
             let mask: Vec<bool> = frame.detections.iter().map(|d| d.is_static).collect();
-            acc.add_frame(&cloud, &crop.crop(&cloud, Some(&calib)), Some(&mask));
+            acc.add_frame(&cloud, &crop.crop(&cloud, fov), Some(&mask));
         }
         for w in frames.windows(2) {
             acc.add_step(&w[0].odom_from_radar, &w[1].odom_from_radar);

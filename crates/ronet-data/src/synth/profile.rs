@@ -12,6 +12,11 @@ pub enum ProfileName {
     Easy,
     /// More traffic, occlusion, noise, ghosts and degraded stretches.
     Hard,
+    /// A 2-D automotive radar (no elevation: z = 0, 13 Hz, ~100–250 points, ±60°) on a car at
+    /// 10–22 m/s, checked against the real 2-D sequences of `../shared/data/doppler-real`.
+    #[value(name = "auto-2d")]
+    #[serde(rename = "auto-2d")]
+    Auto2d,
 }
 
 impl ProfileName {
@@ -20,6 +25,7 @@ impl ProfileName {
             ProfileName::VodLike => "vod-like",
             ProfileName::Easy => "easy",
             ProfileName::Hard => "hard",
+            ProfileName::Auto2d => "auto-2d",
         }
     }
 }
@@ -97,6 +103,10 @@ pub struct Profile {
     pub clutter_per_frame: f64,
     /// Fraction of frames inside a degraded stretch (half the rays lost, triple clutter).
     pub degraded_fraction: f64,
+    /// A 2-D sensor: it measures range and azimuth only and reports every point at z = 0 of its
+    /// frame (as RadarScenes and nuScenes radars do). Absent in profile files that predate it.
+    #[serde(default)]
+    pub planar: bool,
 }
 
 impl Profile {
@@ -256,6 +266,7 @@ impl Profile {
             ground_rcs_dbsm: -40.0,
             clutter_per_frame: 12.0,
             degraded_fraction: 0.0,
+            planar: false,
         };
         match name {
             ProfileName::VodLike => vod,
@@ -293,6 +304,32 @@ impl Profile {
                 degraded_fraction: 0.15,
                 ..vod
             },
+            ProfileName::Auto2d => Profile {
+                cruise_speed_min_mps: 14.0,
+                cruise_speed_max_mps: 24.0,
+                lateral_accel_max_mps2: 3.0,
+                stops_per_min: 0.1,
+                pitch_roll_jitter_deg: 0.0,
+                radar_lever_arm_m: 3.9,
+                straight_length_m: [100.0, 400.0],
+                straight_radius_m: [300.0, 1000.0],
+                curve_radius_m: [60.0, 250.0],
+                junction_turn_prob: 0.1,
+                facade_offset_m: [8.0, 25.0],
+                rays: 2000,
+                scatterer_density_scale: 1.7,
+                rcs_threshold_at_5m_dbsm: -33.0,
+                range_loss_db_per_decade: 24.0,
+                facade_gap_prob: 0.05,
+                elevation_noise_deg: 0.0,
+                elevation_bias_deg: 0.0,
+                velocity_noise_mps: 0.1,
+                ground_return_prob: 0.0,
+                ground_ghost_prob: 0.0,
+                clutter_per_frame: 4.0,
+                planar: true,
+                ..vod
+            },
         }
     }
 }
@@ -304,7 +341,12 @@ mod tests {
     #[test]
     fn shipped_profile_files_equal_the_presets() {
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/synth");
-        for name in [ProfileName::VodLike, ProfileName::Easy, ProfileName::Hard] {
+        for name in [
+            ProfileName::VodLike,
+            ProfileName::Easy,
+            ProfileName::Hard,
+            ProfileName::Auto2d,
+        ] {
             let path = dir.join(format!("{}.toml", name.name()));
             let file = Profile::read(&path).unwrap_or_else(|e| panic!("{e}"));
             assert_eq!(

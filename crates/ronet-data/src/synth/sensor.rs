@@ -432,7 +432,12 @@ impl Scan<'_> {
         let el = (local.z / local.norm()).asin()
             + r.bias.elevation_rad
             + normal(rng, p.elevation_noise_deg.to_radians());
-        let unit = Vector3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
+        // A 2-D sensor has no elevation: the point is reported on its plane at the measured range.
+        let unit = if p.planar {
+            Vector3::new(az.cos(), az.sin(), 0.0)
+        } else {
+            Vector3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin())
+        };
         let xyz = range * unit;
         // Radial velocity of the true point relative to the radar (positive = receding).
         let true_unit = (r.point - self.origin()).normalize();

@@ -67,6 +67,7 @@ impl StatsAccumulator {
     pub fn finish(&self) -> RealismStats {
         let q = |v: &[f64]| Quantiles::of(v);
         RealismStats {
+            target: RealTarget::Vod,
             frames: self.points_per_frame.len(),
             points_per_frame: q(&self.points_per_frame),
             range_m: q(&self.range_m),
@@ -116,9 +117,32 @@ impl Quantiles {
     }
 }
 
+/// Which real data the statistics are compared with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RealTarget {
+    /// The VoD radar (`../shared/data/REAL_STATS.md`).
+    #[default]
+    Vod,
+    /// The forward-looking 2-D radars of `../shared/data/doppler-real` (RadarScenes radar2 and
+    /// radar3, the three nuScenes front-radar scenes; `ronet-data inspect` over those five).
+    Automotive2d,
+}
+
+impl RealTarget {
+    fn name(self) -> &'static str {
+        match self {
+            RealTarget::Vod => "real VoD",
+            RealTarget::Automotive2d => "real 2-D radar",
+        }
+    }
+}
+
 /// The statistics of ARCHITECTURE §2.6.
 #[derive(Debug, Clone, Serialize)]
 pub struct RealismStats {
+    /// What [`Self::within_targets`] and the table compare with.
+    pub target: RealTarget,
     pub frames: usize,
     /// After the FoV + height crop.
     pub points_per_frame: Quantiles,
@@ -143,15 +167,81 @@ struct Check {
     hi: f64,
 }
 
-impl RealismStats {
-    fn checks(&self) -> Vec<Check> {
-        let c = |name, value, real, lo, hi| Check {
+impl Check {
+    fn new(name: &'static str, value: f64, real: &'static str, lo: f64, hi: f64) -> Check {
+        Check {
             name,
             value,
             real,
             lo,
             hi,
-        };
+        }
+    }
+}
+
+impl RealismStats {
+    fn checks(&self) -> Vec<Check> {
+        match self.target {
+            RealTarget::Vod => self.vod_checks(),
+            RealTarget::Automotive2d => self.automotive_2d_checks(),
+        }
+    }
+
+    /// Against the five forward-looking real 2-D sequences (4,007 frames; inspect's default crop,
+    /// which has no FoV crop there): points/frame p5 125, p50 203; range p10 8.4, p50 32.0, p90
+    /// 75.8 m; z 0; ego step p50 1.32 m; RCS p5 −22.2, p50 −6.3, p95 13.5 dBsm.
+    fn automotive_2d_checks(&self) -> Vec<Check> {
+        let c = Check::new;
+        let mut rows = vec![
+            c(
+                "points/frame p5",
+                self.points_per_frame.p5,
+                "125",
+                80.0,
+                f64::INFINITY,
+            ),
+            c(
+                "points/frame p50",
+                self.points_per_frame.p50,
+                "203",
+                150.0,
+                260.0,
+            ),
+            c(
+                "range p10 (m)",
+                self.range_m.p10,
+                "8.4",
+                8.4 * 0.7,
+                8.4 * 1.3,
+            ),
+            c(
+                "range p50 (m)",
+                self.range_m.p50,
+                "32.0",
+                32.0 * 0.7,
+                32.0 * 1.3,
+            ),
+            c(
+                "range p90 (m)",
+                self.range_m.p90,
+                "75.8",
+                75.8 * 0.7,
+                75.8 * 1.3,
+            ),
+            c("z p5 (m)", self.z_m.p5, "0", -1e-3, 1e-3),
+            c("z p95 (m)", self.z_m.p95, "0", -1e-3, 1e-3),
+            c("ego step p50 (m)", self.step_m.p50, "1.32", 0.9, 1.6),
+        ];
+        if let Some(r) = &self.rcs_dbsm {
+            rows.push(c("RCS p5 (dBsm)", r.p5, "-22.2", -28.0, -16.0));
+            rows.push(c("RCS p50 (dBsm)", r.p50, "-6.3", -11.0, -2.0));
+            rows.push(c("RCS p95 (dBsm)", r.p95, "13.5", 8.0, 18.0));
+        }
+        rows
+    }
+
+    fn vod_checks(&self) -> Vec<Check> {
+        let c = Check::new;
         let mut rows = vec![
             c(
                 "points/frame p5",
@@ -221,8 +311,9 @@ impl RealismStats {
 
     /// A Markdown table: measured value, real VoD value, target band, ok.
     pub fn to_table(&self) -> String {
-        let mut out = String::from(
-            "| quantity | this data | real VoD | target | ok |\n|---|---|---|---|---|\n",
+        let mut out = format!(
+            "| quantity | this data | {} | target | ok |\n|---|---|---|---|---|\n",
+            self.target.name()
         );
         for c in self.checks() {
             let band = match (c.lo.is_finite(), c.hi.is_finite()) {
