@@ -91,7 +91,7 @@ impl Registration {
         let q_t = Tensor::cat(vec![target_f.clone(), target_xyz.clone()], 2); // [B, P2, q]
         let q_j = gather_groups(q_t.clone(), idx.clone()); // [B, P1, K, q]
 
-        // σ: unbiased std over all n·K·q entries of each sample (OFFICIAL_CODE_NOTES §2.5), summed
+        // σ: unbiased std over all n·K·q entries of each sample (as the authors' code), summed
         // axis by axis. One reduce over the difference reshaped to `[B, P1·K·q]` came out wrong on
         // wgpu (Burn 0.22.1's fused reduce of that reshaped broadcast: σ less than half the true one
         // on the `paper` network; the parity test on wgpu caught it), and shorter sums round less.
