@@ -277,6 +277,36 @@ fn median_spacing(slots: &[Slot]) -> Option<f64> {
     Some(dts[dts.len() / 2])
 }
 
+/// Why consecutive frames `prev`, `c` may not be one step: a time gap over [`MAX_GAP_FACTOR`]
+/// times the median spacing, else a pose step over [`MAX_STEP_M`] / [`MAX_STEP_DEG`].
+fn cut_between(
+    prev: &Candidate,
+    c: &Candidate,
+    median_spacing_s: Option<f64>,
+) -> Option<SplitReason> {
+    let (from, to) = (prev.frame.name.clone(), c.frame.name.clone());
+    let gap_s = c.frame.time_s - prev.frame.time_s;
+    if let Some(median_s) = median_spacing_s.filter(|m| gap_s > MAX_GAP_FACTOR * m) {
+        return Some(SplitReason::TimeGap {
+            from,
+            to,
+            gap_s,
+            median_s,
+        });
+    }
+    let step = inverse(&prev.world_from_radar) * c.world_from_radar;
+    let (step_m, step_deg) = (
+        translation(&step).norm(),
+        rotation_angle(&step).to_degrees(),
+    );
+    (step_m > MAX_STEP_M || step_deg > MAX_STEP_DEG).then_some(SplitReason::PoseJump {
+        from,
+        to,
+        step_m,
+        step_deg,
+    })
+}
+
 /// Splits runs of frames at missing frames and implausible pose steps. Runs shorter than two frames
 /// make no pair and are dropped. Parts are named `name` if there is one, `name.1`, `name.2`... else.
 fn split_runs(run: Run<'_>, frames: Vec<Slot>, cuts: &mut Vec<SequenceCut>) -> Vec<Sequence> {
@@ -329,35 +359,10 @@ fn split_runs(run: Run<'_>, frames: Vec<Slot>, cuts: &mut Vec<SequenceCut>) -> V
         previous_missing = false;
         let run = runs.last_mut().expect("runs is never empty");
         if let Some(prev) = run.last() {
-            let gap_s = c.frame.time_s - prev.frame.time_s;
-            if let Some(median_s) = median_spacing_s.filter(|m| gap_s > MAX_GAP_FACTOR * m) {
+            if let Some(reason) = cut_between(prev, &c, median_spacing_s) {
                 cuts.push(SequenceCut {
                     sequence: name.to_owned(),
-                    reason: SplitReason::TimeGap {
-                        from: prev.frame.name.clone(),
-                        to: c.frame.name.clone(),
-                        gap_s,
-                        median_s,
-                    },
-                });
-                runs.push(Vec::new());
-                runs.last_mut().expect("runs is never empty").push(c);
-                continue;
-            }
-            let step = inverse(&prev.world_from_radar) * c.world_from_radar;
-            let (step_m, step_deg) = (
-                translation(&step).norm(),
-                rotation_angle(&step).to_degrees(),
-            );
-            if step_m > MAX_STEP_M || step_deg > MAX_STEP_DEG {
-                cuts.push(SequenceCut {
-                    sequence: name.to_owned(),
-                    reason: SplitReason::PoseJump {
-                        from: prev.frame.name.clone(),
-                        to: c.frame.name.clone(),
-                        step_m,
-                        step_deg,
-                    },
+                    reason,
                 });
                 runs.push(Vec::new());
             }

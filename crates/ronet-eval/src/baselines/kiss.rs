@@ -93,7 +93,6 @@ pub fn static_points(
     velocity: &Vector3<f64>,
     cfg: &KissDopplerConfig,
 ) -> (Vec<Vector3<f64>>, Matrix3<f64>) {
-    let velocity_noise_mps = cfg.velocity_noise_mps;
     let mut kept = Vec::with_capacity(points.len());
     let mut information = Matrix3::zeros();
     for (p, v) in points.iter().zip(v_r) {
@@ -103,7 +102,7 @@ pub fn static_points(
             information += dir * dir.transpose();
         }
     }
-    (kept, information / velocity_noise_mps.powi(2))
+    (kept, information / cfg.velocity_noise_mps.powi(2))
 }
 
 /// The step's translation from two frames' velocities (`doppler_translation` over the real dt) with
@@ -207,21 +206,15 @@ impl AdaptiveThreshold {
         }
     }
 
-    fn value(&self, initial: f64) -> f64 {
-        self.value_at_least(initial, 0.0)
-    }
-
-    /// The threshold, never below `floor` (kiss-doppler: the sensor's position noise).
-    fn value_at_least(&self, initial: f64, floor: f64) -> f64 {
-        self.unfloored(initial).max(floor)
-    }
-
-    fn unfloored(&self, initial: f64) -> f64 {
-        if self.samples == 0 {
+    /// 3σ, or `initial` before any sample; never below `floor` (kiss-doppler: the sensor's position
+    /// noise; 0 for plain KISS).
+    fn value(&self, initial: f64, floor: f64) -> f64 {
+        let value = if self.samples == 0 {
             initial
         } else {
             3.0 * (self.sum_sq / self.samples as f64).sqrt()
-        }
+        };
+        value.max(floor)
     }
 }
 
@@ -302,12 +295,8 @@ impl Kiss {
                 }));
         }
         let cfg = &self.cfg;
-        let sigma = match doppler {
-            Some(d) => self
-                .threshold
-                .value_at_least(cfg.initial_threshold_m, d.min_threshold_m),
-            None => self.threshold.value(cfg.initial_threshold_m),
-        };
+        let floor = doppler.map_or(0.0, |d| d.min_threshold_m);
+        let sigma = self.threshold.value(cfg.initial_threshold_m, floor);
         let map = Cloud::new(self.map.points());
         let it = IterationConfig {
             max_iterations: cfg.max_iterations,
