@@ -358,14 +358,14 @@ fn split_runs(run: Run<'_>, frames: Vec<Slot>, cuts: &mut Vec<SequenceCut>) -> V
         };
         previous_missing = false;
         let run = runs.last_mut().expect("runs is never empty");
-        if let Some(prev) = run.last() {
-            if let Some(reason) = cut_between(prev, &c, median_spacing_s) {
-                cuts.push(SequenceCut {
-                    sequence: name.to_owned(),
-                    reason,
-                });
-                runs.push(Vec::new());
-            }
+        if let Some(prev) = run.last()
+            && let Some(reason) = cut_between(prev, &c, median_spacing_s)
+        {
+            cuts.push(SequenceCut {
+                sequence: name.to_owned(),
+                reason,
+            });
+            runs.push(Vec::new());
         }
         runs.last_mut().expect("runs is never empty").push(c);
     }
