@@ -99,6 +99,13 @@ pub struct AugmentConfig {
     pub offset_yaw_std_deg: f64,
     pub offset_pitch_std_deg: f64,
     pub offset_roll_std_deg: f64,
+    /// Reflect a clip across the radar's x–z plane (y → −y) with probability 1/2: a mirrored
+    /// world is as valid a scene, its ego motion mirrored (yaw, roll and t_y negated), and radial
+    /// velocities and RCS are unchanged. Left and right turns become equally common, so the network
+    /// cannot learn a heading bias from drives that turn one way more often. Off by default (the
+    /// paper has no such augmentation).
+    #[serde(default)]
+    pub lateral_mirror: bool,
 }
 
 impl Default for AugmentConfig {
@@ -110,6 +117,7 @@ impl Default for AugmentConfig {
             offset_yaw_std_deg: 0.0,
             offset_pitch_std_deg: 0.0,
             offset_roll_std_deg: 0.0,
+            lateral_mirror: false,
         }
     }
 }
@@ -137,6 +145,7 @@ impl AugmentConfig {
             offset_yaw_std_deg: 0.0,
             offset_pitch_std_deg: 0.0,
             offset_roll_std_deg: 0.0,
+            lateral_mirror: false,
         }
     }
 
@@ -194,6 +203,27 @@ pub fn apply_offset(pair: &mut PairSample, a: &Pose, which: PairFrame) {
     };
     for p in &mut frame.positions {
         *p = transform_point(a, *p);
+    }
+}
+
+/// Reflects a pair across the radar's x–z plane: `p ← M p` in both frames (and the `y` feature
+/// columns, `y_columns`, negated), `T ← M T M` with `M = diag(1, −1, 1)`, so `T · source = target`
+/// still holds and `T` stays a proper rotation (yaw, roll and t_y change sign).
+pub fn mirror_pair(pair: &mut PairSample, y_columns: &[usize]) {
+    let m = Pose::from_diagonal(&nalgebra::Vector4::new(1.0, -1.0, 1.0, 1.0));
+    pair.target_from_source = m * pair.target_from_source * m;
+    for frame in [&mut pair.source, &mut pair.target] {
+        for p in &mut frame.positions {
+            p[1] = -p[1];
+        }
+        let width = frame.num_features();
+        if width > 0 {
+            for point in frame.features.chunks_mut(width) {
+                for &c in y_columns {
+                    point[c] = -point[c];
+                }
+            }
+        }
     }
 }
 
@@ -302,6 +332,11 @@ impl Dataset {
     ) -> Result<ClipSample> {
         let seq = &self.sequences[clip.sequence];
         let offset = augment.has_offset().then(|| augment.draw_offset(rng));
+        // Drawn only when enabled, so configs without the mirror keep their random streams.
+        let mirrored = augment.lateral_mirror && rng.random::<bool>();
+        let y_columns: Vec<usize> = (0..self.preprocess.features.len())
+            .filter(|&i| self.preprocess.features[i] == crate::cloud::Field::Y)
+            .collect();
         // Time runs backwards in a reversed clip, so every velocity does too.
         let velocity_columns: Vec<usize> = if clip.reversed {
             self.preprocess
@@ -337,6 +372,9 @@ impl Dataset {
                 target,
                 target_from_source: clip.target_from_source(seq, j),
             };
+            if mirrored {
+                mirror_pair(&mut pair, &y_columns);
+            }
             if let Some(a) = &offset {
                 let which = if rng.random::<bool>() {
                     PairFrame::Target

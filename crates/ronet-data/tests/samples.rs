@@ -6,7 +6,7 @@ use common::write_folder;
 use nalgebra::Vector3;
 use ronet_data::geometry::{Pose, inverse, pose_from_ypr, transform_point};
 use ronet_data::samples::{
-    PairFrame, apply_offset, clip_refs, clip_rng, clip_rotation_deg, epoch_order,
+    PairFrame, apply_offset, clip_refs, clip_rng, clip_rotation_deg, epoch_order, mirror_pair,
     weighted_epoch_order,
 };
 use ronet_data::{AugmentConfig, Dataset, PairSample, PreprocessConfig, load_sequences};
@@ -149,6 +149,58 @@ fn offsets_keep_points_and_target_consistent() {
             assert!(residual(pair) < 1e-5);
         }
     }
+}
+
+/// The lateral mirror keeps `T · source = target`, negates yaw and t_y (a left turn becomes a right
+/// one), and reaches about half the clips through the loader.
+#[test]
+fn lateral_mirror_keeps_points_and_target_consistent() {
+    use ronet_data::geometry::yaw;
+    let dir = tempfile::tempdir().unwrap();
+    let data = moving_sequence(dir.path(), 12);
+    let plain = data.pair(0, 4).unwrap();
+    let mut mirrored = plain.clone();
+    mirror_pair(&mut mirrored, &[]);
+    assert!(residual(&mirrored) < 1e-5, "{}", residual(&mirrored));
+    let (t0, t1) = (plain.target_from_source, mirrored.target_from_source);
+    assert!(yaw(&t0).abs() > 0.01, "the drive turns");
+    assert!((yaw(&t1) + yaw(&t0)).abs() < 1e-12);
+    assert!((t1[(1, 3)] + t0[(1, 3)]).abs() < 1e-12 && t1[(0, 3)] == t0[(0, 3)]);
+    assert!((t1.fixed_view::<3, 3>(0, 0).determinant() - 1.0).abs() < 1e-12);
+    for (p, q) in plain
+        .source
+        .positions
+        .iter()
+        .zip(&mirrored.source.positions)
+    {
+        assert_eq!([p[0], -p[1], p[2]], *q);
+    }
+
+    let augment = AugmentConfig {
+        lateral_mirror: true,
+        ..AugmentConfig::default()
+    };
+    let refs = clip_refs(&data.sequences, 2, true);
+    let mut flipped_yaw = 0;
+    for (i, c) in refs.iter().enumerate() {
+        let clip = data
+            .clip(c, &augment, &mut clip_rng(3, 0, i as u64))
+            .unwrap();
+        let unmirrored = data
+            .clip(c, &AugmentConfig::none(), &mut clip_rng(0, 0, 0))
+            .unwrap();
+        for (pair, plain) in clip.pairs.iter().zip(&unmirrored.pairs) {
+            assert!(residual(pair) < 1e-5);
+            if yaw(&pair.target_from_source) * yaw(&plain.target_from_source) < 0.0 {
+                flipped_yaw += 1;
+            }
+        }
+    }
+    let pairs = refs.len() * 2;
+    assert!(
+        pairs / 5 < flipped_yaw && flipped_yaw < pairs * 4 / 5,
+        "{flipped_yaw} of {pairs} pairs mirrored"
+    );
 }
 
 #[test]
