@@ -133,6 +133,18 @@ pub enum DataError {
 
     #[error("{path}: {message}")]
     InvalidArgument { path: PathBuf, message: String },
+
+    #[error("{path}{}: {message}", byte_at(.offset))]
+    MalformedBag {
+        path: PathBuf,
+        /// Where in the file, when known.
+        offset: Option<u64>,
+        message: String,
+    },
+}
+
+fn byte_at(offset: &Option<u64>) -> String {
+    offset.map_or(String::new(), |o| format!(" (byte {o})"))
 }
 
 impl DataError {

@@ -10,8 +10,10 @@
 //! * [`samples`]: pairs, clips, sequence flip and rigid offsets (§2.5);
 //! * [`synth`]: the synthetic VoD generator (§2.6);
 //! * [`inspect`]: per-frame and per-sequence statistics of a data root;
-//! * [`output`]: atomic files and staged output folders.
+//! * [`output`]: atomic files and staged output folders;
+//! * [`bag`]: ROS 1 bags and ROS 2 MCAP files as sources of radar sequences.
 
+pub mod bag;
 pub mod clips;
 pub mod cloud;
 pub mod error;

@@ -1,4 +1,4 @@
-//! `ronet-data`: generate synthetic VoD data and inspect data roots.
+//! `ronet-data`: generate synthetic VoD data, inspect data roots and bags, convert bags.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -12,7 +12,7 @@ use ronet_data::synth::{Profile, ProfileName, SynthOptions, generate};
 #[command(
     name = "ronet-data",
     version,
-    about = "Radar data for ronet: synthesize VoD-format data, inspect data roots"
+    about = "Radar data for ronet: synthesize VoD-format data, inspect data roots and ROS bags, convert bags to radar-sequence folders"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -47,13 +47,42 @@ enum Command {
         #[arg(long)]
         force: bool,
     },
-    /// Report frames, sequences, cuts and statistics of a VoD root or radar-sequence folder(s).
+    /// Report frames, sequences, cuts and statistics of a VoD root or radar-sequence folder(s);
+    /// for a ROS bag (.bag) or MCAP file, its topics, types, counts, rates and point fields.
     Inspect {
-        /// A VoD root, a synthetic tree, a radar-sequence folder, or a folder of them.
+        /// A VoD root, a synthetic tree, a radar-sequence folder, a folder of them, or a bag.
         root: PathBuf,
         /// One JSON object per line (frames, sequences, cuts, summary).
         #[arg(long)]
         json: bool,
+    },
+    /// Convert the radar scans of a ROS 1 bag or MCAP file into a radar-sequence folder, in one
+    /// pass: scans in stamp order, each with the sensor pose interpolated at its stamp.
+    Convert {
+        /// The bag (.bag or .mcap).
+        bag: PathBuf,
+        #[command(flatten)]
+        select: ronet_data::bag::BagArgs,
+        /// The radar-sequence folder to write (whole or not at all); it must not exist or be
+        /// empty, or be a folder an earlier `convert` wrote.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Write one sequence of a data root as a bag (scans as PointCloud2 on /radar/points, ground
+    /// truth as nav_msgs/Odometry on /odom, the mounting on /tf_static): test data for bag
+    /// pipelines, and the round trip `convert` is checked with.
+    Export {
+        /// A VoD root, a synthetic tree, or radar-sequence folder(s).
+        root: PathBuf,
+        /// The sequence to write (as `inspect` names it).
+        #[arg(long)]
+        seq: String,
+        /// The bag to write: .bag (ROS 1) or .mcap (ROS 2); an existing file is not replaced.
+        #[arg(long)]
+        out: PathBuf,
+        /// Chunk compression: none, lz4, bz2 (ROS 1) or zstd (MCAP).
+        #[arg(long, default_value = "none")]
+        compression: String,
     },
 }
 
@@ -90,6 +119,64 @@ fn run() -> anyhow::Result<()> {
                 report.frames_per_second()
             );
             print!("{}", report.stats.to_table());
+        }
+        Command::Inspect { root, json } if root.is_file() => {
+            let summary = ronet_data::bag::inspect(&root)
+                .with_context(|| format!("cannot inspect {}", root.display()))?;
+            if json {
+                anyhow::bail!("--json is for data roots; a bag prints its topic table");
+            }
+            print!("{}", summary.to_text());
+        }
+        Command::Convert { bag, select, out } => {
+            let options = select.options().map_err(anyhow::Error::msg)?;
+            ronet_data::output::check_not_an_input(&out, &[bag.as_path()])?;
+            let report = ronet_data::bag::convert(&bag, &options, &out)
+                .with_context(|| format!("cannot convert {}", bag.display()))?;
+            println!("{}", report.to_text());
+        }
+        Command::Export {
+            root,
+            seq,
+            out,
+            compression,
+        } => {
+            use ronet_data::bag::{BagFormat, write};
+            let format = match out.extension().and_then(|e| e.to_str()) {
+                Some("bag") => BagFormat::Ros1,
+                Some("mcap") => BagFormat::Mcap,
+                _ => anyhow::bail!("{}: the name must end in .bag or .mcap", out.display()),
+            };
+            if out.exists() {
+                anyhow::bail!("{}: exists; not replacing it", out.display());
+            }
+            let compression =
+                write::BagCompression::parse(&compression).map_err(anyhow::Error::msg)?;
+            let set = ronet_data::load_sequences(&root)?;
+            let sequence = set
+                .sequences
+                .iter()
+                .find(|s| s.name == seq)
+                .with_context(|| {
+                    let names: Vec<&str> = set.sequences.iter().map(|s| s.name.as_str()).collect();
+                    format!(
+                        "{}: no sequence `{seq}` (it has {})",
+                        root.display(),
+                        names.join(", ")
+                    )
+                })?;
+            let options = write::ExportOptions {
+                format,
+                compression,
+                ..Default::default()
+            };
+            write::export(sequence, &out, &options)?;
+            println!(
+                "wrote {} scans of {seq} to {} ({}, chunks {compression:?})",
+                sequence.len(),
+                out.display(),
+                format.name()
+            );
         }
         Command::Inspect { root, json } => {
             let report = ronet_data::inspect::inspect(&root, &PreprocessConfig::default())

@@ -77,10 +77,13 @@ struct Cli {
     /// Pairs per forward batch of the checkpoint.
     #[arg(long, default_value_t = 16)]
     batch: usize,
-    /// Data for --method/--ckpt: a VoD root, a synthetic VoD tree, or a folder of radar-sequence
-    /// folders.
+    /// Data for --method/--ckpt: a VoD root, a synthetic VoD tree, a folder of radar-sequence
+    /// folders, or a ROS 1 bag / MCAP file (with --topic, --gt-topic; converted in one pass into
+    /// a temporary radar-sequence folder, whose sequence is evaluated whole: --split all).
     #[arg(long)]
     data: Option<PathBuf>,
+    #[command(flatten)]
+    bag: ronet_data::bag::BagArgs,
     /// Which sequences of --data: test, train, all, or (with --ckpt) validation, the run's
     /// validation sequences. Default: test, or the run's `[data] test` with --ckpt.
     #[arg(long, value_enum)]
@@ -417,7 +420,20 @@ fn mode_conflict(
 }
 
 fn run() -> anyhow::Result<()> {
-    let cli = Cli::parse();
+    let mut cli = Cli::parse();
+    // A bag is converted first and stands in for --data until the end of the run.
+    let _converted = match &cli.data {
+        Some(path) if ronet_data::bag::BagFormat::detect(path).is_some() => {
+            let options = cli.bag.options().map_err(anyhow::Error::msg)?;
+            let converted = ronet_data::bag::convert_to_temp(path, &options)
+                .with_context(|| format!("cannot read {}", path.display()))?;
+            eprintln!("{}", converted.report.to_text());
+            cli.data = Some(converted.root.clone());
+            cli.split.get_or_insert(SplitArg::All);
+            Some(converted)
+        }
+        _ => None,
+    };
     let mut protocol = match &cli.protocol {
         Some(path) => Protocol::read(path)?,
         None => Protocol::preset(cli.preset),
