@@ -573,3 +573,109 @@ fn ckpt_finds_a_relative_data_root_from_another_working_directory() {
         "{report}"
     );
 }
+
+/// `--data BAG` gives the table of the radar-sequence folder the bag was exported from (ROS 1 and
+/// MCAP), and a bag without --gt-topic is refused with what to pass.
+#[test]
+fn a_bag_evaluates_like_the_folder_it_came_from() {
+    use ronet_data::bag::write::{BagCompression, ExportOptions, export};
+    use ronet_data::bag::{BagFormat, BagOptions, convert};
+    use ronet_data::synth::{ProfileName, SynthOptions, generate};
+    let tmp = tempfile::tempdir().unwrap();
+    let tree = tmp.path().join("synth");
+    let options = SynthOptions {
+        profile: ProfileName::VodLike,
+        custom: None,
+        sequences: 1,
+        frames: 80,
+        seed: 5,
+    };
+    generate(&tree, &options, false).unwrap();
+    let drive = &ronet_data::load_sequences(&tree).unwrap().sequences[0];
+    let first = tmp.path().join("drive.mcap");
+    export(drive, &first, &ExportOptions::default()).unwrap();
+    let folder = tmp.path().join("drive");
+    let gt = BagOptions {
+        gt_topic: Some("/odom".into()),
+        ..Default::default()
+    };
+    convert(&first, &gt, &folder).unwrap();
+    let rows = |data: &Path, bag: bool| -> serde_json::Value {
+        let mut args: Vec<std::ffi::OsString> = vec![
+            "--data".into(),
+            data.into(),
+            "--method".into(),
+            "icp-po2po,doppler".into(),
+            "--json".into(),
+        ];
+        if bag {
+            args.extend(["--gt-topic".into(), "/odom".into()]);
+        } else {
+            args.extend(["--split".into(), "all".into()]);
+        }
+        let args: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_os_str()).collect();
+        let mut doc = json(&eval(&args));
+        let mut methods = doc["methods"].take();
+        for m in methods.as_array_mut().into_iter().flatten() {
+            m.as_object_mut().unwrap().remove("ms_per_frame"); // a timing, not a result
+        }
+        methods
+    };
+    let want = rows(&folder, false);
+    assert!(
+        want[0]["mean"]["t_rel"].as_f64().is_some(),
+        "the drive is long enough for the table: {want}"
+    );
+    let folder_set = ronet_data::load_sequences(&folder).unwrap();
+    for (format, ext) in [(BagFormat::Ros1, "bag"), (BagFormat::Mcap, "mcap")] {
+        let bag = tmp.path().join(format!("drive.{ext}"));
+        let export_options = ExportOptions {
+            format,
+            compression: BagCompression::Lz4,
+            ..Default::default()
+        };
+        export(&folder_set.sequences[0], &bag, &export_options).unwrap();
+        assert_close(&rows(&bag, true), &want, ext);
+    }
+    let out = eval(&[
+        "--data".as_ref(),
+        first.as_os_str(),
+        "--method".as_ref(),
+        "kiss".as_ref(),
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--gt-topic") && err.contains("drive.mcap"),
+        "{err}"
+    );
+}
+
+/// The same JSON document up to float rounding (poses pass through quaternions in a bag: 1e-15).
+fn assert_close(got: &serde_json::Value, want: &serde_json::Value, what: &str) {
+    use serde_json::Value;
+    match (got, want) {
+        (Value::Number(a), Value::Number(b)) => {
+            let (a, b) = (a.as_f64().unwrap(), b.as_f64().unwrap());
+            assert!(
+                (a - b).abs() <= 1e-9 * b.abs().max(1.0),
+                "{what}: {a} vs {b}"
+            );
+        }
+        (Value::Array(a), Value::Array(b)) => {
+            assert_eq!(a.len(), b.len(), "{what}");
+            a.iter().zip(b).for_each(|(a, b)| assert_close(a, b, what));
+        }
+        (Value::Object(a), Value::Object(b)) => {
+            assert_eq!(
+                a.keys().collect::<Vec<_>>(),
+                b.keys().collect::<Vec<_>>(),
+                "{what}"
+            );
+            for (k, v) in a {
+                assert_close(v, &b[k], &format!("{what}.{k}"));
+            }
+        }
+        _ => assert_eq!(got, want, "{what}"),
+    }
+}

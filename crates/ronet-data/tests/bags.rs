@@ -1,0 +1,621 @@
+//! ROS bags: bags these tests write themselves (ROS 1 with ronet's writer, MCAP with the `mcap`
+//! crate's), read back through `inspect`, `convert` and the PointCloud2 / ground-truth decoders.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use nalgebra::Vector3;
+use ronet_data::bag::pointcloud2::{self, FieldMap};
+use ronet_data::bag::wire::{Encoding, PointCloud2Msg, PointFieldMsg, encode};
+use ronet_data::bag::write::{BagCompression, ExportOptions, Ros1Writer, export};
+use ronet_data::bag::{BagFormat, BagOptions, convert, inspect};
+use ronet_data::geometry::{Pose, inverse, pose_from_ypr};
+use ronet_data::radar_sequence::RadarSequenceDir;
+use ronet_data::synth::{ProfileName, SynthOptions, generate};
+use ronet_data::{Field, load_sequences};
+
+/// A bag of arbitrary messages in either format.
+enum TestBag {
+    Ros1(Ros1Writer<std::io::BufWriter<std::fs::File>>, Vec<u32>),
+    Mcap(
+        Box<mcap::Writer<std::io::BufWriter<std::fs::File>>>,
+        Vec<u16>,
+    ),
+}
+
+impl TestBag {
+    fn new(path: &Path, format: BagFormat, topics: &[(&str, &str)]) -> TestBag {
+        let file = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
+        match format {
+            BagFormat::Ros1 => {
+                let mut w = Ros1Writer::new(file, BagCompression::None).unwrap();
+                let ids = topics.iter().map(|(t, d)| w.connection(t, d)).collect();
+                TestBag::Ros1(w, ids)
+            }
+            BagFormat::Mcap => {
+                // Small chunks, so that a cut-off file still holds whole chunks before the cut.
+                let mut w = mcap::WriteOptions::new()
+                    .chunk_size(Some(2048))
+                    .create(file)
+                    .unwrap();
+                let ids = topics
+                    .iter()
+                    .map(|(t, d)| {
+                        let d = d.replacen('/', "/msg/", 1);
+                        let schema = w.add_schema(&d, "ros2msg", b"").unwrap();
+                        w.add_channel(schema, t, "cdr", &BTreeMap::new()).unwrap()
+                    })
+                    .collect();
+                TestBag::Mcap(Box::new(w), ids)
+            }
+        }
+    }
+
+    fn encoding(&self) -> Encoding {
+        match self {
+            TestBag::Ros1(..) => Encoding::Ros1,
+            TestBag::Mcap(..) => Encoding::Cdr,
+        }
+    }
+
+    fn put(&mut self, topic: usize, time_ns: i64, data: &[u8]) {
+        match self {
+            TestBag::Ros1(w, ids) => w.write(ids[topic], time_ns as u64, data).unwrap(),
+            TestBag::Mcap(w, ids) => w
+                .write_to_known_channel(
+                    &mcap::records::MessageHeader {
+                        channel_id: ids[topic],
+                        sequence: 0,
+                        log_time: time_ns as u64,
+                        publish_time: time_ns as u64,
+                    },
+                    data,
+                )
+                .unwrap(),
+        }
+    }
+
+    fn finish(self) {
+        match self {
+            TestBag::Ros1(w, _) => {
+                w.finish().unwrap();
+            }
+            TestBag::Mcap(mut w, _) => {
+                w.finish().unwrap();
+            }
+        }
+    }
+}
+
+/// A float32 cloud of `points` `[x, y, z, rcs, v_r]` as a PointCloud2 message.
+fn cloud_msg(encoding: Encoding, stamp: i64, frame: &str, points: &[[f32; 5]]) -> Vec<u8> {
+    let names = ["x", "y", "z", "rcs", "v_r"];
+    let fields: Vec<PointFieldMsg> = names
+        .iter()
+        .enumerate()
+        .map(|(i, n)| PointFieldMsg {
+            name: (*n).into(),
+            offset: 4 * i as u32,
+            datatype: pointcloud2::FLOAT32,
+            count: 1,
+        })
+        .collect();
+    let bytes: Vec<u8> = points
+        .iter()
+        .flatten()
+        .flat_map(|v| v.to_le_bytes())
+        .collect();
+    let n = points.len() as u32;
+    encode::point_cloud2(
+        encoding,
+        stamp,
+        frame,
+        &fields,
+        (1, n),
+        (20, 20 * n),
+        false,
+        &bytes,
+        true,
+    )
+}
+
+fn scan_points(k: usize) -> Vec<[f32; 5]> {
+    (0..20)
+        .map(|i| {
+            let a = i as f32 * 0.3 + k as f32 * 0.01;
+            [
+                10.0 + 5.0 * a.sin(),
+                3.0 * a.cos(),
+                0.1 * i as f32,
+                -5.0 + i as f32,
+                -2.0,
+            ]
+        })
+        .collect()
+}
+
+/// The body's pose at time `t` seconds: a drive that turns.
+fn body_pose(t: f64) -> Pose {
+    pose_from_ypr(Vector3::new(5.0 * t, 0.4 * t * t, 0.0), 0.1 * t, 0.0, 0.0)
+}
+
+const SEC: i64 = 1_000_000_000;
+
+fn frames_of(dir: &Path) -> (RadarSequenceDir, Vec<Vec<u8>>, Vec<Pose>, String) {
+    let seq = RadarSequenceDir::open(dir).unwrap();
+    let frames = (0..seq.meta.frames)
+        .map(|k| std::fs::read(seq.frame_path(k)).unwrap())
+        .collect();
+    let poses = seq.read_poses().unwrap();
+    let times = std::fs::read_to_string(seq.timestamps_path()).unwrap();
+    (seq, frames, poses, times)
+}
+
+fn assert_poses_close(a: &[Pose], b: &[Pose], tol: f64) {
+    assert_eq!(a.len(), b.len());
+    for (k, (a, b)) in a.iter().zip(b).enumerate() {
+        let d = (a - b).abs().max();
+        assert!(d < tol, "pose {k}: differs by {d}");
+    }
+}
+
+/// A synthetic drive exported to every format and compression and read back gives the folder it
+/// came from: the same bytes in every frame, the same times, poses within 1e-9.
+#[test]
+fn a_drive_round_trips_through_every_bag_format() {
+    let tmp = tempfile::tempdir().unwrap();
+    let tree = tmp.path().join("synth");
+    let options = SynthOptions {
+        profile: ProfileName::VodLike,
+        custom: None,
+        sequences: 1,
+        frames: 25,
+        seed: 3,
+    };
+    generate(&tree, &options, false).unwrap();
+    let vod = &load_sequences(&tree).unwrap().sequences[0];
+
+    // The VoD drive → MCAP → the source folder A.
+    let first = tmp.path().join("first.mcap");
+    export(vod, &first, &ExportOptions::default()).unwrap();
+    let source = tmp.path().join("A");
+    let bag_options = BagOptions {
+        gt_topic: Some("/odom".into()),
+        ..Default::default()
+    };
+    let report = convert(&first, &bag_options, &source).unwrap();
+    assert_eq!((report.scans, report.frames), (25, 25));
+    let (a_seq, a_frames, a_poses, a_times) = frames_of(&source);
+    assert_eq!(a_seq.fields, vod.fields, "fields in the cloud's own order");
+    for (k, frame) in a_frames.iter().enumerate() {
+        assert_eq!(
+            *frame,
+            vod.read_frame(k).unwrap().to_bin_bytes(),
+            "frame {k}: the points bit for bit"
+        );
+    }
+    assert_poses_close(&a_poses, &vod.poses, 1e-9);
+
+    // A → every format and compression → B == A.
+    let a = &load_sequences(&source).unwrap().sequences[0];
+    for (ext, compression) in [
+        ("bag", BagCompression::None),
+        ("bag", BagCompression::Bz2),
+        ("bag", BagCompression::Lz4),
+        ("mcap", BagCompression::None),
+        ("mcap", BagCompression::Lz4),
+        ("mcap", BagCompression::Zstd),
+    ] {
+        let format = if ext == "bag" {
+            BagFormat::Ros1
+        } else {
+            BagFormat::Mcap
+        };
+        let path = tmp.path().join(format!("{compression:?}.{ext}"));
+        let export_options = ExportOptions {
+            format,
+            compression,
+            ..Default::default()
+        };
+        export(a, &path, &export_options).unwrap();
+        assert_eq!(BagFormat::detect(&path), Some(format));
+        let out = tmp.path().join(format!("B-{compression:?}-{ext}"));
+        convert(&path, &bag_options, &out).unwrap();
+        let (_, frames, poses, times) = frames_of(&out);
+        assert!(frames == a_frames, "{ext} {compression:?}: frames differ");
+        assert_eq!(times, a_times, "{ext} {compression:?}");
+        assert_poses_close(&poses, &a_poses, 1e-9);
+        let summary = inspect(&path).unwrap();
+        let radar = summary
+            .topics
+            .iter()
+            .find(|t| t.topic == "/radar/points")
+            .unwrap();
+        assert_eq!(radar.count, 25);
+        assert!((radar.rate_hz() - 13.0).abs() < 1e-6, "{}", radar.rate_hz());
+    }
+}
+
+/// Every PointField datatype, big-endian data, padding inside a point and at the end of a row,
+/// two rows, and NaN points of a non-dense cloud (dropped and counted), in both encodings.
+#[test]
+fn point_cloud2_is_decoded_from_its_field_table() {
+    use pointcloud2::*;
+    for encoding in [Encoding::Ros1, Encoding::Cdr] {
+        for big in [false, true] {
+            // x f64 @0, y f32 @8, z i16 @12, (pad 2) rcs i8 @16, v_r u16 @18, intensity u32 @20,
+            // snr i32 @24, power u8 @28, pad to a 32-byte point; rows of 3 points + 8 bytes.
+            let layout = [
+                ("x", 0, FLOAT64),
+                ("y", 8, FLOAT32),
+                ("z", 12, INT16),
+                ("rcs", 16, INT8),
+                ("doppler", 18, UINT16),
+                ("intensity", 20, UINT32),
+                ("snr", 24, INT32),
+                ("power", 28, UINT8),
+            ];
+            let fields: Vec<PointFieldMsg> = layout
+                .iter()
+                .map(|&(name, offset, datatype)| PointFieldMsg {
+                    name: name.into(),
+                    offset,
+                    datatype,
+                    count: 1,
+                })
+                .collect();
+            let (step, row_step) = (32usize, 3 * 32 + 8);
+            let mut data = vec![0xAAu8; 2 * row_step];
+            let put = |data: &mut Vec<u8>, at: usize, bytes: &[u8]| {
+                let mut b = bytes.to_vec();
+                if big {
+                    b.reverse();
+                }
+                data[at..at + b.len()].copy_from_slice(&b);
+            };
+            for row in 0..2 {
+                for p in 0..3 {
+                    let at = row * row_step + p * step;
+                    let i = (row * 3 + p) as f64;
+                    let x = if row == 1 && p == 1 {
+                        f64::NAN
+                    } else {
+                        1.5 + i
+                    };
+                    put(&mut data, at, &x.to_le_bytes());
+                    put(&mut data, at + 8, &(-2.25f32 - i as f32).to_le_bytes());
+                    put(&mut data, at + 12, &(-(i as i16) - 300).to_le_bytes());
+                    put(&mut data, at + 16, &(-(i as i8) - 7).to_le_bytes());
+                    put(&mut data, at + 18, &(600u16 + i as u16).to_le_bytes());
+                }
+            }
+            let msg = encode::point_cloud2(
+                encoding,
+                7 * SEC + 5,
+                "radar",
+                &fields,
+                (2, 3),
+                (step as u32, row_step as u32),
+                big,
+                &data,
+                false,
+            );
+            let decoded = PointCloud2Msg::decode(&msg, encoding).unwrap();
+            assert_eq!(decoded.header.stamp_ns, 7 * SEC + 5);
+            assert_eq!(decoded.header.frame_id, "radar");
+            let map = FieldMap {
+                overrides: vec![(Field::VR, "doppler".into())],
+            };
+            let resolved = map.resolve(&decoded.fields).unwrap();
+            let names: Vec<&str> = resolved.iter().map(|(_, f)| f.name.as_str()).collect();
+            assert_eq!(
+                names,
+                ["x", "y", "z", "rcs", "doppler"],
+                "rcs is `rcs` itself"
+            );
+            let out = decode_cloud(&decoded, &resolved).unwrap();
+            assert_eq!(out.dropped_non_finite, 1, "{encoding:?} big={big}");
+            assert_eq!(out.cloud.len(), 5);
+            let want_index = [0.0, 1.0, 2.0, 3.0, 5.0];
+            for (p, &i) in want_index.iter().enumerate() {
+                assert_eq!(
+                    out.cloud.point(p),
+                    [
+                        1.5 + i as f32,
+                        -2.25 - i as f32,
+                        -i as f32 - 300.0,
+                        -i as f32 - 7.0,
+                        600.0 + i as f32
+                    ],
+                    "{encoding:?} big={big} point {p}"
+                );
+            }
+            // The remaining datatypes: u32 intensity and i32 snr hold the 0xAA padding (beyond any
+            // RCS: refused, naming the field), u8 power reads 170.
+            for name in ["intensity", "snr"] {
+                let map = FieldMap {
+                    overrides: vec![(Field::Rcs, name.into())],
+                };
+                let r = map.resolve(&decoded.fields).unwrap();
+                let out = decode_cloud(&decoded, &r);
+                // 0xAAAAAAAA as u32 is beyond what RCS can be: refused, naming the field.
+                let err = out.unwrap_err();
+                assert!(err.contains(name), "{err}");
+            }
+            let map = FieldMap {
+                overrides: vec![(Field::Rcs, "power".into())],
+            };
+            let r = map.resolve(&decoded.fields).unwrap();
+            let out = decode_cloud(&decoded, &r).unwrap();
+            let rcs = out.cloud.column(Field::Rcs).unwrap();
+            assert_eq!(rcs, 4, "fields after x, y, z in the message's order");
+            assert_eq!(out.cloud.point(0)[rcs], 170.0);
+        }
+    }
+}
+
+#[test]
+fn a_missing_field_is_named() {
+    let fields: Vec<PointFieldMsg> = ["x", "y", "intensity"]
+        .iter()
+        .enumerate()
+        .map(|(i, n)| PointFieldMsg {
+            name: (*n).into(),
+            offset: 4 * i as u32,
+            datatype: pointcloud2::FLOAT32,
+            count: 1,
+        })
+        .collect();
+    let err = FieldMap::default().resolve(&fields).unwrap_err();
+    assert!(
+        err.contains("no `z` field") && err.contains("x, y, intensity"),
+        "{err}"
+    );
+    let mut with_z = fields.clone();
+    with_z.push(PointFieldMsg {
+        name: "z".into(),
+        offset: 12,
+        datatype: pointcloud2::FLOAT32,
+        count: 1,
+    });
+    let map = FieldMap {
+        overrides: vec![FieldMap::parse_override("v_r=doppler").unwrap()],
+    };
+    let err = map.resolve(&with_z).unwrap_err();
+    assert!(
+        err.contains("--field v_r=doppler") && err.contains("no field `doppler`"),
+        "{err}"
+    );
+    assert!(FieldMap::parse_override("x=foo").is_err());
+    assert!(FieldMap::parse_override("speed").is_err());
+}
+
+/// Writes a drive of `n` scans on `/radar` with Odometry of `base_link` on `/odom` and the
+/// mounting on `/tf_static`; `order` permutes the scans as written.
+fn drive_bag(path: &Path, format: BagFormat, n: usize, order: &[usize], extra_radar: bool) -> Pose {
+    let mut topics = vec![
+        ("/radar", "sensor_msgs/PointCloud2"),
+        ("/odom", "nav_msgs/Odometry"),
+        ("/tf_static", "tf2_msgs/TFMessage"),
+    ];
+    if extra_radar {
+        topics.push(("/radar_rear", "sensor_msgs/PointCloud2"));
+    }
+    let mut bag = TestBag::new(path, format, &topics);
+    let enc = bag.encoding();
+    let mount = pose_from_ypr(Vector3::new(2.0, 0.3, 0.5), 0.05, 0.0, 0.0);
+    bag.put(
+        2,
+        0,
+        &encode::tf_message(enc, &[(0, "base_link", "radar", mount)]),
+    );
+    // Ground truth at 20 Hz from 0 s to 2 s; scans at 10 Hz from 0.05 s.
+    for i in 0..=40 {
+        let t = i as i64 * SEC / 20;
+        let msg = encode::odometry(enc, t, "odom", "base_link", &body_pose(t as f64 * 1e-9));
+        bag.put(1, t, &msg);
+    }
+    for &k in order.iter().take(n) {
+        let t = SEC / 20 + k as i64 * SEC / 10;
+        bag.put(0, t, &cloud_msg(enc, t, "radar", &scan_points(k)));
+        if extra_radar {
+            bag.put(
+                3,
+                t,
+                &cloud_msg(enc, t, "radar_rear", &scan_points(k + 100)),
+            );
+        }
+    }
+    bag.finish();
+    mount
+}
+
+/// Out-of-order stamps are put in order, the poses are the ground truth interpolated at each scan
+/// and composed with the mounting from /tf_static; two radars need --topic.
+#[test]
+fn scans_are_ordered_and_posed_at_their_stamps() {
+    let tmp = tempfile::tempdir().unwrap();
+    for format in [BagFormat::Ros1, BagFormat::Mcap] {
+        let path = tmp.path().join(format!("drive-{format:?}"));
+        let order = [3, 0, 1, 2, 5, 4, 6, 7, 9, 8];
+        let mount = drive_bag(&path, format, 10, &order, true);
+        let mut options = BagOptions {
+            gt_topic: Some("/odom".into()),
+            ..Default::default()
+        };
+        let out = tmp.path().join(format!("seq-{format:?}"));
+        let err = convert(&path, &options, &out).unwrap_err().to_string();
+        assert!(
+            err.contains("2 PointCloud2 topics") && err.contains("/radar_rear"),
+            "{err}"
+        );
+        options.topic = Some("/radar".into());
+        let report = convert(&path, &options, &out).unwrap();
+        assert_eq!(report.frames, 10);
+        let (seq, frames, poses, times) = frames_of(&out);
+        assert_eq!(
+            seq.fields,
+            [Field::X, Field::Y, Field::Z, Field::Rcs, Field::VR]
+        );
+        for (k, bytes) in frames.iter().enumerate() {
+            let want: Vec<u8> = scan_points(k)
+                .iter()
+                .flatten()
+                .flat_map(|v| v.to_le_bytes())
+                .collect();
+            assert_eq!(*bytes, want, "frame {k} holds scan {k}");
+        }
+        let want_times: String = (0..10)
+            .map(|k| format!("{:.9}\n", 0.05 + k as f64 * 0.1))
+            .collect();
+        assert_eq!(times, want_times);
+        // Scan stamps fall between the 20 Hz ground-truth samples: interpolated, not snapped.
+        let sensor = |k: usize| body_pose(0.05 + k as f64 * 0.1) * mount;
+        let s0 = inverse(&sensor(0));
+        let want: Vec<Pose> = (0..10).map(|k| s0 * sensor(k)).collect();
+        // Linear interpolation of a curved path between samples 50 ms apart: ~1e-4 m.
+        assert_poses_close(&poses, &want, 2e-3);
+    }
+}
+
+/// A TF ground truth of two hops (map → odom → base_link) with --gt-frames, the extrinsic given
+/// on the command line, and scans outside the ground truth's range left out and counted.
+#[test]
+fn tf_chains_extrinsics_and_the_time_range() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("tf.mcap");
+    let mut bag = TestBag::new(
+        &path,
+        BagFormat::Mcap,
+        &[
+            ("/radar", "sensor_msgs/PointCloud2"),
+            ("/tf", "tf2_msgs/TFMessage"),
+        ],
+    );
+    let enc = bag.encoding();
+    let map_from_odom = pose_from_ypr(Vector3::new(100.0, -50.0, 1.0), 0.7, 0.0, 0.0);
+    for i in 0..=20 {
+        let t = SEC + i as i64 * SEC / 10; // ground truth from 1 s to 3 s
+        let msg = encode::tf_message(
+            enc,
+            &[
+                (t, "map", "odom", map_from_odom),
+                (t, "odom", "base_link", body_pose(t as f64 * 1e-9)),
+            ],
+        );
+        bag.put(1, t, &msg);
+    }
+    for k in 0..40 {
+        let t = k as i64 * SEC / 10; // scans from 0 s to 3.9 s
+        bag.put(0, t, &cloud_msg(enc, t, "radar", &scan_points(k)));
+    }
+    bag.finish();
+    let mut options = BagOptions {
+        gt_topic: Some("/tf".into()),
+        ..Default::default()
+    };
+    let out = tmp.path().join("seq");
+    let err = convert(&path, &options, &out).unwrap_err().to_string();
+    assert!(
+        err.contains("--gt-frames") && err.contains("odom → base_link"),
+        "{err}"
+    );
+    options.gt_frames = Some(("map".into(), "base_link".into()));
+    let err = convert(&path, &options, &out).unwrap_err().to_string();
+    assert!(
+        err.contains("--extrinsic") && err.contains("`radar`"),
+        "{err}"
+    );
+    let mount = ronet_data::bag::parse_extrinsic("1.5 -0.2 0.8 0 0 90").unwrap();
+    options.extrinsic = Some(mount);
+    let report = convert(&path, &options, &out).unwrap();
+    assert_eq!(report.outside_ground_truth, (10, 9), "{report:?}");
+    assert_eq!(report.frames, 21);
+    assert!(report.to_text().contains("10 scans before and 9 after"));
+    let (_, _, poses, _) = frames_of(&out);
+    // The ground truth is sampled at exactly the scan stamps here: exact up to rounding.
+    let sensor = |k: usize| map_from_odom * body_pose(1.0 + k as f64 * 0.1) * mount;
+    let s0 = inverse(&sensor(0));
+    let want: Vec<Pose> = (0..21).map(|k| s0 * sensor(k)).collect();
+    assert_poses_close(&poses, &want, 1e-9);
+}
+
+/// A cut-off MCAP keeps the scans before the cut and says where it is; a ROS 1 bag that was never
+/// closed is a clear error with the byte offset; neither panics, and no output is left behind on
+/// error.
+#[test]
+fn truncated_bags() {
+    let tmp = tempfile::tempdir().unwrap();
+    for format in [BagFormat::Mcap, BagFormat::Ros1] {
+        let whole = tmp.path().join(format!("whole-{format:?}"));
+        drive_bag(&whole, format, 10, &(0..10).collect::<Vec<_>>(), false);
+        let bytes = std::fs::read(&whole).unwrap();
+        let cut = tmp.path().join(format!("cut-{format:?}"));
+        std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
+        let options = BagOptions {
+            gt_topic: Some("/odom".into()),
+            ..Default::default()
+        };
+        let out = tmp.path().join(format!("out-{format:?}"));
+        let result = convert(&cut, &options, &out);
+        match format {
+            BagFormat::Mcap => {
+                let report = result.unwrap();
+                let t = report.truncation.clone().expect("reported");
+                assert!(
+                    t.offset > 0 && t.offset <= bytes.len() as u64 * 2 / 3,
+                    "{t:?}"
+                );
+                assert!(report.frames >= 2 && report.frames < 10, "{report:?}");
+                assert!(report.to_text().contains("truncated at byte"));
+            }
+            BagFormat::Ros1 => {
+                let err = result.unwrap_err().to_string();
+                assert!(
+                    err.contains(&cut.display().to_string())
+                        && err.contains("byte")
+                        && err.contains("not closed"),
+                    "{err}"
+                );
+                assert!(!out.exists());
+            }
+        }
+    }
+    // Not a bag at all.
+    let junk = tmp.path().join("junk.bag");
+    std::fs::write(&junk, b"hello").unwrap();
+    let err = inspect(&junk).unwrap_err().to_string();
+    assert!(err.contains("junk.bag") && err.contains("MCAP"), "{err}");
+}
+
+/// A corrupt message is named by topic and index, and the output folder is not created.
+#[test]
+fn a_corrupt_message_is_named() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path: PathBuf = tmp.path().join("bad.bag");
+    let mut bag = TestBag::new(
+        &path,
+        BagFormat::Ros1,
+        &[
+            ("/radar", "sensor_msgs/PointCloud2"),
+            ("/odom", "nav_msgs/Odometry"),
+        ],
+    );
+    let enc = bag.encoding();
+    bag.put(0, 0, &cloud_msg(enc, 0, "radar", &scan_points(0)));
+    let mut short = cloud_msg(enc, SEC, "radar", &scan_points(1));
+    short.truncate(short.len() - 30);
+    bag.put(0, SEC, &short);
+    bag.finish();
+    let options = BagOptions {
+        gt_topic: Some("/odom".into()),
+        ..Default::default()
+    };
+    let out = tmp.path().join("out");
+    let err = convert(&path, &options, &out).unwrap_err().to_string();
+    assert!(
+        err.contains("bad.bag") && err.contains("/radar message 1") && err.contains("data"),
+        "{err}"
+    );
+    assert!(!out.exists());
+}
