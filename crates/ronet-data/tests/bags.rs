@@ -11,7 +11,7 @@ use ronet_data::bag::write::{BagCompression, ExportOptions, Ros1Writer, export};
 use ronet_data::bag::{BagFormat, BagOptions, convert, inspect};
 use ronet_data::geometry::{Pose, inverse, pose_from_ypr};
 use ronet_data::radar_sequence::RadarSequenceDir;
-use ronet_data::synth::{ProfileName, SynthOptions, generate};
+use ronet_data::synth::{SynthOptions, generate};
 use ronet_data::{Field, load_sequences};
 
 /// A bag of arbitrary messages in either format.
@@ -165,13 +165,7 @@ fn assert_poses_close(a: &[Pose], b: &[Pose], tol: f64) {
 fn a_drive_round_trips_through_every_bag_format() {
     let tmp = tempfile::tempdir().unwrap();
     let tree = tmp.path().join("synth");
-    let options = SynthOptions {
-        profile: ProfileName::VodLike,
-        custom: None,
-        sequences: 1,
-        frames: 25,
-        seed: 3,
-    };
+    let options = SynthOptions::vod_like(1, 25, 3);
     generate(&tree, &options, false).unwrap();
     let vod = &load_sequences(&tree).unwrap().sequences[0];
 

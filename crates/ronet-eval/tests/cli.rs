@@ -580,16 +580,10 @@ fn ckpt_finds_a_relative_data_root_from_another_working_directory() {
 fn a_bag_evaluates_like_the_folder_it_came_from() {
     use ronet_data::bag::write::{BagCompression, ExportOptions, export};
     use ronet_data::bag::{BagFormat, BagOptions, convert};
-    use ronet_data::synth::{ProfileName, SynthOptions, generate};
+    use ronet_data::synth::{SynthOptions, generate};
     let tmp = tempfile::tempdir().unwrap();
     let tree = tmp.path().join("synth");
-    let options = SynthOptions {
-        profile: ProfileName::VodLike,
-        custom: None,
-        sequences: 1,
-        frames: 80,
-        seed: 5,
-    };
+    let options = SynthOptions::vod_like(1, 80, 5);
     generate(&tree, &options, false).unwrap();
     let drive = &ronet_data::load_sequences(&tree).unwrap().sequences[0];
     let first = tmp.path().join("drive.mcap");

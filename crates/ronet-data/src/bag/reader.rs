@@ -74,7 +74,7 @@ pub fn for_each_message(
     visit: impl FnMut(BagMessage<'_>) -> Result<()>,
 ) -> Result<Option<Truncation>> {
     match BagFormat::detect(path) {
-        Some(BagFormat::Ros1) => ros1_messages(path, visit),
+        Some(BagFormat::Ros1) => ros1_messages(path, MAP_BYTES, visit),
         Some(BagFormat::Mcap) => mcap_messages(path, visit),
         None => Err(DataError::InvalidArgument {
             path: path.to_owned(),
@@ -124,8 +124,14 @@ fn ros1_index_pos(path: &Path) -> Result<(u64, u64)> {
     ))
 }
 
+/// The `rosbag` crate maps the whole file, and every page read stays in the process's resident
+/// memory while the map lives: the file is mapped anew for each stretch of about this many bytes,
+/// so a pass over a bag of many GB holds one stretch, not the file.
+const MAP_BYTES: u64 = 64 << 20;
+
 fn ros1_messages(
     path: &Path,
+    map_bytes: u64,
     mut visit: impl FnMut(BagMessage<'_>) -> Result<()>,
 ) -> Result<Option<Truncation>> {
     let (index_pos, len) = ros1_index_pos(path)?;
@@ -141,49 +147,65 @@ fn ros1_messages(
             ),
         ));
     }
-    let bag = rosbag::RosBag::new(path).map_err(|e| DataError::io(path, e))?;
+    let open = || rosbag::RosBag::new(path).map_err(|e| DataError::io(path, e));
+    let strip = |e: rosbag::Error| e.to_string().replace("rosbag::Error: ", "");
+    // The index section (at the end, small): every connection and where every chunk starts.
     let mut connections: HashMap<u32, (String, String)> = HashMap::new();
-    for (chunk_index, record) in bag.chunk_records().enumerate() {
-        let at = |e: rosbag::Error| {
-            bag_error(
-                path,
-                None,
-                format!(
-                    "chunk {chunk_index}: {}",
-                    e.to_string().trim_start_matches("rosbag::Error: ")
-                ),
-            )
-        };
-        let rosbag::ChunkRecord::Chunk(chunk) = record.map_err(at)? else {
-            continue;
-        };
-        for message in chunk.messages() {
-            match message.map_err(at)? {
-                rosbag::MessageRecord::Connection(c) => {
-                    connections.insert(c.id, (c.topic.to_owned(), c.tp.to_owned()));
-                }
-                rosbag::MessageRecord::MessageData(m) => {
-                    let Some((topic, datatype)) = connections.get(&m.conn_id) else {
-                        return Err(bag_error(
-                            path,
-                            None,
-                            format!(
-                                "chunk {chunk_index}: a message of connection {} before its \
-                                 connection record",
-                                m.conn_id
-                            ),
-                        ));
-                    };
-                    visit(BagMessage {
-                        topic,
-                        datatype,
-                        encoding: Some(Encoding::Ros1),
-                        log_time_ns: m.time,
-                        data: m.data,
-                    })?;
+    let mut chunks: Vec<u64> = Vec::new();
+    for record in open()?.index_records() {
+        let record = record.map_err(|e| bag_error(path, Some(index_pos), strip(e)))?;
+        match record {
+            rosbag::IndexRecord::Connection(c) => {
+                connections.insert(c.id, (c.topic.to_owned(), c.tp.to_owned()));
+            }
+            rosbag::IndexRecord::ChunkInfo(info) => chunks.push(info.chunk_pos),
+            rosbag::IndexRecord::IndexData(_) => {}
+        }
+    }
+    chunks.sort_unstable();
+    let mut first = 0;
+    while first < chunks.len() {
+        let mut last = first + 1;
+        while last < chunks.len() && chunks[last] - chunks[first] < map_bytes {
+            last += 1;
+        }
+        let bag = open()?;
+        let mut records = bag.chunk_records();
+        records
+            .seek(chunks[first])
+            .map_err(|e| bag_error(path, Some(chunks[first]), strip(e)))?;
+        let mut seen = 0;
+        for record in records {
+            let at = chunks[first + seen.min(last - first - 1)];
+            let at = |e: rosbag::Error| bag_error(path, Some(at), strip(e));
+            let rosbag::ChunkRecord::Chunk(chunk) = record.map_err(at)? else {
+                continue;
+            };
+            for message in chunk.messages() {
+                match message.map_err(at)? {
+                    rosbag::MessageRecord::Connection(c) => {
+                        connections.insert(c.id, (c.topic.to_owned(), c.tp.to_owned()));
+                    }
+                    rosbag::MessageRecord::MessageData(m) => {
+                        let Some((topic, datatype)) = connections.get(&m.conn_id) else {
+                            return Err(at(rosbag::Error::InvalidRecord));
+                        };
+                        visit(BagMessage {
+                            topic,
+                            datatype,
+                            encoding: Some(Encoding::Ros1),
+                            log_time_ns: m.time,
+                            data: m.data,
+                        })?;
+                    }
                 }
             }
+            seen += 1;
+            if seen == last - first {
+                break;
+            }
         }
+        first = last;
     }
     Ok(None)
 }
@@ -239,4 +261,49 @@ fn mcap_messages(
         })?;
     }
     Ok(None)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bag::write::{BagCompression, Ros1Writer};
+
+    /// Mapping the file stretch by stretch visits the same messages as mapping it once.
+    #[test]
+    fn ros1_stretches_visit_every_message_once_in_order() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("many-chunks.bag");
+        let file = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
+        let mut w = Ros1Writer::new(file, BagCompression::Lz4)
+            .unwrap()
+            .with_chunk_bytes(300);
+        let (a, b) = (
+            w.connection("/a", "std_msgs/String"),
+            w.connection("/b", "x/Y"),
+        );
+        for i in 0..60u64 {
+            let data = vec![i as u8; 40 + i as usize];
+            w.write(if i % 3 == 0 { b } else { a }, i * 1000, &data)
+                .unwrap();
+        }
+        w.finish().unwrap();
+        let collect = |map_bytes| {
+            let mut seen = Vec::new();
+            ros1_messages(&path, map_bytes, |m| {
+                seen.push((m.topic.to_owned(), m.log_time_ns, m.data.to_vec()));
+                Ok(())
+            })
+            .unwrap();
+            seen
+        };
+        let once = collect(u64::MAX);
+        assert_eq!(once.len(), 60);
+        assert!(
+            once.iter()
+                .enumerate()
+                .all(|(i, (_, t, d))| *t == i as u64 * 1000 && d.len() == 40 + i)
+        );
+        assert_eq!(collect(1000), once);
+        assert_eq!(collect(1), once);
+    }
 }

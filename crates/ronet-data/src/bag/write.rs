@@ -148,6 +148,12 @@ impl<W: Write + Seek> Ros1Writer<W> {
         record(&header, &vec![b' '; BAG_HEADER_LEN - used])
     }
 
+    /// Chunks of about `bytes` (uncompressed) instead of 768 KiB.
+    pub fn with_chunk_bytes(mut self, bytes: usize) -> Self {
+        self.chunk_bytes = bytes.max(1);
+        self
+    }
+
     /// Registers a topic; the id goes with every message of it.
     pub fn connection(&mut self, topic: &str, datatype: &str) -> u32 {
         self.connections
@@ -322,6 +328,9 @@ pub struct ExportOptions {
     pub radar_frame: String,
     /// The radar's pose in the body frame, published on `/tf_static`.
     pub body_from_radar: Pose,
+    /// Write the drive this many times end to end, each lap starting one step after the last
+    /// (a long bag for throughput and memory measurements).
+    pub repeat: usize,
 }
 
 impl Default for ExportOptions {
@@ -336,6 +345,7 @@ impl Default for ExportOptions {
             radar_frame: "radar".into(),
             // VoD's radar sits ahead of the rear axle, slightly up and yawed.
             body_from_radar: pose_from_ypr(Vector3::new(3.0, 0.0, 0.7), 0.01, 0.0, 0.0),
+            repeat: 1,
         }
     }
 }
@@ -421,46 +431,64 @@ pub fn export(seq: &Sequence, path: &Path, options: &ExportOptions) -> Result<()
                 .map_err(mcap_err),
         }
     };
-    let stamp = |k: usize| (seq.frames[k].time_s * 1e9).round() as i64;
-    let first_ns = stamp(0).max(0) as u64;
+    let n = seq.len();
+    if n < 2 {
+        return Err(DataError::InvalidArgument {
+            path: path.to_owned(),
+            message: format!(
+                "sequence {} has {n} frames; a bag needs at least 2",
+                seq.name
+            ),
+        });
+    }
+    let time_ns = |k: usize| (seq.frames[k].time_s * 1e9).round() as i64;
+    // Lap r: stamps shifted by r laps of (last − first + one frame spacing), poses by L^r with
+    // L = P_{n−1} · (last step), so a lap starts one ordinary step after the previous one ends.
+    let lap_ns = time_ns(n - 1) - time_ns(0) + (time_ns(n - 1) - time_ns(n - 2));
+    let last_step = inverse(&seq.poses[n - 2]) * seq.poses[n - 1];
+    let lap_pose = seq.poses[n - 1] * last_step;
     let tf_static = encode::tf_message(
         encoding,
         &[(
-            stamp(0),
+            time_ns(0),
             &options.body_frame,
             &options.radar_frame,
             options.body_from_radar,
         )],
     );
-    put(&mut writer, 2, first_ns, &tf_static)?;
+    put(&mut writer, 2, time_ns(0).max(0) as u64, &tf_static)?;
     let radar_from_body = inverse(&options.body_from_radar);
-    for k in 0..seq.len() {
-        let cloud = seq.read_frame(k)?;
-        let (fields, bytes) = float32_layout(&cloud);
-        let step = 4 * cloud.stride() as u32;
-        let n = cloud.len() as u32;
-        let t = stamp(k);
-        let msg = encode::point_cloud2(
-            encoding,
-            t,
-            &options.radar_frame,
-            &fields,
-            (1, n),
-            (step, step * n),
-            false,
-            &bytes,
-            true,
-        );
-        put(&mut writer, 0, t.max(0) as u64, &msg)?;
-        let world_from_body = seq.poses[k] * radar_from_body;
-        let msg = encode::odometry(
-            encoding,
-            t,
-            &options.world_frame,
-            &options.body_frame,
-            &world_from_body,
-        );
-        put(&mut writer, 1, t.max(0) as u64, &msg)?;
+    let mut lap_start = Pose::identity();
+    for lap in 0..options.repeat.max(1) {
+        for k in 0..n {
+            let cloud = seq.read_frame(k)?;
+            let (fields, bytes) = float32_layout(&cloud);
+            let step = 4 * cloud.stride() as u32;
+            let points = cloud.len() as u32;
+            let t = time_ns(k) + lap as i64 * lap_ns;
+            let msg = encode::point_cloud2(
+                encoding,
+                t,
+                &options.radar_frame,
+                &fields,
+                (1, points),
+                (step, step * points),
+                false,
+                &bytes,
+                true,
+            );
+            put(&mut writer, 0, t.max(0) as u64, &msg)?;
+            let world_from_body = lap_start * seq.poses[k] * radar_from_body;
+            let msg = encode::odometry(
+                encoding,
+                t,
+                &options.world_frame,
+                &options.body_frame,
+                &world_from_body,
+            );
+            put(&mut writer, 1, t.max(0) as u64, &msg)?;
+        }
+        lap_start *= lap_pose;
     }
     match writer {
         AnyWriter::Ros1(w) => {

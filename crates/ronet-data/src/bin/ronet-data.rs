@@ -83,6 +83,9 @@ enum Command {
         /// Chunk compression: none, lz4, bz2 (ROS 1) or zstd (MCAP).
         #[arg(long, default_value = "none")]
         compression: String,
+        /// Write the drive N times end to end (a long bag for throughput tests).
+        #[arg(long, default_value_t = 1)]
+        repeat: usize,
     },
 }
 
@@ -140,6 +143,7 @@ fn run() -> anyhow::Result<()> {
             seq,
             out,
             compression,
+            repeat,
         } => {
             use ronet_data::bag::{BagFormat, write};
             let format = match out.extension().and_then(|e| e.to_str()) {
@@ -168,12 +172,13 @@ fn run() -> anyhow::Result<()> {
             let options = write::ExportOptions {
                 format,
                 compression,
+                repeat,
                 ..Default::default()
             };
             write::export(sequence, &out, &options)?;
             println!(
                 "wrote {} scans of {seq} to {} ({}, chunks {compression:?})",
-                sequence.len(),
+                sequence.len() * repeat.max(1),
                 out.display(),
                 format.name()
             );

@@ -49,6 +49,17 @@ pub struct SynthOptions {
 }
 
 impl SynthOptions {
+    /// `sequences` drives of `frames` frames with the `vod-like` preset.
+    pub fn vod_like(sequences: usize, frames: usize, seed: u64) -> SynthOptions {
+        SynthOptions {
+            profile: ProfileName::VodLike,
+            custom: None,
+            sequences,
+            frames,
+            seed,
+        }
+    }
+
     /// The parameters in use: the custom profile if given, the named preset otherwise.
     pub fn profile(&self) -> Profile {
         self.custom
