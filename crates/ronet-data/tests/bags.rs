@@ -28,7 +28,9 @@ impl TestBag {
         let file = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
         match format {
             BagFormat::Ros1 => {
-                let mut w = Ros1Writer::new(file, BagCompression::None).unwrap();
+                let mut w = Ros1Writer::new(file, BagCompression::None)
+                    .unwrap()
+                    .with_chunk_bytes(2048);
                 let ids = topics.iter().map(|(t, d)| w.connection(t, d)).collect();
                 TestBag::Ros1(w, ids)
             }
@@ -403,21 +405,25 @@ fn drive_bag(path: &Path, format: BagFormat, n: usize, order: &[usize], extra_ra
         0,
         &encode::tf_message(enc, &[(0, "base_link", "radar", mount)]),
     );
-    // Ground truth at 20 Hz from 0 s to 2 s; scans at 10 Hz from 0.05 s.
+    // Ground truth at 20 Hz from 0 s to 2 s; scans at 10 Hz from 0.05 s, written between the
+    // ground-truth messages as a recorder would (in `order`).
+    let mut scans = order.iter().take(n);
     for i in 0..=40 {
         let t = i as i64 * SEC / 20;
         let msg = encode::odometry(enc, t, "odom", "base_link", &body_pose(t as f64 * 1e-9));
         bag.put(1, t, &msg);
-    }
-    for &k in order.iter().take(n) {
-        let t = SEC / 20 + k as i64 * SEC / 10;
-        bag.put(0, t, &cloud_msg(enc, t, "radar", &scan_points(k)));
-        if extra_radar {
-            bag.put(
-                3,
-                t,
-                &cloud_msg(enc, t, "radar_rear", &scan_points(k + 100)),
-            );
+        if i % 2 == 1
+            && let Some(&k) = scans.next()
+        {
+            let t = SEC / 20 + k as i64 * SEC / 10;
+            bag.put(0, t, &cloud_msg(enc, t, "radar", &scan_points(k)));
+            if extra_radar {
+                bag.put(
+                    3,
+                    t,
+                    &cloud_msg(enc, t, "radar_rear", &scan_points(k + 100)),
+                );
+            }
         }
     }
     bag.finish();
@@ -534,9 +540,8 @@ fn tf_chains_extrinsics_and_the_time_range() {
     assert_poses_close(&poses, &want, 1e-9);
 }
 
-/// A cut-off MCAP keeps the scans before the cut and says where it is; a ROS 1 bag that was never
-/// closed is a clear error with the byte offset; neither panics, and no output is left behind on
-/// error.
+/// A bag cut off while recording (MCAP, or a ROS 1 bag whose index was never written) keeps the
+/// scans of the chunks before the cut and says where the cut is; nothing panics.
 #[test]
 fn truncated_bags() {
     let tmp = tempfile::tempdir().unwrap();
@@ -545,34 +550,32 @@ fn truncated_bags() {
         drive_bag(&whole, format, 10, &(0..10).collect::<Vec<_>>(), false);
         let bytes = std::fs::read(&whole).unwrap();
         let cut = tmp.path().join(format!("cut-{format:?}"));
-        std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
+        std::fs::write(&cut, &bytes[..bytes.len() / 3]).unwrap();
         let options = BagOptions {
             gt_topic: Some("/odom".into()),
             ..Default::default()
         };
         let out = tmp.path().join(format!("out-{format:?}"));
-        let result = convert(&cut, &options, &out);
-        match format {
-            BagFormat::Mcap => {
-                let report = result.unwrap();
-                let t = report.truncation.clone().expect("reported");
-                assert!(
-                    t.offset > 0 && t.offset <= bytes.len() as u64 * 2 / 3,
-                    "{t:?}"
-                );
-                assert!(report.frames >= 2 && report.frames < 10, "{report:?}");
-                assert!(report.to_text().contains("truncated at byte"));
-            }
-            BagFormat::Ros1 => {
-                let err = result.unwrap_err().to_string();
-                assert!(
-                    err.contains(&cut.display().to_string())
-                        && err.contains("byte")
-                        && err.contains("not closed"),
-                    "{err}"
-                );
-                assert!(!out.exists());
-            }
+        let report = convert(&cut, &options, &out).unwrap();
+        let t = report.truncation.clone().expect("reported");
+        assert!(
+            t.offset > 0 && t.offset <= bytes.len() as u64 / 3,
+            "{format:?}: {t:?}"
+        );
+        assert!(report.frames >= 2 && report.frames < 10, "{report:?}");
+        assert!(report.to_text().contains("truncated at byte"));
+        // The kept scans are the first ones, unchanged.
+        let (_, frames, _, _) = frames_of(&out);
+        for (k, bytes) in frames.iter().enumerate() {
+            let want: Vec<u8> = scan_points(k)
+                .iter()
+                .flatten()
+                .flat_map(|v| v.to_le_bytes())
+                .collect();
+            assert_eq!(*bytes, want, "{format:?} frame {k}");
+        }
+        if format == BagFormat::Ros1 {
+            assert!(t.message.contains("not closed"), "{t:?}");
         }
     }
     // Not a bag at all.

@@ -136,16 +136,9 @@ fn ros1_messages(
 ) -> Result<Option<Truncation>> {
     let (index_pos, len) = ros1_index_pos(path)?;
     if index_pos == 0 || index_pos > len {
-        // Written until the recorder stopped, never closed: the chunk section's end is unknown
-        // to the `rosbag` crate.
-        return Err(bag_error(
-            path,
-            Some(len),
-            format!(
-                "the bag was not closed (its index should start at byte {index_pos}, the file \
-                 ends at {len}): a recording cut off; `rosbag reindex` (ROS 1) repairs it"
-            ),
-        ));
+        // Written until the recorder stopped, never closed: the `rosbag` crate takes the chunk
+        // section's end from the missing index, so the chunks are walked here instead.
+        return ros1_unindexed(path, index_pos, len, visit);
     }
     let open = || rosbag::RosBag::new(path).map_err(|e| DataError::io(path, e));
     let strip = |e: rosbag::Error| e.to_string().replace("rosbag::Error: ", "");
@@ -208,6 +201,190 @@ fn ros1_messages(
         first = last;
     }
     Ok(None)
+}
+
+/// One ROS 1 record: its header fields and its data.
+struct Ros1Record {
+    fields: Vec<(String, Vec<u8>)>,
+    data: Vec<u8>,
+}
+
+impl Ros1Record {
+    fn field(&self, name: &str) -> Option<&[u8]> {
+        self.fields
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, v)| v.as_slice())
+    }
+
+    fn u32(&self, name: &str) -> Option<u32> {
+        Some(u32::from_le_bytes(self.field(name)?.try_into().ok()?))
+    }
+}
+
+/// `name=value` fields of a record header (or of a connection record's data).
+fn ros1_fields(mut bytes: &[u8]) -> Option<Vec<(String, Vec<u8>)>> {
+    let mut out = Vec::new();
+    while !bytes.is_empty() {
+        let len = u32::from_le_bytes(bytes.get(..4)?.try_into().ok()?) as usize;
+        let field = bytes.get(4..4 + len)?;
+        let eq = field.iter().position(|&b| b == b'=')?;
+        out.push((
+            String::from_utf8_lossy(&field[..eq]).into_owned(),
+            field[eq + 1..].to_vec(),
+        ));
+        bytes = &bytes[4 + len..];
+    }
+    Some(out)
+}
+
+/// Reads one record at the reader's position; `Ok(None)` at a clean end of file, `Err(offset)`
+/// when the file ends inside the record.
+fn ros1_next(
+    reader: &mut impl Read,
+    limit: u64,
+) -> std::result::Result<Option<Ros1Record>, String> {
+    let mut len = [0u8; 4];
+    match reader.read(&mut len[..1]) {
+        Ok(0) => return Ok(None),
+        Ok(_) => {}
+        Err(e) => return Err(e.to_string()),
+    }
+    let mut read = |buf: &mut [u8]| {
+        reader
+            .read_exact(buf)
+            .map_err(|_| "ends inside a record".to_string())
+    };
+    read(&mut len[1..])?;
+    let header_len = u32::from_le_bytes(len) as u64;
+    if header_len > limit {
+        return Err(format!("a record header of {header_len} bytes"));
+    }
+    let mut header = vec![0u8; header_len as usize];
+    read(&mut header)?;
+    read(&mut len)?;
+    let data_len = u32::from_le_bytes(len) as u64;
+    if data_len > limit {
+        return Err(format!("a record of {data_len} bytes"));
+    }
+    let mut data = vec![0u8; data_len as usize];
+    read(&mut data)?;
+    let fields = ros1_fields(&header).ok_or("a malformed record header")?;
+    Ok(Some(Ros1Record { fields, data }))
+}
+
+/// A bag whose index was never written (the recorder was stopped): its chunks in file order up to
+/// the first incomplete record, which is reported as the truncation.
+fn ros1_unindexed(
+    path: &Path,
+    index_pos: u64,
+    len: u64,
+    mut visit: impl FnMut(BagMessage<'_>) -> Result<()>,
+) -> Result<Option<Truncation>> {
+    let file = std::fs::File::open(path).map_err(|e| DataError::io(path, e))?;
+    let taken = Rc::new(Cell::new(0));
+    let mut reader = Counted {
+        inner: std::io::BufReader::new(file),
+        taken: taken.clone(),
+    };
+    let mut magic = vec![0u8; ROS1_MAGIC.len()];
+    reader
+        .read_exact(&mut magic)
+        .map_err(|e| DataError::io(path, e))?;
+    let not_closed = format!(
+        "the bag was not closed (its index should start at byte {index_pos}, the file ends at \
+         {len}): a recording cut off"
+    );
+    let mut connections: HashMap<u32, (String, String)> = HashMap::new();
+    loop {
+        let start = taken.get();
+        let record = match ros1_next(&mut reader, len) {
+            Ok(Some(r)) => r,
+            Ok(None) => {
+                return Ok(Some(Truncation {
+                    offset: start,
+                    message: not_closed,
+                }));
+            }
+            Err(why) => {
+                return Ok(Some(Truncation {
+                    offset: start,
+                    message: format!("{not_closed}; the file {why} at byte {start}"),
+                }));
+            }
+        };
+        match record.field("op") {
+            Some([0x05]) => {}
+            _ => continue, // the bag header, index data, …
+        }
+        let chunk = match record.field("compression") {
+            Some(b"none") => record.data,
+            Some(b"lz4") => {
+                let mut out = Vec::new();
+                lz4::Decoder::new(record.data.as_slice())
+                    .and_then(|mut d| std::io::copy(&mut d, &mut out))
+                    .map_err(|e| bag_error(path, Some(start), format!("lz4 chunk: {e}")))?;
+                out
+            }
+            Some(b"bz2") => {
+                let mut out = Vec::new();
+                bzip2::read::BzDecoder::new(record.data.as_slice())
+                    .read_to_end(&mut out)
+                    .map_err(|e| bag_error(path, Some(start), format!("bz2 chunk: {e}")))?;
+                out
+            }
+            other => {
+                return Err(bag_error(
+                    path,
+                    Some(start),
+                    format!(
+                        "a chunk with compression {:?}",
+                        other.map(String::from_utf8_lossy)
+                    ),
+                ));
+            }
+        };
+        let mut inner = chunk.as_slice();
+        while !inner.is_empty() {
+            let record = match ros1_next(&mut inner, chunk.len() as u64) {
+                Ok(Some(r)) => r,
+                Ok(None) => break,
+                Err(why) => return Err(bag_error(path, Some(start), format!("chunk: {why}"))),
+            };
+            let bad = || bag_error(path, Some(start), "a malformed record in a chunk");
+            match record.field("op") {
+                Some([0x07]) => {
+                    let id = record.u32("conn").ok_or_else(bad)?;
+                    let data = ros1_fields(&record.data).ok_or_else(bad)?;
+                    let get = |name: &str| {
+                        data.iter()
+                            .find(|(n, _)| n == name)
+                            .map(|(_, v)| String::from_utf8_lossy(v).into_owned())
+                    };
+                    let topic = get("topic").ok_or_else(bad)?;
+                    connections.insert(id, (topic, get("type").unwrap_or_default()));
+                }
+                Some([0x02]) => {
+                    let conn = record.u32("conn").ok_or_else(bad)?;
+                    let time = record
+                        .field("time")
+                        .filter(|t| t.len() == 8)
+                        .ok_or_else(bad)?;
+                    let sec = u32::from_le_bytes(time[..4].try_into().expect("4 bytes"));
+                    let nsec = u32::from_le_bytes(time[4..].try_into().expect("4 bytes"));
+                    let (topic, datatype) = connections.get(&conn).ok_or_else(bad)?;
+                    visit(BagMessage {
+                        topic,
+                        datatype,
+                        encoding: Some(Encoding::Ros1),
+                        log_time_ns: u64::from(sec) * 1_000_000_000 + u64::from(nsec),
+                        data: &record.data,
+                    })?;
+                }
+                _ => {}
+            }
+        }
+    }
 }
 
 /// Counts the bytes the MCAP reader has taken, for error offsets.
