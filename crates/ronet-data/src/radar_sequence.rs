@@ -97,9 +97,23 @@ impl RadarSequenceDir {
         self.dir.join("poses.txt")
     }
 
+    /// Whether the folder has ground truth (`poses.txt`).
+    pub fn has_poses(&self) -> bool {
+        self.poses_path().is_file()
+    }
+
     /// `poses.txt`, checked to hold one pose per frame of `sequence.toml`.
     pub fn read_poses(&self) -> Result<Vec<Pose>> {
         let path = self.poses_path();
+        if !path.exists() {
+            return Err(DataError::Missing {
+                path,
+                message: "no poses.txt: this folder has no ground truth (a bag converted without \
+                          --gt-topic); `ronet-eval --data FOLDER --method …` runs odometry on it \
+                          without scoring"
+                    .into(),
+            });
+        }
         let poses = read_kitti_poses(&path)?;
         if poses.len() != self.meta.frames {
             return Err(DataError::PoseCountMismatch {

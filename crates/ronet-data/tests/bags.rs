@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::Vector3;
 use ronet_data::bag::pointcloud2::{self, FieldMap};
-use ronet_data::bag::wire::{Encoding, PointCloud2Msg, PointFieldMsg, encode};
+use ronet_data::bag::wire::{Encoding, Header, PointCloud2Msg, PointFieldMsg, encode};
 use ronet_data::bag::write::{BagCompression, ExportOptions, Ros1Writer, export};
 use ronet_data::bag::{BagFormat, BagOptions, convert, inspect};
 use ronet_data::geometry::{Pose, inverse, pose_from_ypr};
@@ -110,14 +110,20 @@ fn cloud_msg(encoding: Encoding, stamp: i64, frame: &str, points: &[[f32; 5]]) -
     let n = points.len() as u32;
     encode::point_cloud2(
         encoding,
-        stamp,
-        frame,
-        &fields,
-        (1, n),
-        (20, 20 * n),
-        false,
-        &bytes,
-        true,
+        &PointCloud2Msg {
+            header: Header {
+                stamp_ns: stamp,
+                frame_id: frame.into(),
+            },
+            height: 1,
+            width: n,
+            fields,
+            is_bigendian: false,
+            point_step: 20,
+            row_step: 20 * n,
+            data: &bytes,
+            is_dense: true,
+        },
     )
 }
 
@@ -287,14 +293,20 @@ fn point_cloud2_is_decoded_from_its_field_table() {
             }
             let msg = encode::point_cloud2(
                 encoding,
-                7 * SEC + 5,
-                "radar",
-                &fields,
-                (2, 3),
-                (step as u32, row_step as u32),
-                big,
-                &data,
-                false,
+                &PointCloud2Msg {
+                    header: Header {
+                        stamp_ns: 7 * SEC + 5,
+                        frame_id: "radar".into(),
+                    },
+                    height: 2,
+                    width: 3,
+                    fields,
+                    is_bigendian: big,
+                    point_step: step as u32,
+                    row_step: row_step as u32,
+                    data: &data,
+                    is_dense: false,
+                },
             );
             let decoded = PointCloud2Msg::decode(&msg, encoding).unwrap();
             assert_eq!(decoded.header.stamp_ns, 7 * SEC + 5);

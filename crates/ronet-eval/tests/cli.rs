@@ -575,7 +575,7 @@ fn ckpt_finds_a_relative_data_root_from_another_working_directory() {
 }
 
 /// `--data BAG` gives the table of the radar-sequence folder the bag was exported from (ROS 1 and
-/// MCAP), and a bag without --gt-topic is refused with what to pass.
+/// MCAP); without --gt-topic it runs the odometry and writes the trajectory, scoring nothing.
 #[test]
 fn a_bag_evaluates_like_the_folder_it_came_from() {
     use ronet_data::bag::write::{BagCompression, ExportOptions, export};
@@ -631,17 +631,36 @@ fn a_bag_evaluates_like_the_folder_it_came_from() {
         export(&folder_set.sequences[0], &bag, &export_options).unwrap();
         assert_close(&rows(&bag, true), &want, ext);
     }
+    // Without --gt-topic: the odometry, nothing scored, the trajectory as TUM at the scans' times.
+    let traj = tmp.path().join("odometry");
     let out = eval(&[
         "--data".as_ref(),
         first.as_os_str(),
         "--method".as_ref(),
         "kiss".as_ref(),
+        "--out".as_ref(),
+        traj.as_os_str(),
     ]);
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
+    let text = String::from_utf8_lossy(&out.stdout);
     assert!(
-        err.contains("--gt-topic") && err.contains("drive.mcap"),
-        "{err}"
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        text.contains("no ground truth: odometry only") && text.contains("| kiss | 80 |"),
+        "{text}"
+    );
+    let tum = std::fs::read_to_string(traj.join("kiss/drive.txt")).unwrap();
+    let stamps: Vec<f64> = tum
+        .lines()
+        .map(|l| l.split_whitespace().next().unwrap().parse().unwrap())
+        .collect();
+    let want: Vec<f64> = drive.frames.iter().map(|f| f.time_s).collect();
+    assert_eq!(stamps.len(), 80);
+    assert!(
+        stamps.iter().zip(&want).all(|(a, b)| (a - b).abs() < 1e-6),
+        "{stamps:?}"
     );
 }
 

@@ -226,6 +226,8 @@ pub struct ConvertReport {
     /// Scans left out because an earlier scan has the same stamp.
     pub duplicate_stamps: usize,
     pub truncation: Option<Truncation>,
+    /// Whether the folder has poses (a ground-truth topic was given).
+    pub ground_truth: bool,
 }
 
 impl ConvertReport {
@@ -260,6 +262,9 @@ impl ConvertReport {
                 self.dropped_non_finite_points
             );
         }
+        if !self.ground_truth {
+            out.push_str("; no ground truth (no --gt-topic): no poses.txt, nothing to score");
+        }
         if let Some(t) = &self.truncation {
             let _ = write!(
                 out,
@@ -291,14 +296,9 @@ pub fn convert(path: &Path, options: &BagOptions, out: &Path) -> Result<ConvertR
         Some(t) => t.clone(),
         None => only_point_cloud_topic(path)?,
     };
-    let Some(gt_topic) = options.gt_topic.clone() else {
-        return Err(DataError::InvalidArgument {
-            path: path.to_owned(),
-            message: "no ground-truth topic given (--gt-topic): a radar-sequence folder needs a \
-                      pose per frame; `inspect` lists the Odometry, PoseStamped and TF topics"
-                .into(),
-        });
-    };
+    // Without a ground-truth topic the folder gets no poses.txt: odometry runs, nothing is scored.
+    let gt_topic = options.gt_topic.clone().unwrap_or_default();
+    let has_gt = options.gt_topic.is_some();
     let staged = StagedDir::new(out, BAG_SEQUENCE)?;
     let frames_dir = staged.path().join("frames");
     std::fs::create_dir_all(&frames_dir).map_err(|e| DataError::io(&frames_dir, e))?;
@@ -367,7 +367,9 @@ pub fn convert(path: &Path, options: &BagOptions, out: &Path) -> Result<ConvertR
                 stamp_ns: msg.header.stamp_ns,
                 read_index: scans.len(),
             });
-        } else if m.topic == gt_topic || m.topic == TF_TOPIC || m.topic == TF_STATIC_TOPIC {
+        } else if has_gt
+            && (m.topic == gt_topic || m.topic == TF_TOPIC || m.topic == TF_STATIC_TOPIC)
+        {
             if !is_pose_type(m.datatype) {
                 if m.topic == gt_topic {
                     return Err(in_message(
@@ -407,37 +409,13 @@ pub fn convert(path: &Path, options: &BagOptions, out: &Path) -> Result<ConvertR
             message: format!("no PointCloud2 scan on topic `{topic}`"),
         });
     };
-    if gt_types.is_empty() {
-        return Err(DataError::InvalidArgument {
-            path: path.to_owned(),
-            message: format!("no ground-truth message on topic `{gt_topic}`"),
-        });
-    }
-    let (world, body) = match (&options.gt_frames, gt_child) {
-        (Some(frames), _) => frames.clone(),
-        (None, Some(frames)) => frames,
-        (None, None) => {
-            return Err(DataError::InvalidArgument {
-                path: path.to_owned(),
-                message: format!(
-                    "`{gt_topic}` is TF: name the two frames of the ground truth with \
-                     --gt-frames WORLD:BODY (edges: {})",
-                    edge_list(&tree)
-                ),
-            });
-        }
+    let posing = if has_gt {
+        Some(ground_truth_frames(
+            path, options, &tree, &gt_topic, &gt_types, gt_child, &frame_id,
+        )?)
+    } else {
+        None
     };
-    let body_from_sensor = match options.extrinsic {
-        Some(pose) => pose,
-        None => tree.lookup(&body, &frame_id, 0).map_err(|_| DataError::InvalidArgument {
-            path: path.to_owned(),
-            message: format!(
-                "no static transform between the body frame `{body}` and the radar frame \
-                 `{frame_id}` in {TF_STATIC_TOPIC}: give it with --extrinsic \"x y z roll pitch yaw\""
-            ),
-        })?,
-    };
-
     // Stamp order (bags may hold scans out of order), then one pose per scan.
     let total = scans.len();
     scans.sort_by_key(|s| (s.stamp_ns, s.read_index));
@@ -446,9 +424,15 @@ pub fn convert(path: &Path, options: &BagOptions, out: &Path) -> Result<ConvertR
     let duplicate_stamps = before - scans.len();
     let (mut outside_before, mut outside_after) = (0, 0);
     let mut kept: Vec<(Scan, Pose)> = Vec::new();
-    let gt_range = tree.range(&world, &body);
+    let gt_range = posing
+        .as_ref()
+        .and_then(|(world, body, _)| tree.range(world, body));
     for scan in scans {
-        match tree.lookup(&world, &body, scan.stamp_ns) {
+        let Some((world, body, body_from_sensor)) = &posing else {
+            kept.push((scan, Pose::identity()));
+            continue;
+        };
+        match tree.lookup(world, body, scan.stamp_ns) {
             Ok(world_from_body) => kept.push((scan, world_from_body * body_from_sensor)),
             Err(LookupError::OutOfRange { first_ns, .. }) => {
                 if scan.stamp_ns < first_ns {
@@ -507,9 +491,11 @@ pub fn convert(path: &Path, options: &BagOptions, out: &Path) -> Result<ConvertR
             std::fs::remove_file(&file).map_err(|e| DataError::io(&file, e))?;
         }
     }
-    let first_inv = inverse(&kept[0].1);
-    let poses: Vec<Pose> = kept.iter().map(|(_, p)| first_inv * p).collect();
-    write_atomic(&dir.poses_path(), format_kitti_poses(&poses).as_bytes())?;
+    if posing.is_some() {
+        let first_inv = inverse(&kept[0].1);
+        let poses: Vec<Pose> = kept.iter().map(|(_, p)| first_inv * p).collect();
+        write_atomic(&dir.poses_path(), format_kitti_poses(&poses).as_bytes())?;
+    }
     let times: String = kept
         .iter()
         .map(|(s, _)| format!("{}\n", format_stamp(s.stamp_ns)))
@@ -529,12 +515,18 @@ pub fn convert(path: &Path, options: &BagOptions, out: &Path) -> Result<ConvertR
         fields: fields.iter().map(|f| f.name().to_owned()).collect(),
         frames: kept.len(),
         frame_rate_hz: 1.0 / median_s,
-        source: format!(
-            "ronet-data convert {} --topic {topic} --gt-topic {gt_topic} ({}; sensor pose = \
-             {world} → {body} · {body} → {frame_id})",
-            path.display(),
-            gt_types.keys().cloned().collect::<Vec<_>>().join(", ")
-        ),
+        source: match &posing {
+            Some((world, body, _)) => format!(
+                "ronet-data convert {} --topic {topic} --gt-topic {gt_topic} ({}; sensor pose = \
+                 {world} → {body} · {body} → {frame_id})",
+                path.display(),
+                gt_types.keys().cloned().collect::<Vec<_>>().join(", ")
+            ),
+            None => format!(
+                "ronet-data convert {} --topic {topic} (no ground truth: no poses.txt)",
+                path.display()
+            ),
+        },
         split: crate::clips::Split::Unassigned,
     };
     let toml = toml::to_string(&meta).map_err(|e| DataError::InvalidArgument {
@@ -555,7 +547,52 @@ pub fn convert(path: &Path, options: &BagOptions, out: &Path) -> Result<ConvertR
         outside_ground_truth: (outside_before, outside_after),
         duplicate_stamps,
         truncation,
+        ground_truth: posing.is_some(),
     })
+}
+
+/// The ground truth's world and body frames and the radar's mounting in the body.
+fn ground_truth_frames(
+    path: &Path,
+    options: &BagOptions,
+    tree: &FrameTree,
+    gt_topic: &str,
+    gt_types: &BTreeMap<String, usize>,
+    gt_child: Option<(String, String)>,
+    frame_id: &str,
+) -> Result<(String, String, Pose)> {
+    if gt_types.is_empty() {
+        return Err(DataError::InvalidArgument {
+            path: path.to_owned(),
+            message: format!("no ground-truth message on topic `{gt_topic}`"),
+        });
+    }
+    let (world, body) = match (&options.gt_frames, gt_child) {
+        (Some(frames), _) => frames.clone(),
+        (None, Some(frames)) => frames,
+        (None, None) => {
+            return Err(DataError::InvalidArgument {
+                path: path.to_owned(),
+                message: format!(
+                    "`{gt_topic}` is TF: name the two frames of the ground truth with \
+                     --gt-frames WORLD:BODY (edges: {})",
+                    edge_list(tree)
+                ),
+            });
+        }
+    };
+    let body_from_sensor = match options.extrinsic {
+        Some(pose) => pose,
+        None => tree.lookup(&body, frame_id, 0).map_err(|_| DataError::InvalidArgument {
+            path: path.to_owned(),
+            message: format!(
+                "no static transform between the body frame `{body}` and the radar frame \
+                 `{frame_id}` in {TF_STATIC_TOPIC}: give it with --extrinsic \"x y z roll pitch yaw\""
+            ),
+        })?,
+    };
+
+    Ok((world, body, body_from_sensor))
 }
 
 /// A stamp in seconds with nanosecond digits (`timestamps.txt`).

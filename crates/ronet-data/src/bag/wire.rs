@@ -319,7 +319,7 @@ pub fn decode_poses(
 
 /// Encoders for the same messages: the test suites and `ronet-data export` write bags with them.
 pub mod encode {
-    use super::{Encoding, PointFieldMsg};
+    use super::{Encoding, PointCloud2Msg};
     use crate::geometry::Pose;
     use nalgebra::{Rotation3, UnitQuaternion};
 
@@ -393,36 +393,25 @@ pub mod encode {
         }
     }
 
-    /// A `sensor_msgs/PointCloud2` with the given layout and raw point bytes.
-    #[allow(clippy::too_many_arguments)]
-    pub fn point_cloud2(
-        encoding: Encoding,
-        stamp_ns: i64,
-        frame_id: &str,
-        fields: &[PointFieldMsg],
-        (height, width): (u32, u32),
-        (point_step, row_step): (u32, u32),
-        is_bigendian: bool,
-        data: &[u8],
-        is_dense: bool,
-    ) -> Vec<u8> {
+    /// A `sensor_msgs/PointCloud2` message (`encode(decode(bytes)) == bytes`).
+    pub fn point_cloud2(encoding: Encoding, msg: &PointCloud2Msg<'_>) -> Vec<u8> {
         let mut w = Writer::new(encoding);
-        w.header(stamp_ns, frame_id);
-        w.u32(height);
-        w.u32(width);
-        w.u32(fields.len() as u32);
-        for f in fields {
+        w.header(msg.header.stamp_ns, &msg.header.frame_id);
+        w.u32(msg.height);
+        w.u32(msg.width);
+        w.u32(msg.fields.len() as u32);
+        for f in &msg.fields {
             w.string(&f.name);
             w.u32(f.offset);
             w.u8(f.datatype);
             w.u32(f.count);
         }
-        w.u8(u8::from(is_bigendian));
-        w.u32(point_step);
-        w.u32(row_step);
-        w.u32(data.len() as u32);
-        w.out.extend(data);
-        w.u8(u8::from(is_dense));
+        w.u8(u8::from(msg.is_bigendian));
+        w.u32(msg.point_step);
+        w.u32(msg.row_step);
+        w.u32(msg.data.len() as u32);
+        w.out.extend(msg.data);
+        w.u8(u8::from(msg.is_dense));
         w.out
     }
 

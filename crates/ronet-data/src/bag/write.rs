@@ -11,7 +11,7 @@ use std::path::Path;
 use nalgebra::Vector3;
 
 use super::pointcloud2::float32_layout;
-use super::wire::{Encoding, encode};
+use super::wire::{Encoding, Header, PointCloud2Msg, encode};
 use super::{BagFormat, TF_STATIC_TOPIC};
 use crate::error::{DataError, Result};
 use crate::geometry::{Pose, inverse, pose_from_ypr};
@@ -468,14 +468,20 @@ pub fn export(seq: &Sequence, path: &Path, options: &ExportOptions) -> Result<()
             let t = time_ns(k) + lap as i64 * lap_ns;
             let msg = encode::point_cloud2(
                 encoding,
-                t,
-                &options.radar_frame,
-                &fields,
-                (1, points),
-                (step, step * points),
-                false,
-                &bytes,
-                true,
+                &PointCloud2Msg {
+                    header: Header {
+                        stamp_ns: t,
+                        frame_id: options.radar_frame.clone(),
+                    },
+                    height: 1,
+                    width: points,
+                    fields,
+                    is_bigendian: false,
+                    point_step: step,
+                    row_step: step * points,
+                    data: &bytes,
+                    is_dense: true,
+                },
             );
             put(&mut writer, 0, t.max(0) as u64, &msg)?;
             let world_from_body = lap_start * seq.poses[k] * radar_from_body;

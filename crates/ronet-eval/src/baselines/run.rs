@@ -6,7 +6,7 @@ use std::time::Instant;
 use nalgebra::Vector3;
 use ronet_data::geometry::Pose;
 use ronet_data::neighbors::farthest_point_sample;
-use ronet_data::{Field, PreprocessConfig, Sequence};
+use ronet_data::{Field, PointCloud, PreprocessConfig, Sequence};
 
 use super::cloud::Cloud;
 use super::{BaselineConfig, InputConfig, Method, RadarFrame, odometer};
@@ -42,27 +42,36 @@ pub fn load_frames(
 ) -> Result<Vec<FrameData>> {
     (0..seq.len())
         .map(|k| {
-            let cropped = preprocess.crop(&seq.read_frame(k)?, seq.frames[k].calib.as_deref());
-            let positions = cropped.positions();
-            let keep: Vec<usize> = if positions.len() > input.max_points {
-                farthest_point_sample(&positions, input.max_points, 0)
-            } else {
-                (0..positions.len()).collect()
-            };
-            let points = keep
-                .iter()
-                .map(|&i| Vector3::from(positions[i].map(f64::from)))
-                .collect();
-            let radial_velocity = cropped
-                .column(Field::VR)
-                .map(|c| keep.iter().map(|&i| cropped.point(i)[c] as f64).collect());
-            Ok(FrameData {
-                points,
-                radial_velocity,
-                time_s: seq.frames[k].time_s,
-            })
+            let frame = &seq.frames[k];
+            let cropped = preprocess.crop(&seq.read_frame(k)?, frame.calib.as_deref());
+            Ok(FrameData::sampled(&cropped, input, frame.time_s))
         })
         .collect()
+}
+
+impl FrameData {
+    /// A cropped cloud's points and radial velocities, at most `input.max_points` by FPS from
+    /// index 0.
+    pub fn sampled(cropped: &PointCloud, input: &InputConfig, time_s: f64) -> FrameData {
+        let positions = cropped.positions();
+        let keep: Vec<usize> = if positions.len() > input.max_points {
+            farthest_point_sample(&positions, input.max_points, 0)
+        } else {
+            (0..positions.len()).collect()
+        };
+        let points = keep
+            .iter()
+            .map(|&i| Vector3::from(positions[i].map(f64::from)))
+            .collect();
+        let radial_velocity = cropped
+            .column(Field::VR)
+            .map(|c| keep.iter().map(|&i| cropped.point(i)[c] as f64).collect());
+        FrameData {
+            points,
+            radial_velocity,
+            time_s,
+        }
+    }
 }
 
 /// The trajectory one method estimates for one sequence, its time per frame and its fallbacks.

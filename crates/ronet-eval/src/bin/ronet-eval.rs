@@ -393,6 +393,79 @@ fn from_methods(cli: &Cli, root: &Path, protocol: &Protocol) -> anyhow::Result<E
     Ok(Evaluated { rows, tracks, json })
 }
 
+/// A radar-sequence folder without ground truth (a bag without --gt-topic): the methods' odometry,
+/// nothing scored; with --out each method's trajectory as TUM (`METHOD/NAME.txt`, the scans'
+/// times).
+fn odometry_only(cli: &Cli, dir: &Path) -> anyhow::Result<()> {
+    use ronet_data::radar_sequence::RadarSequenceDir;
+    use ronet_eval::baselines::run::{FrameData, run_sequence};
+    let methods = parse_methods(cli)?;
+    if cli.ckpt.is_some() || methods.is_empty() {
+        bail!(
+            "{}: no ground truth (no poses.txt), so nothing to score: --method NAME[,NAME...] runs \
+             the odometry and --out DIR writes the trajectories",
+            dir.display()
+        );
+    }
+    if methods.contains(&Method::ConstantVelocity) {
+        bail!("constant-velocity needs training sequences with ground truth (their mean step)");
+    }
+    let seq = RadarSequenceDir::open(dir)?;
+    let times = seq.read_times()?;
+    let calib = seq.read_calib()?;
+    let preprocess = PreprocessConfig::default();
+    let config = baseline_config(cli, &[])?;
+    let frames = (0..seq.meta.frames)
+        .map(|k| {
+            let cloud = ronet_data::PointCloud::read_bin(&seq.frame_path(k), &seq.fields)?;
+            let cropped = preprocess.crop(&cloud, calib.as_ref());
+            Ok(FrameData::sampled(&cropped, &config.input, times[k]))
+        })
+        .collect::<ronet_data::Result<Vec<_>>>()?;
+    let staged = match &cli.out {
+        Some(out) => Some(ronet_data::output::StagedDir::new(out, RESULTS)?),
+        None => None,
+    };
+    let mut text = format!(
+        "{}: {} frames, no ground truth: odometry only\n\n| method | frames | path of the estimate (m) | ms/frame | guessed steps |\n|---|---:|---:|---:|---:|\n",
+        seq.meta.name, seq.meta.frames
+    );
+    for &method in &methods {
+        let run = run_sequence(method, &config, &frames);
+        let path: f64 = run
+            .poses
+            .windows(2)
+            .map(|w| (w[1].fixed_view::<3, 1>(0, 3) - w[0].fixed_view::<3, 1>(0, 3)).norm())
+            .sum();
+        text.push_str(&format!(
+            "| {} | {} | {path:.1} | {:.2} | {} |\n",
+            method.name(),
+            run.frames,
+            run.seconds * 1e3 / run.frames.max(1) as f64,
+            run.fallbacks.len()
+        ));
+        if let Some(staged) = &staged {
+            let folder = staged.path().join(method.name());
+            std::fs::create_dir_all(&folder)
+                .with_context(|| format!("creating {}", folder.display()))?;
+            let trajectory = ronet_eval::Trajectory {
+                poses: run.poses,
+                timestamps: Some(times.clone()),
+            };
+            ronet_data::output::write_atomic(
+                &folder.join(format!("{}.txt", seq.meta.name)),
+                trajectory.to_tum(seq.meta.frame_rate_hz).as_bytes(),
+            )?;
+        }
+    }
+    if let Some(staged) = staged {
+        let out = staged.publish()?;
+        eprintln!("wrote the trajectories (TUM) to {}", out.display());
+    }
+    emit(&text)?;
+    Ok(())
+}
+
 /// What is wrong with a combination of modes that `run` does not accept.
 fn mode_conflict(
     cli: &Cli,
@@ -458,6 +531,12 @@ fn run() -> anyhow::Result<()> {
         .map(PathBuf::as_path)
         .collect();
         check_not_an_input(out, &inputs)?;
+    }
+    if let Some(data) = &cli.data
+        && ronet_data::radar_sequence::RadarSequenceDir::detect(data)
+        && !ronet_data::radar_sequence::RadarSequenceDir::open(data)?.has_poses()
+    {
+        return odometry_only(&cli, data);
     }
     let evaluated = match (&cli.est, &cli.gt, &cli.data, &cli.ckpt) {
         (Some(est), Some(gt), None, None) if cli.method.is_empty() => {
