@@ -56,11 +56,11 @@ pub enum BaselineError {
     },
 }
 
-/// The largest motion accepted between consecutive radar frames (~40 m/s at 13 Hz, or a spin): a
-/// larger registration result is a divergence and falls back to the constant-velocity guess, so one
-/// bad frame cannot fling the trajectory away through the velocity model.
-pub const MAX_STEP_M: f64 = 3.0;
-pub const MAX_STEP_DEG: f64 = 15.0;
+/// The largest motion accepted between consecutive radar frames is the one a sequence may have
+/// (~40 m/s at 13 Hz, or a spin): a larger registration result is a divergence and falls back to
+/// the constant-velocity guess, so one bad frame cannot fling the trajectory away through the
+/// velocity model.
+pub use ronet_data::sequence::{MAX_STEP_DEG, MAX_STEP_M};
 
 /// Rejects steps beyond [`MAX_STEP_M`] / [`MAX_STEP_DEG`].
 pub fn check_step(t: &Pose) -> Result<(), BaselineError> {
