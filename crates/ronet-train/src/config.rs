@@ -157,10 +157,7 @@ impl TrainConfig {
     /// Reads a config file and applies `--set` overrides (`section.key=value`, the value in TOML
     /// syntax, a bare word taken as a string), each checked like a key of the file.
     pub fn read_with(path: &Path, overrides: &[String]) -> Result<TrainConfig> {
-        let text = std::fs::read_to_string(path).map_err(|error| TrainError::Io {
-            path: path.into(),
-            error,
-        })?;
+        let text = std::fs::read_to_string(path).map_err(|error| TrainError::io(path, error))?;
         if overrides.is_empty() {
             return Self::parse(&text, path);
         }

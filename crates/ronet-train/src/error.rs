@@ -64,4 +64,14 @@ pub enum TrainError {
     NoValidationSegments { sequences: String },
 }
 
+impl TrainError {
+    /// An I/O error on `path`.
+    pub fn io(path: impl Into<PathBuf>, error: std::io::Error) -> TrainError {
+        TrainError::Io {
+            path: path.into(),
+            error,
+        }
+    }
+}
+
 pub type Result<T, E = TrainError> = std::result::Result<T, E>;

@@ -190,10 +190,8 @@ impl RunDir {
                 .open(&path)
             {
                 Ok(mut file) => {
-                    writeln!(file, "{}", std::process::id()).map_err(|error| TrainError::Io {
-                        path: path.clone(),
-                        error,
-                    })?;
+                    writeln!(file, "{}", std::process::id())
+                        .map_err(|error| TrainError::io(path.clone(), error))?;
                     return Ok(RunLock { path });
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
@@ -205,10 +203,8 @@ impl RunDir {
                                 "{}: stale lock of process {pid}, which no longer runs: taking it over",
                                 path.display()
                             );
-                            std::fs::remove_file(&path).map_err(|error| TrainError::Io {
-                                path: path.clone(),
-                                error,
-                            })?;
+                            std::fs::remove_file(&path)
+                                .map_err(|error| TrainError::io(path.clone(), error))?;
                         }
                         _ => {
                             return Err(TrainError::RunLocked {
@@ -218,7 +214,7 @@ impl RunDir {
                         }
                     }
                 }
-                Err(error) => return Err(TrainError::Io { path, error }),
+                Err(error) => return Err(TrainError::io(path, error)),
             }
         }
         Err(TrainError::RunLocked {
@@ -228,10 +224,8 @@ impl RunDir {
     }
 
     pub fn create(&self) -> Result<()> {
-        std::fs::create_dir_all(&self.path).map_err(|error| TrainError::Io {
-            path: self.path.clone(),
-            error,
-        })
+        std::fs::create_dir_all(&self.path)
+            .map_err(|error| TrainError::io(self.path.clone(), error))
     }
 
     /// The folder holding the latest complete `last/` checkpoint, if any.
@@ -249,10 +243,8 @@ impl RunDir {
             return Ok(None);
         };
         let path = dir.join("state.toml");
-        let text = std::fs::read_to_string(&path).map_err(|error| TrainError::Io {
-            path: path.clone(),
-            error,
-        })?;
+        let text =
+            std::fs::read_to_string(&path).map_err(|error| TrainError::io(path.clone(), error))?;
         let state = toml::from_str(&text).map_err(|e| TrainError::BadState {
             path,
             message: e.to_string(),
@@ -298,10 +290,7 @@ impl RunDir {
     /// Appends one line to `train.log`.
     pub fn log(&self, line: &str) -> Result<()> {
         let path = self.log_file();
-        let io = |error| TrainError::Io {
-            path: path.clone(),
-            error,
-        };
+        let io = |error| TrainError::io(path.clone(), error);
         let mut file = std::fs::OpenOptions::new()
             .create(true)
             .append(true)

@@ -260,10 +260,7 @@ fn train_run(
             });
         }
         // Everything but the lock this process holds.
-        let io = |error| TrainError::Io {
-            path: run.path.clone(),
-            error,
-        };
+        let io = |error| TrainError::io(run.path.clone(), error);
         for entry in std::fs::read_dir(&run.path).map_err(io)? {
             let path = entry.map_err(io)?.path();
             if path == run.lock_file() {
@@ -274,16 +271,14 @@ fn train_run(
             } else {
                 std::fs::remove_file(&path)
             };
-            removed.map_err(|error| TrainError::Io { path, error })?;
+            removed.map_err(|error| TrainError::io(path, error))?;
         }
     }
     let existing = run.read_state()?;
     let (mut state, resume_from) = match (options.resume, existing) {
         (true, Some((state, dir))) => {
-            let text = std::fs::read_to_string(run.config()).map_err(|error| TrainError::Io {
-                path: run.config(),
-                error,
-            })?;
+            let text = std::fs::read_to_string(run.config())
+                .map_err(|error| TrainError::io(run.config(), error))?;
             let recorded = TrainConfig::parse(&text, &run.config())?;
             let recorded = with_resumable_keys(&recorded, config);
             if let Some(key) = first_difference(&recorded, config) {
@@ -331,10 +326,8 @@ fn train_run(
         Some(dir) => {
             let model = checkpoint::load(&dir.join("model.bpk"), &device)?;
             let optim_path = dir.join("optimizer.bpk");
-            let bytes = std::fs::read(&optim_path).map_err(|error| TrainError::Io {
-                path: optim_path.clone(),
-                error,
-            })?;
+            let bytes = std::fs::read(&optim_path)
+                .map_err(|error| TrainError::io(optim_path.clone(), error))?;
             let optim = config
                 .optimizer()
                 .from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
