@@ -121,6 +121,15 @@ pub fn check_not_an_input(out: &Path, inputs: &[&Path]) -> Result<()> {
     Ok(())
 }
 
+/// A staging folder that was never published (an error, a panic) is removed: only ours, marked.
+impl Drop for StagedDir {
+    fn drop(&mut self) {
+        if self.staging.join(MARKER).is_file() {
+            let _ = std::fs::remove_dir_all(&self.staging);
+        }
+    }
+}
+
 impl StagedDir {
     /// Starts a fresh staging folder for `target`, refusing a target it may not replace
     /// ([`check_replaceable`]); a stale staging folder of an interrupted run is removed.
@@ -170,7 +179,7 @@ impl StagedDir {
             std::fs::rename(&self.staging, &self.target)
                 .map_err(|e| DataError::io(&self.target, e))?;
         }
-        Ok(self.target)
+        Ok(self.target.clone())
     }
 }
 

@@ -627,4 +627,8 @@ fn a_corrupt_message_is_named() {
         "{err}"
     );
     assert!(!out.exists());
+    assert!(
+        !tmp.path().join(".out.partial").exists(),
+        "the staging folder is removed"
+    );
 }
