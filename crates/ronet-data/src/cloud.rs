@@ -17,9 +17,11 @@ pub enum Field {
     /// Radar cross-section in dBsm.
     Rcs,
     /// Raw (relative) radial velocity in m/s; negative means approaching.
-    VR,
+    #[serde(rename = "v_r")]
+    Vr,
     /// Radial velocity with the ego motion removed, in m/s.
-    VRCompensated,
+    #[serde(rename = "v_r_compensated")]
+    VrCompensated,
     /// Scan index (0 = current scan).
     Time,
 }
@@ -31,14 +33,14 @@ impl Field {
         Field::Y,
         Field::Z,
         Field::Rcs,
-        Field::VR,
-        Field::VRCompensated,
+        Field::Vr,
+        Field::VrCompensated,
         Field::Time,
     ];
 
     /// A velocity, which runs backwards with time (a reversed clip negates it).
     pub fn is_velocity(self) -> bool {
-        matches!(self, Field::VR | Field::VRCompensated)
+        matches!(self, Field::Vr | Field::VrCompensated)
     }
 
     pub fn name(self) -> &'static str {
@@ -47,8 +49,8 @@ impl Field {
             Field::Y => "y",
             Field::Z => "z",
             Field::Rcs => "rcs",
-            Field::VR => "v_r",
-            Field::VRCompensated => "v_r_compensated",
+            Field::Vr => "v_r",
+            Field::VrCompensated => "v_r_compensated",
             Field::Time => "time",
         }
     }
@@ -60,7 +62,7 @@ impl Field {
     pub fn max_abs(self) -> f32 {
         match self {
             Field::X | Field::Y | Field::Z => 1.0e4,
-            Field::Rcs | Field::VR | Field::VRCompensated | Field::Time => 1.0e3,
+            Field::Rcs | Field::Vr | Field::VrCompensated | Field::Time => 1.0e3,
         }
     }
 
@@ -231,6 +233,16 @@ impl PointCloud {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Configs and checkpoints store fields by these names: serde's must be `name()`.
+    #[test]
+    fn serialised_names_are_the_field_names() {
+        for field in Field::VOD {
+            let text = serde_json::to_string(&field).unwrap();
+            assert_eq!(text, format!("\"{}\"", field.name()));
+            assert_eq!(serde_json::from_str::<Field>(&text).unwrap(), field);
+        }
+    }
 
     #[test]
     fn bin_round_trips() {

@@ -30,7 +30,7 @@ impl Default for PreprocessConfig {
             fov_crop: true,
             z_min_m: -3.0,
             z_max_m: 3.0,
-            features: vec![Field::VR, Field::Rcs],
+            features: vec![Field::Vr, Field::Rcs],
         }
     }
 }

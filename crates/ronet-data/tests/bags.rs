@@ -312,7 +312,7 @@ fn point_cloud2_is_decoded_from_its_field_table() {
             assert_eq!(decoded.header.stamp_ns, 7 * SEC + 5);
             assert_eq!(decoded.header.frame_id, "radar");
             let map = FieldMap {
-                overrides: vec![(Field::VR, "doppler".into())],
+                overrides: vec![(Field::Vr, "doppler".into())],
             };
             let resolved = map.resolve(&decoded.fields).unwrap();
             let names: Vec<&str> = resolved.iter().map(|(_, f)| f.name.as_str()).collect();
@@ -467,7 +467,7 @@ fn scans_are_ordered_and_posed_at_their_stamps() {
         let (seq, frames, poses, times) = frames_of(&out);
         assert_eq!(
             seq.fields,
-            [Field::X, Field::Y, Field::Z, Field::Rcs, Field::VR]
+            [Field::X, Field::Y, Field::Z, Field::Rcs, Field::Vr]
         );
         for (k, bytes) in frames.iter().enumerate() {
             let want: Vec<u8> = scan_points(k)

@@ -137,7 +137,7 @@ fn doppler_real_sequences_are_2d_with_real_times() {
     assert!(set.cuts.is_empty(), "{:?}", set.cuts);
     assert_eq!(set.sequences.len(), 7);
     for seq in &set.sequences {
-        assert!(seq.fields.contains(&Field::VR), "{}", seq.name);
+        assert!(seq.fields.contains(&Field::Vr), "{}", seq.name);
         let dts: Vec<f64> = seq
             .frames
             .windows(2)

@@ -262,7 +262,7 @@ fn flipped_clip_negates_radial_velocities() {
     };
     generate(&root, &options, false).unwrap();
     let preprocess = PreprocessConfig {
-        features: vec![Field::VR, Field::Rcs, Field::VRCompensated],
+        features: vec![Field::Vr, Field::Rcs, Field::VrCompensated],
         ..PreprocessConfig::default()
     };
     let data = Dataset::new(load_sequences(&root).unwrap().sequences, preprocess).unwrap();

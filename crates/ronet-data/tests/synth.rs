@@ -114,7 +114,7 @@ fn synthetic_tree_reads_back_as_vod_with_its_clips() {
 /// The radar velocity of frame k solved from its points: `v_r − v_r_compensated = −r̂ · v_radar`.
 fn doppler_velocity(seq: &Sequence, k: usize) -> Vector3<f64> {
     let column = |field| seq.fields.iter().position(|&f| f == field).unwrap();
-    let (vr, vc) = (column(Field::VR), column(Field::VRCompensated));
+    let (vr, vc) = (column(Field::Vr), column(Field::VrCompensated));
     let cloud = seq.read_frame(k).unwrap();
     let n = cloud.len();
     let mut a = DMatrix::zeros(n, 3);

@@ -349,7 +349,7 @@ impl ModelConfig {
         ModelConfig {
             preset: "paper".into(),
             num_points: 256,
-            features: vec![Field::VR, Field::Rcs],
+            features: vec![Field::Vr, Field::Rcs],
             norm: NormKind::Batch,
             grouping: Grouping::First,
             feature_scaling: None,
@@ -417,7 +417,7 @@ impl ModelConfig {
     pub fn authors_code() -> ModelConfig {
         let mut c = Self::paper();
         c.preset = "authors-code".into();
-        c.features = vec![Field::VR, Field::Rcs, Field::Rcs];
+        c.features = vec![Field::Vr, Field::Rcs, Field::Rcs];
         c.grouping = Grouping::First;
         c.norm = NormKind::Batch;
         c.completion.feature_mlp = false;
@@ -458,7 +458,7 @@ impl ModelConfig {
         ModelConfig {
             preset: "tiny".into(),
             num_points: 48,
-            features: vec![Field::VR, Field::Rcs],
+            features: vec![Field::Vr, Field::Rcs],
             norm: NormKind::Batch,
             grouping: Grouping::Nearest,
             feature_scaling: None,

@@ -111,7 +111,7 @@ fn flipped_weight_bytes_and_an_edited_config_are_refused() {
     let path = dir.path().join("model.bpk");
     let device = Device::flex();
     let mut config = ModelConfig::tiny();
-    config.features = vec![ronet_data::Field::VR, ronet_data::Field::Rcs];
+    config.features = vec![ronet_data::Field::Vr, ronet_data::Field::Rcs];
     save(&config.init(&device), &path).unwrap();
     let good = std::fs::read(&path).unwrap();
     let mut flipped = good.clone();

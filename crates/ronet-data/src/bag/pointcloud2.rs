@@ -28,11 +28,11 @@ fn datatype_size(datatype: u8) -> Option<usize> {
 /// preference. x, y and z are always `x`, `y`, `z`.
 pub const DEFAULT_NAMES: &[(Field, &[&str])] = &[
     (
-        Field::VR,
+        Field::Vr,
         &["v_r", "vr", "doppler", "velocity", "radial_velocity", "vel"],
     ),
     (
-        Field::VRCompensated,
+        Field::VrCompensated,
         &["v_r_compensated", "vr_compensated", "vr_comp"],
     ),
     (

@@ -39,7 +39,7 @@ impl StatsAccumulator {
             self.azimuth_deg.push(y.atan2(x).to_degrees());
         }
         let rcs = raw.column(Field::Rcs);
-        let vc = raw.column(Field::VRCompensated);
+        let vc = raw.column(Field::VrCompensated);
         for i in 0..raw.len() {
             let p = raw.point(i);
             self.raw_points += 1;

@@ -64,7 +64,7 @@ impl FrameData {
             .map(|&i| Vector3::from(positions[i].map(f64::from)))
             .collect();
         let radial_velocity = cropped
-            .column(Field::VR)
+            .column(Field::Vr)
             .map(|c| keep.iter().map(|&i| cropped.point(i)[c] as f64).collect());
         FrameData {
             points,
@@ -133,7 +133,7 @@ pub fn evaluate_methods(
     }
     for &m in methods {
         if m.needs_velocity()
-            && let Some(seq) = sequences.iter().find(|s| !s.fields.contains(&Field::VR))
+            && let Some(seq) = sequences.iter().find(|s| !s.fields.contains(&Field::Vr))
         {
             return Err(EvalError::MissingVelocity {
                 method: m.name().into(),
