@@ -94,6 +94,14 @@ pub fn rotation_angle(p: &Pose) -> f64 {
 }
 
 /// Heading change about z in radians, `atan2(R₁₀, R₀₀)` (the yaw of [`pose_from_ypr`]).
+/// Length of the path through the poses' positions, in metres.
+pub fn path_length(poses: &[Pose]) -> f64 {
+    poses
+        .windows(2)
+        .map(|w| (translation(&w[1]) - translation(&w[0])).norm())
+        .sum()
+}
+
 pub fn yaw(p: &Pose) -> f64 {
     p[(1, 0)].atan2(p[(0, 0)])
 }

@@ -70,10 +70,7 @@ impl Sequence {
 
     /// Ground-truth path length in metres (sum of consecutive position distances).
     pub fn path_length_m(&self) -> f64 {
-        self.poses
-            .windows(2)
-            .map(|w| (translation(&w[1]) - translation(&w[0])).norm())
-            .sum()
+        crate::geometry::path_length(&self.poses)
     }
 
     pub fn read_frame(&self, k: usize) -> Result<PointCloud> {

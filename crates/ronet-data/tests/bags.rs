@@ -1,91 +1,41 @@
 //! ROS bags: bags these tests write themselves (ROS 1 with ronet's writer, MCAP with the `mcap`
 //! crate's), read back through `inspect`, `convert` and the PointCloud2 / ground-truth decoders.
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use nalgebra::Vector3;
 use ronet_data::bag::pointcloud2::{self, FieldMap};
 use ronet_data::bag::wire::{Encoding, Header, PointCloud2Msg, PointFieldMsg, encode};
-use ronet_data::bag::write::{BagCompression, ExportOptions, Ros1Writer, export};
+use ronet_data::bag::write::{BagCompression, BagWriter, ExportOptions, export};
 use ronet_data::bag::{BagFormat, BagOptions, convert, inspect};
 use ronet_data::geometry::{Pose, inverse, pose_from_ypr};
 use ronet_data::radar_sequence::RadarSequenceDir;
 use ronet_data::synth::{SynthOptions, generate};
 use ronet_data::{Field, load_sequences};
 
-/// A bag of arbitrary messages in either format.
-enum TestBag {
-    Ros1(Ros1Writer<std::io::BufWriter<std::fs::File>>, Vec<u32>),
-    Mcap(
-        Box<mcap::Writer<std::io::BufWriter<std::fs::File>>>,
-        Vec<u16>,
-    ),
-}
+/// A bag of arbitrary messages in either format, in small chunks (so that a cut-off file still
+/// holds whole chunks before the cut); channel i is `topics[i]`.
+struct TestBag(BagWriter);
 
 impl TestBag {
     fn new(path: &Path, format: BagFormat, topics: &[(&str, &str)]) -> TestBag {
-        let file = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
-        match format {
-            BagFormat::Ros1 => {
-                let mut w = Ros1Writer::new(file, BagCompression::None)
-                    .unwrap()
-                    .with_chunk_bytes(2048);
-                let ids = topics.iter().map(|(t, d)| w.connection(t, d)).collect();
-                TestBag::Ros1(w, ids)
-            }
-            BagFormat::Mcap => {
-                // Small chunks, so that a cut-off file still holds whole chunks before the cut.
-                let mut w = mcap::WriteOptions::new()
-                    .chunk_size(Some(2048))
-                    .create(file)
-                    .unwrap();
-                let ids = topics
-                    .iter()
-                    .map(|(t, d)| {
-                        let d = d.replacen('/', "/msg/", 1);
-                        let schema = w.add_schema(&d, "ros2msg", b"").unwrap();
-                        w.add_channel(schema, t, "cdr", &BTreeMap::new()).unwrap()
-                    })
-                    .collect();
-                TestBag::Mcap(Box::new(w), ids)
-            }
+        let mut w = BagWriter::create(path, format, BagCompression::None, Some(2048)).unwrap();
+        for (topic, datatype) in topics {
+            w.channel(topic, datatype).unwrap();
         }
+        TestBag(w)
     }
 
     fn encoding(&self) -> Encoding {
-        match self {
-            TestBag::Ros1(..) => Encoding::Ros1,
-            TestBag::Mcap(..) => Encoding::Cdr,
-        }
+        self.0.encoding()
     }
 
     fn put(&mut self, topic: usize, time_ns: i64, data: &[u8]) {
-        match self {
-            TestBag::Ros1(w, ids) => w.write(ids[topic], time_ns as u64, data).unwrap(),
-            TestBag::Mcap(w, ids) => w
-                .write_to_known_channel(
-                    &mcap::records::MessageHeader {
-                        channel_id: ids[topic],
-                        sequence: 0,
-                        log_time: time_ns as u64,
-                        publish_time: time_ns as u64,
-                    },
-                    data,
-                )
-                .unwrap(),
-        }
+        self.0.write(topic, time_ns as u64, data).unwrap();
     }
 
     fn finish(self) {
-        match self {
-            TestBag::Ros1(w, _) => {
-                w.finish().unwrap();
-            }
-            TestBag::Mcap(mut w, _) => {
-                w.finish().unwrap();
-            }
-        }
+        self.0.finish().unwrap();
     }
 }
 
@@ -102,11 +52,7 @@ fn cloud_msg(encoding: Encoding, stamp: i64, frame: &str, points: &[[f32; 5]]) -
             count: 1,
         })
         .collect();
-    let bytes: Vec<u8> = points
-        .iter()
-        .flatten()
-        .flat_map(|v| v.to_le_bytes())
-        .collect();
+    let bytes = le_bytes(points);
     let n = points.len() as u32;
     encode::point_cloud2(
         encoding,
@@ -125,6 +71,15 @@ fn cloud_msg(encoding: Encoding, stamp: i64, frame: &str, points: &[[f32; 5]]) -
             is_dense: true,
         },
     )
+}
+
+/// Points as the float32 little-endian bytes of a packed cloud (and of a frame `.bin`).
+fn le_bytes(points: &[[f32; 5]]) -> Vec<u8> {
+    points
+        .iter()
+        .flatten()
+        .flat_map(|v| v.to_le_bytes())
+        .collect()
 }
 
 fn scan_points(k: usize) -> Vec<[f32; 5]> {
@@ -470,11 +425,7 @@ fn scans_are_ordered_and_posed_at_their_stamps() {
             [Field::X, Field::Y, Field::Z, Field::Rcs, Field::Vr]
         );
         for (k, bytes) in frames.iter().enumerate() {
-            let want: Vec<u8> = scan_points(k)
-                .iter()
-                .flatten()
-                .flat_map(|v| v.to_le_bytes())
-                .collect();
+            let want = le_bytes(&scan_points(k));
             assert_eq!(*bytes, want, "frame {k} holds scan {k}");
         }
         let want_times: String = (0..10)
@@ -579,11 +530,7 @@ fn truncated_bags() {
         // The kept scans are the first ones, unchanged.
         let (_, frames, _, _) = frames_of(&out);
         for (k, bytes) in frames.iter().enumerate() {
-            let want: Vec<u8> = scan_points(k)
-                .iter()
-                .flatten()
-                .flat_map(|v| v.to_le_bytes())
-                .collect();
+            let want = le_bytes(&scan_points(k));
             assert_eq!(*bytes, want, "{format:?} frame {k}");
         }
         if format == BagFormat::Ros1 {

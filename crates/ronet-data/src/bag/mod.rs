@@ -25,7 +25,7 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::Vector3;
 
-use crate::error::{DataError, Result};
+use crate::error::Result;
 use crate::geometry::{Pose, pose_from_ypr};
 pub use convert::{BAG_SEQUENCE, ConvertReport, ConvertedBag, convert, convert_to_temp};
 pub use pointcloud2::FieldMap;
@@ -73,7 +73,7 @@ pub struct BagSummary {
 
 /// Lists the topics of a bag in one pass.
 pub fn inspect(path: &Path) -> Result<BagSummary> {
-    let format = BagFormat::detect(path).ok_or_else(|| not_a_bag(path))?;
+    let format = BagFormat::detect(path).ok_or_else(|| reader::not_a_bag(path))?;
     let mut topics: BTreeMap<String, TopicSummary> = BTreeMap::new();
     let truncation = for_each_message(path, |m| {
         let entry = topics
@@ -124,7 +124,7 @@ impl BagSummary {
             let fields = t.point_fields.as_ref().map_or(String::new(), |(f, frame)| {
                 let names: Vec<String> = f
                     .iter()
-                    .map(|f| format!("{}:{}", f.name, datatype_name(f.datatype)))
+                    .map(|f| format!("{}:{}", f.name, pointcloud2::datatype_name(f.datatype)))
                     .collect();
                 format!("{} ({frame})", names.join(" "))
             });
@@ -143,28 +143,6 @@ impl BagSummary {
             let _ = writeln!(out, "truncated at byte {}: {}", t.offset, t.message);
         }
         out
-    }
-}
-
-fn datatype_name(datatype: u8) -> &'static str {
-    use pointcloud2::*;
-    match datatype {
-        INT8 => "i8",
-        UINT8 => "u8",
-        INT16 => "i16",
-        UINT16 => "u16",
-        INT32 => "i32",
-        UINT32 => "u32",
-        FLOAT32 => "f32",
-        FLOAT64 => "f64",
-        _ => "?",
-    }
-}
-
-fn not_a_bag(path: &Path) -> DataError {
-    DataError::InvalidArgument {
-        path: path.to_owned(),
-        message: "not a ROS 1 bag (#ROSBAG V2.0) nor an MCAP file (\\x89MCAP0)".into(),
     }
 }
 

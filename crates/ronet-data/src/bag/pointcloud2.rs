@@ -14,14 +14,28 @@ pub const UINT32: u8 = 6;
 pub const FLOAT32: u8 = 7;
 pub const FLOAT64: u8 = 8;
 
+/// Each datatype's name (as `inspect` prints it) and size in bytes.
+const DATATYPES: [(u8, &str, usize); 8] = [
+    (INT8, "i8", 1),
+    (UINT8, "u8", 1),
+    (INT16, "i16", 2),
+    (UINT16, "u16", 2),
+    (INT32, "i32", 4),
+    (UINT32, "u32", 4),
+    (FLOAT32, "f32", 4),
+    (FLOAT64, "f64", 8),
+];
+
 fn datatype_size(datatype: u8) -> Option<usize> {
-    match datatype {
-        INT8 | UINT8 => Some(1),
-        INT16 | UINT16 => Some(2),
-        INT32 | UINT32 | FLOAT32 => Some(4),
-        FLOAT64 => Some(8),
-        _ => None,
-    }
+    DATATYPES.iter().find(|d| d.0 == datatype).map(|d| d.2)
+}
+
+/// `f32`, `u16`, …; `?` for a datatype outside the eight.
+pub fn datatype_name(datatype: u8) -> &'static str {
+    DATATYPES
+        .iter()
+        .find(|d| d.0 == datatype)
+        .map_or("?", |d| d.1)
 }
 
 /// The message field names read as each ronet field when the user names none, in order of

@@ -76,10 +76,14 @@ pub fn for_each_message(
     match BagFormat::detect(path) {
         Some(BagFormat::Ros1) => ros1_messages(path, MAP_BYTES, visit),
         Some(BagFormat::Mcap) => mcap_messages(path, visit),
-        None => Err(DataError::InvalidArgument {
-            path: path.to_owned(),
-            message: "not a ROS 1 bag (#ROSBAG V2.0) nor an MCAP file (\\x89MCAP0)".into(),
-        }),
+        None => Err(not_a_bag(path)),
+    }
+}
+
+pub(crate) fn not_a_bag(path: &Path) -> DataError {
+    DataError::InvalidArgument {
+        path: path.to_owned(),
+        message: "not a ROS 1 bag (#ROSBAG V2.0) nor an MCAP file (\\x89MCAP0)".into(),
     }
 }
 
@@ -94,34 +98,22 @@ fn bag_error(path: &Path, offset: Option<u64>, message: impl Into<String>) -> Da
 /// `index_pos` from the bag header record (`#ROSBAG V2.0\n`, then a record whose header holds
 /// `name=value` fields): the `rosbag` crate takes it on trust and slices the file with it.
 fn ros1_index_pos(path: &Path) -> Result<(u64, u64)> {
-    let mut file = std::fs::File::open(path).map_err(|e| DataError::io(path, e))?;
+    let file = std::fs::File::open(path).map_err(|e| DataError::io(path, e))?;
     let len = file.metadata().map_err(|e| DataError::io(path, e))?.len();
-    let mut head = vec![0u8; 4096];
-    let n = file.read(&mut head).map_err(|e| DataError::io(path, e))?;
-    let head = &head[..n];
-    let u32_at = |i: usize| -> Option<usize> {
-        Some(u32::from_le_bytes(head.get(i..i + 4)?.try_into().ok()?) as usize)
-    };
-    let start = ROS1_MAGIC.len();
-    let header_len =
-        u32_at(start).ok_or_else(|| bag_error(path, Some(start as u64), "no bag header"))?;
-    let mut i = start + 4;
-    let end = (i + header_len).min(head.len());
-    while i + 4 <= end {
-        let field_len = u32_at(i).unwrap_or(0);
-        let field = head.get(i + 4..i + 4 + field_len).unwrap_or(&[]);
-        if let Some(value) = field.strip_prefix(b"index_pos=")
-            && let Ok(bytes) = <[u8; 8]>::try_from(value)
-        {
-            return Ok((u64::from_le_bytes(bytes), len));
-        }
-        i += 4 + field_len.max(1);
-    }
-    Err(bag_error(
-        path,
-        Some(start as u64),
-        "the bag header has no index_pos",
-    ))
+    let mut reader = std::io::BufReader::new(file);
+    let mut magic = vec![0u8; ROS1_MAGIC.len()];
+    reader
+        .read_exact(&mut magic)
+        .map_err(|e| DataError::io(path, e))?;
+    let at = Some(ROS1_MAGIC.len() as u64);
+    let header = ros1_next(&mut reader, len)
+        .map_err(|why| bag_error(path, at, format!("the bag header: {why}")))?
+        .ok_or_else(|| bag_error(path, at, "no bag header"))?;
+    let index_pos = header
+        .field("index_pos")
+        .and_then(|v| <[u8; 8]>::try_from(v).ok())
+        .ok_or_else(|| bag_error(path, at, "the bag header has no index_pos"))?;
+    Ok((u64::from_le_bytes(index_pos), len))
 }
 
 /// The `rosbag` crate maps the whole file, and every page read stays in the process's resident

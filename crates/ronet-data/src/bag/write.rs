@@ -6,7 +6,7 @@
 
 use std::collections::BTreeMap;
 use std::io::{Seek, SeekFrom, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use nalgebra::Vector3;
 
@@ -310,10 +310,138 @@ impl<W: Write + Seek> Ros1Writer<W> {
     }
 }
 
-/// One writer for either format.
+/// A bag of either format being written: channels by topic and ROS 1 type name (`pkg/Type`; an
+/// MCAP schema gets the ROS 2 name `pkg/msg/Type`), then messages, then `finish`.
+pub struct BagWriter {
+    inner: AnyWriter,
+    path: PathBuf,
+    /// Per channel: its id in the file and the sequence number of its last message.
+    channels: Vec<(u16, u32)>,
+}
+
 enum AnyWriter {
     Ros1(Ros1Writer<std::io::BufWriter<std::fs::File>>),
     Mcap(Box<mcap::Writer<std::io::BufWriter<std::fs::File>>>),
+}
+
+impl std::fmt::Debug for BagWriter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("BagWriter")
+            .field("path", &self.path)
+            .field("encoding", &self.encoding())
+            .field("channels", &self.channels.len())
+            .finish()
+    }
+}
+
+impl BagWriter {
+    /// Creates `path`; `chunk_bytes` replaces the default chunk size (768 KiB ROS 1, the `mcap`
+    /// crate's for MCAP).
+    pub fn create(
+        path: &Path,
+        format: BagFormat,
+        compression: BagCompression,
+        chunk_bytes: Option<usize>,
+    ) -> Result<BagWriter> {
+        let io = |e: std::io::Error| DataError::io(path, e);
+        let file = std::io::BufWriter::new(std::fs::File::create(path).map_err(io)?);
+        let inner = match format {
+            BagFormat::Ros1 => {
+                let w = Ros1Writer::new(file, compression).map_err(io)?;
+                AnyWriter::Ros1(match chunk_bytes {
+                    Some(bytes) => w.with_chunk_bytes(bytes),
+                    None => w,
+                })
+            }
+            BagFormat::Mcap => {
+                let compression = match compression {
+                    BagCompression::None => None,
+                    BagCompression::Lz4 => Some(mcap::Compression::Lz4),
+                    BagCompression::Zstd => Some(mcap::Compression::Zstd),
+                    BagCompression::Bz2 => {
+                        return Err(DataError::InvalidArgument {
+                            path: path.to_owned(),
+                            message: "MCAP has no bz2 chunks (none, lz4, zstd)".into(),
+                        });
+                    }
+                };
+                let mut options = mcap::WriteOptions::new()
+                    .compression(compression)
+                    .profile("ros2");
+                if let Some(bytes) = chunk_bytes {
+                    options = options.chunk_size(Some(bytes as u64));
+                }
+                let w = options.create(file).map_err(|e| mcap_error(path, e))?;
+                AnyWriter::Mcap(Box::new(w))
+            }
+        };
+        Ok(BagWriter {
+            inner,
+            path: path.to_owned(),
+            channels: Vec::new(),
+        })
+    }
+
+    /// How this bag's messages are serialised.
+    pub fn encoding(&self) -> Encoding {
+        match self.inner {
+            AnyWriter::Ros1(_) => Encoding::Ros1,
+            AnyWriter::Mcap(_) => Encoding::Cdr,
+        }
+    }
+
+    /// A channel for `topic` of the ROS 1 type name `datatype`; returns its index for `write`.
+    pub fn channel(&mut self, topic: &str, datatype: &str) -> Result<usize> {
+        let id = match &mut self.inner {
+            AnyWriter::Ros1(w) => w.connection(topic, datatype) as u16,
+            AnyWriter::Mcap(w) => {
+                let ros2 = datatype.replacen('/', "/msg/", 1);
+                let schema = w
+                    .add_schema(&ros2, "ros2msg", b"")
+                    .map_err(|e| mcap_error(&self.path, e))?;
+                w.add_channel(schema, topic, "cdr", &BTreeMap::new())
+                    .map_err(|e| mcap_error(&self.path, e))?
+            }
+        };
+        self.channels.push((id, 0));
+        Ok(self.channels.len() - 1)
+    }
+
+    pub fn write(&mut self, channel: usize, time_ns: u64, data: &[u8]) -> Result<()> {
+        let (id, sequence) = &mut self.channels[channel];
+        *sequence += 1;
+        match &mut self.inner {
+            AnyWriter::Ros1(w) => w
+                .write(u32::from(*id), time_ns, data)
+                .map_err(|e| DataError::io(&self.path, e)),
+            AnyWriter::Mcap(w) => w
+                .write_to_known_channel(
+                    &mcap::records::MessageHeader {
+                        channel_id: *id,
+                        sequence: *sequence,
+                        log_time: time_ns,
+                        publish_time: time_ns,
+                    },
+                    data,
+                )
+                .map_err(|e| mcap_error(&self.path, e)),
+        }
+    }
+
+    /// Writes the index / summary; the file is complete after it.
+    pub fn finish(self) -> Result<()> {
+        match self.inner {
+            AnyWriter::Ros1(w) => w
+                .finish()
+                .map(drop)
+                .map_err(|e| DataError::io(&self.path, e)),
+            AnyWriter::Mcap(mut w) => w.finish().map(drop).map_err(|e| mcap_error(&self.path, e)),
+        }
+    }
+}
+
+fn mcap_error(path: &Path, e: mcap::McapError) -> DataError {
+    DataError::io(path, std::io::Error::other(e))
 }
 
 /// How [`export`] lays out the bag.
@@ -359,78 +487,12 @@ pub fn export(seq: &Sequence, path: &Path, options: &ExportOptions) -> Result<()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
     let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
-    let io = |e: std::io::Error| DataError::io(&tmp, e);
-    let mcap_err = |e: mcap::McapError| DataError::io(&tmp, std::io::Error::other(e));
-    let file = std::io::BufWriter::new(std::fs::File::create(&tmp).map_err(io)?);
-    let (encoding, pc2, odom, tf) = match options.format {
-        BagFormat::Ros1 => (
-            Encoding::Ros1,
-            "sensor_msgs/PointCloud2",
-            "nav_msgs/Odometry",
-            "tf2_msgs/TFMessage",
-        ),
-        BagFormat::Mcap => (
-            Encoding::Cdr,
-            "sensor_msgs/msg/PointCloud2",
-            "nav_msgs/msg/Odometry",
-            "tf2_msgs/msg/TFMessage",
-        ),
-    };
-    let mut writer = match options.format {
-        BagFormat::Ros1 => AnyWriter::Ros1(Ros1Writer::new(file, options.compression).map_err(io)?),
-        BagFormat::Mcap => {
-            let compression = match options.compression {
-                BagCompression::None => None,
-                BagCompression::Lz4 => Some(mcap::Compression::Lz4),
-                BagCompression::Zstd => Some(mcap::Compression::Zstd),
-                BagCompression::Bz2 => {
-                    return Err(DataError::InvalidArgument {
-                        path: path.to_owned(),
-                        message: "MCAP has no bz2 chunks (none, lz4, zstd)".into(),
-                    });
-                }
-            };
-            let w = mcap::WriteOptions::new()
-                .compression(compression)
-                .profile("ros2")
-                .create(file)
-                .map_err(mcap_err)?;
-            AnyWriter::Mcap(Box::new(w))
-        }
-    };
-    let mut channels = Vec::new();
-    for (topic, datatype) in [
-        (options.topic.as_str(), pc2),
-        (options.gt_topic.as_str(), odom),
-        (TF_STATIC_TOPIC, tf),
-    ] {
-        channels.push(match &mut writer {
-            AnyWriter::Ros1(w) => w.connection(topic, datatype) as u16,
-            AnyWriter::Mcap(w) => {
-                let schema = w.add_schema(datatype, "ros2msg", b"").map_err(mcap_err)?;
-                w.add_channel(schema, topic, "cdr", &BTreeMap::new())
-                    .map_err(mcap_err)?
-            }
-        });
-    }
-    let mut sequence_numbers = [0u32; 3];
-    let mut put = |writer: &mut AnyWriter, which: usize, time_ns: u64, data: &[u8]| {
-        sequence_numbers[which] += 1;
-        match writer {
-            AnyWriter::Ros1(w) => w.write(channels[which] as u32, time_ns, data).map_err(io),
-            AnyWriter::Mcap(w) => w
-                .write_to_known_channel(
-                    &mcap::records::MessageHeader {
-                        channel_id: channels[which],
-                        sequence: sequence_numbers[which],
-                        log_time: time_ns,
-                        publish_time: time_ns,
-                    },
-                    data,
-                )
-                .map_err(mcap_err),
-        }
-    };
+    let mut writer = BagWriter::create(&tmp, options.format, options.compression, None)?;
+    let encoding = writer.encoding();
+    let mut channel = |topic: &str, datatype: &str| writer.channel(topic, datatype);
+    let radar = channel(&options.topic, "sensor_msgs/PointCloud2")?;
+    let gt = channel(&options.gt_topic, "nav_msgs/Odometry")?;
+    let tf = channel(TF_STATIC_TOPIC, "tf2_msgs/TFMessage")?;
     let n = seq.len();
     if n < 2 {
         return Err(DataError::InvalidArgument {
@@ -456,7 +518,7 @@ pub fn export(seq: &Sequence, path: &Path, options: &ExportOptions) -> Result<()
             options.body_from_radar,
         )],
     );
-    put(&mut writer, 2, time_ns(0).max(0) as u64, &tf_static)?;
+    writer.write(tf, time_ns(0).max(0) as u64, &tf_static)?;
     let radar_from_body = inverse(&options.body_from_radar);
     let mut lap_start = Pose::identity();
     for lap in 0..options.repeat.max(1) {
@@ -483,7 +545,7 @@ pub fn export(seq: &Sequence, path: &Path, options: &ExportOptions) -> Result<()
                     is_dense: true,
                 },
             );
-            put(&mut writer, 0, t.max(0) as u64, &msg)?;
+            writer.write(radar, t.max(0) as u64, &msg)?;
             let world_from_body = lap_start * seq.poses[k] * radar_from_body;
             let msg = encode::odometry(
                 encoding,
@@ -492,17 +554,10 @@ pub fn export(seq: &Sequence, path: &Path, options: &ExportOptions) -> Result<()
                 &options.body_frame,
                 &world_from_body,
             );
-            put(&mut writer, 1, t.max(0) as u64, &msg)?;
+            writer.write(gt, t.max(0) as u64, &msg)?;
         }
         lap_start *= lap_pose;
     }
-    match writer {
-        AnyWriter::Ros1(w) => {
-            w.finish().map_err(io)?;
-        }
-        AnyWriter::Mcap(mut w) => {
-            w.finish().map_err(mcap_err)?;
-        }
-    }
+    writer.finish()?;
     std::fs::rename(&tmp, path).map_err(|e| DataError::io(path, e))
 }

@@ -432,11 +432,7 @@ fn odometry_only(cli: &Cli, dir: &Path) -> anyhow::Result<()> {
     );
     for &method in &methods {
         let run = run_sequence(method, &config, &frames);
-        let path: f64 = run
-            .poses
-            .windows(2)
-            .map(|w| (w[1].fixed_view::<3, 1>(0, 3) - w[0].fixed_view::<3, 1>(0, 3)).norm())
-            .sum();
+        let path = ronet_data::geometry::path_length(&run.poses);
         text.push_str(&format!(
             "| {} | {} | {path:.1} | {:.2} | {} |\n",
             method.name(),
