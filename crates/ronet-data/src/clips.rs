@@ -1,4 +1,5 @@
-//! The VoD clip table and the paper's train/test split (ARCHITECTURE §2.2), overridable by `clips.toml`.
+//! The VoD clip table and the paper's train/test split (docs/architecture.md §2.2), overridable by
+//! `clips.toml`.
 //!
 //! Source: the View-of-Delft odometry clip lists as used by the CAO-RONet release
 //! (`preprocess/odometry_split_info.yaml`, frame ranges of the 24 contiguous VoD clips); the paper's

@@ -1,7 +1,7 @@
 //! ronet-data: everything between radar files on disk and the point arrays that the network and the
-//! classical baselines consume.
+//! classical baselines consume. Sections (§) are those of `docs/architecture.md`.
 //!
-//! * [`vod`]: View-of-Delft radar `.bin`, calib and three-line pose files (ARCHITECTURE §2.1);
+//! * [`vod`]: View-of-Delft radar `.bin`, calib and three-line pose files (§2.1);
 //! * [`clips`]: the 24-clip table and the paper's split (§2.2), overridable by `clips.toml`;
 //! * [`radar_sequence`]: the generic radar-sequence folder format (§2.3);
 //! * [`sequence`]: sequences with ground-truth radar poses, split at gaps and pose jumps;

@@ -1,5 +1,5 @@
-//! Per-frame preprocessing (ARCHITECTURE §2.4): FoV crop, height crop, FPS to N points with padding,
-//! feature selection by name. Deterministic for a given FPS start index.
+//! Per-frame preprocessing (docs/architecture.md §2.4): FoV crop, height crop, FPS to N points with
+//! padding, feature selection by name. Deterministic for a given FPS start index.
 
 use serde::{Deserialize, Serialize};
 

@@ -1,4 +1,5 @@
-//! The generic radar-sequence folder (ARCHITECTURE §2.3), for other datasets and `vod-real-xyz`:
+//! The generic radar-sequence folder (docs/architecture.md §2.3), for other datasets and
+//! `vod-real-xyz`:
 //!
 //! ```text
 //! <seq>/sequence.toml      name, fields = ["x","y","z", ...], frames, frame_rate_hz, source [, split]

@@ -1,4 +1,4 @@
-//! Samples, clips and augmentation (ARCHITECTURE §2.5).
+//! Samples, clips and augmentation (docs/architecture.md §2.5).
 //!
 //! A sample is a pair (frame k, frame k+1) with target `T = radar_{k+1}_from_radar_k`. A training item
 //! is a clip of L consecutive pairs, clips non-overlapping (stride L) inside a sequence; leftover pairs

@@ -1,5 +1,6 @@
-//! Sequences of consecutive radar frames with ground-truth poses, from a VoD root (ARCHITECTURE §2.1–2.2)
-//! or from radar-sequence folders (§2.3), with gap/jump detection that splits a sequence and reports it.
+//! Sequences of consecutive radar frames with ground-truth poses, from a VoD root
+//! (docs/architecture.md §2.1–2.2) or from radar-sequence folders (§2.3), with gap/jump detection
+//! that splits a sequence and reports it.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -63,7 +64,7 @@ impl Sequence {
     }
 
     /// Target of pair k: `T = radar_{k+1}_from_radar_k = inv(P_{k+1}) · P_k` (maps frame-k points into
-    /// frame k+1; ARCHITECTURE §2.5).
+    /// frame k+1; docs/architecture.md §2.5).
     pub fn target(&self, k: usize) -> Pose {
         inverse(&self.poses[k + 1]) * self.poses[k]
     }

@@ -1,4 +1,5 @@
-//! View-of-Delft on disk (ARCHITECTURE §2.1): radar `.bin`, KITTI-style calib, three-line pose JSON.
+//! View-of-Delft on disk (docs/architecture.md §2.1): radar `.bin`, KITTI-style calib, three-line
+//! pose JSON.
 //!
 //! ```text
 //! <root>/radar/training/velodyne/NNNNN.bin   float32 LE × 7: x y z RCS v_r v_r_compensated time
@@ -138,8 +139,8 @@ impl Calib {
         (uvw.x / uvw.z, uvw.y / uvw.z, uvw.z)
     }
 
-    /// True if the point projects into the camera image in front of the camera (ARCHITECTURE §2.4 step 1;
-    /// the authors' code has no depth check, we add it).
+    /// True if the point projects into the camera image in front of the camera
+    /// (docs/architecture.md §2.4 step 1; the authors' code has no depth check, we add it).
     pub fn in_camera_fov(&self, p: [f32; 3]) -> bool {
         let (u, v, depth) = self.project(p);
         depth > 0.0 && u > 0.0 && u <= IMAGE_WIDTH && v > 0.0 && v <= IMAGE_HEIGHT
@@ -355,7 +356,7 @@ impl VodRoot {
         FramePoses::read(&self.pose_path(id))
     }
 
-    /// `odom_from_radar(k) = odom_from_camera(k) · camera_from_radar` (ARCHITECTURE §2.1).
+    /// `odom_from_radar(k) = odom_from_camera(k) · camera_from_radar` (docs/architecture.md §2.1).
     pub fn odom_from_radar(&self, id: u32) -> Result<Pose> {
         let poses = self.read_poses(id)?;
         let calib = self.read_calib(id)?;

@@ -1,4 +1,4 @@
-//! Pairs, clips, sequence flip and rigid offsets (ARCHITECTURE §2.5).
+//! Pairs, clips, sequence flip and rigid offsets (docs/architecture.md §2.5).
 
 mod common;
 

@@ -1,5 +1,5 @@
 //! The synthetic VoD generator: reproducible, readable by the VoD reader, physically consistent, and
-//! inside the realism targets of ARCHITECTURE §2.6.
+//! inside the realism targets of docs/architecture.md §2.6.
 
 use std::collections::BTreeMap;
 use std::path::Path;

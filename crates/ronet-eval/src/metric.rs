@@ -1,4 +1,5 @@
-//! The odometry metric of the paper's tables (ARCHITECTURE §5.1), plus per-pair RTE/RAE and ATE.
+//! The odometry metric of the paper's tables (docs/architecture.md §5.1), plus per-pair RTE/RAE and
+//! ATE.
 //!
 //! For each first frame `f = 0, step, 2·step, …` and each length `len`, the last frame `l` is the
 //! first index with `dist[l] > dist[f] + len` (`dist` = cumulative ground-truth path length); the

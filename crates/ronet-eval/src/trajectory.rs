@@ -38,7 +38,7 @@ impl Trajectory {
     }
 
     /// `pose_0 = I`, `pose_{k+1} = pose_k · inv(T_k)` for targets `T_k = radar_{k+1}_from_radar_k`
-    /// (ARCHITECTURE §2.5).
+    /// (docs/architecture.md §2.5).
     pub fn from_relative(targets: &[Pose]) -> Trajectory {
         let mut poses = Vec::with_capacity(targets.len() + 1);
         poses.push(Pose::identity());

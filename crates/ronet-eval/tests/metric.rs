@@ -1,4 +1,5 @@
-//! Closed-form checks of the paper's metric (ARCHITECTURE §5.1) and of the report's bad-input rules.
+//! Closed-form checks of the paper's metric (docs/architecture.md §5.1) and of the report's
+//! bad-input rules.
 
 use nalgebra::{Rotation3, Unit, Vector3};
 use ronet_data::geometry::{Pose, pose_from_ypr};

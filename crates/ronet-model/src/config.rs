@@ -1,6 +1,6 @@
-//! The model configuration: every size of ARCHITECTURE §3 and every ablation switch, with the
-//! `paper`, `small` and `tiny` presets. A checkpoint stores the resolved config as TOML beside its
-//! weights, so inference rebuilds the exact network.
+//! The model configuration: every size of docs/architecture.md §3 and every ablation switch, with
+//! the `paper`, `small` and `tiny` presets. A checkpoint stores the resolved config as TOML beside
+//! its weights, so inference rebuilds the exact network.
 
 use ronet_data::cloud::Field;
 use serde::{Deserialize, Serialize};
@@ -159,7 +159,8 @@ pub struct FeatureScaling {
     pub scale: f32,
 }
 
-/// Multi-scale set abstraction (PointNet++ MSG without down-sampling), ARCHITECTURE §3.1 and §3.7.
+/// Multi-scale set abstraction (PointNet++ MSG without down-sampling), docs/architecture.md §3.1
+/// and §3.7.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SetAbstractionConfig {
@@ -191,7 +192,7 @@ impl SetAbstractionConfig {
     }
 }
 
-/// LCM, local completion (ARCHITECTURE §3.2).
+/// LCM, local completion (docs/architecture.md §3.2).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LocalCompletionConfig {
@@ -205,7 +206,7 @@ pub struct LocalCompletionConfig {
     pub feature_mlp: bool,
 }
 
-/// CAM resilience registration (ARCHITECTURE §3.5).
+/// CAM resilience registration (docs/architecture.md §3.5).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RegistrationConfig {
@@ -228,7 +229,7 @@ impl RegistrationConfig {
     }
 }
 
-/// CAM correlation aggregation (ARCHITECTURE §3.6).
+/// CAM correlation aggregation (docs/architecture.md §3.6).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AggregationConfig {
@@ -250,7 +251,8 @@ pub struct MambaSizes {
     pub expand: usize,
 }
 
-/// Propagation set abstraction over the frame-1 points (code, not in the paper; ARCHITECTURE §3.7).
+/// Propagation set abstraction over the frame-1 points (code, not in the paper;
+/// docs/architecture.md §3.7).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PropagationConfig {
@@ -283,7 +285,7 @@ pub enum WindowKind {
     Sliding,
 }
 
-/// COM, the clip-window optimiser (ARCHITECTURE §3.9).
+/// COM, the clip-window optimiser (docs/architecture.md §3.9).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ClipWindowConfig {
@@ -300,7 +302,7 @@ pub struct ClipWindowConfig {
     pub attention_heads: usize,
 }
 
-/// Pose heads (ARCHITECTURE §3.10).
+/// Pose heads (docs/architecture.md §3.10).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PoseHeadConfig {
@@ -326,7 +328,7 @@ impl ModelConfig {
         }
     }
 
-    /// ARCHITECTURE §3 sizes (~15.5 M parameters, ~71 GFLOP per pair).
+    /// docs/architecture.md §3 sizes (~15.5 M parameters, ~71 GFLOP per pair).
     pub fn paper() -> ModelConfig {
         let scales = vec![
             Scale {

@@ -1,4 +1,4 @@
-//! The training loss (paper Eq. 12; ARCHITECTURE §4) and pose ↔ (quaternion, translation)
+//! The training loss (paper Eq. 12; docs/architecture.md §4) and pose ↔ (quaternion, translation)
 //! conversions.
 //!
 //! `L = L_t·exp(−w_t) + w_t + L_q·exp(−w_q) + w_q` with learnable `w_t = 0`, `w_q = −2.5` at init;

@@ -1,10 +1,10 @@
 //! Streaming inference: frame in, relative pose out, with the clip window kept across calls.
 //!
-//! The window follows ARCHITECTURE §3.9: with `window = "clip"` it is emptied every L pairs counted
-//! from the sequence start (pairs 0, L, 2L, …), with `"sliding"` it keeps the last L states; both
-//! start empty at every new sequence ([`Odometer::reset`]). It holds the raw states g (the refined
-//! ones with `compat = "authors-code"`, [`CaoRonet::refine_newest`]). This is what `ronet-eval
-//! --ckpt` and the trainer's validation call.
+//! The window follows docs/architecture.md §3.9: with `window = "clip"` it is emptied every L pairs
+//! counted from the sequence start (pairs 0, L, 2L, …), with `"sliding"` it keeps the last L
+//! states; both start empty at every new sequence ([`Odometer::reset`]). It holds the raw states g
+//! (the refined ones with `compat = "authors-code"`, [`CaoRonet::refine_newest`]). This is what
+//! `ronet-eval --ckpt` and the trainer's validation call.
 
 use burn::prelude::*;
 use ronet_data::geometry::Pose;

@@ -1,7 +1,7 @@
 //! Model summary: trainable parameters per module and estimated FLOPs per frame pair (batch 1).
 //!
 //! FLOPs count matrix products at 2 per multiply-add, like `torch.utils.flop_counter` in
-//! OFFICIAL_CODE_NOTES §4 (element-wise ops, the scan, sorting and FPS are not counted), with COM
+//! docs/architecture.md §3 (element-wise ops, the scan, sorting and FPS are not counted), with COM
 //! on a full window of L states. `nominal` is the network as written (the authors' count: 71 GFLOP
 //! for `paper`); `executed` is what ronet computes after factorising the first layer of every
 //! per-neighbour MLP and the aggregation's `LN + in_proj` to once per point (same function).

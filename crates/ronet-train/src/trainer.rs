@@ -1,7 +1,7 @@
-//! The training loop (ARCHITECTURE §4): clips of L pairs batched through the per-pair network, the
-//! clip-window optimiser over each clip's prefix windows, the learnable-weight loss, one Adam step
-//! per batch of clips, the learning rate decayed per epoch, validation with the real metric, the
-//! best checkpoint chosen on validation.
+//! The training loop (docs/architecture.md §4): clips of L pairs batched through the per-pair
+//! network, the clip-window optimiser over each clip's prefix windows, the learnable-weight loss,
+//! one Adam step per batch of clips, the learning rate decayed per epoch, validation with the real
+//! metric, the best checkpoint chosen on validation.
 //!
 //! Reproducibility: parameters come from the device RNG seeded with `seed`; the clip order of epoch
 //! e and every augmentation draw of clip i come from ChaCha streams of `(seed, e)` and

@@ -1,5 +1,6 @@
-//! Synthetic View-of-Delft (ARCHITECTURE §2.6): a seeded street-scene radar simulator that writes a
-//! complete VoD tree (velodyne, calib with the real VoD values, three-line pose files) plus `clips.toml`.
+//! Synthetic View-of-Delft (docs/architecture.md §2.6): a seeded street-scene radar simulator that
+//! writes a complete VoD tree (velodyne, calib with the real VoD values, three-line pose files)
+//! plus `clips.toml`.
 //!
 //! Each sequence gets its own world ([`world`]), ego drive ([`ego`]) and radar ([`sensor`]), all drawn
 //! from a ChaCha8 stream derived from (seed, sequence), so the output is byte-identical for a seed and

@@ -1,5 +1,5 @@
-//! Realism statistics of radar data (ARCHITECTURE §2.6), for synthetic and real data alike, printed
-//! next to the real VoD targets of `../shared/data/REAL_STATS.md`.
+//! Realism statistics of radar data (docs/architecture.md §2.6), for synthetic and real data alike,
+//! printed next to the real VoD targets of `../shared/data/REAL_STATS.md`.
 
 use std::fmt::Write as _;
 
@@ -138,7 +138,7 @@ impl RealTarget {
     }
 }
 
-/// The statistics of ARCHITECTURE §2.6.
+/// The statistics of docs/architecture.md §2.6.
 #[derive(Debug, Clone, Serialize)]
 pub struct RealismStats {
     /// What [`Self::within_targets`] and the table compare with.

@@ -1,6 +1,6 @@
 //! Classical radar odometry baselines on the same frames, preprocessing and metric as the network
-//! (ARCHITECTURE §5.3): ICP point-to-point and point-to-plane, GICP, NDT (the paper's Table I rows),
-//! a KISS-ICP-style scan-to-map pipeline, Doppler ego-velocity, and Doppler-aided ICP.
+//! (docs/architecture.md §5.3): ICP point-to-point and point-to-plane, GICP, NDT (the paper's Table
+//! I rows), a KISS-ICP-style scan-to-map pipeline, Doppler ego-velocity, and Doppler-aided ICP.
 //!
 //! Frame-to-frame methods start from a constant-velocity guess (the previous step). A frame that
 //! cannot be registered (too few points or correspondences, an empty frame) keeps the

@@ -1,4 +1,4 @@
-//! CAM correlation aggregation (paper §III-C, Eq. 7–8; ARCHITECTURE §3.6), per scale.
+//! CAM correlation aggregation (paper §III-C, Eq. 7–8; docs/architecture.md §3.6), per scale.
 //!
 //! The K nearest neighbours of each point within its own set (never the point itself) are ordered
 //! by x, by y and by z; the three orders make a 3K-long sequence of embeddings run through one

@@ -1,5 +1,5 @@
-//! COM, the clip-window optimiser (paper §III-D, Eq. 9–11; ARCHITECTURE §3.9) — the state-space
-//! refinement of the current ego-motion state from the window's earlier states. (Named
+//! COM, the clip-window optimiser (paper §III-D, Eq. 9–11; docs/architecture.md §3.9) — the
+//! state-space refinement of the current ego-motion state from the window's earlier states. (Named
 //! "clip-window optimiser" after the paper; it has nothing to do with the training optimiser.)
 //!
 //! The window holds the raw states `g` in chronological order, current last. Each of the I blocks

@@ -1,6 +1,6 @@
-//! LCM, local completion (paper §III-B, ARCHITECTURE §3.2): M anchors by FPS, each with a ball
-//! neighbourhood; a feature offset `Δf` and a coordinate offset predicted by attention across the
-//! anchors generate M new points beside the N raw ones.
+//! LCM, local completion (paper §III-B, docs/architecture.md §3.2): M anchors by FPS, each with a
+//! ball neighbourhood; a feature offset `Δf` and a coordinate offset predicted by attention across
+//! the anchors generate M new points beside the N raw ones.
 //!
 //! Paper: `Δf_i = MLP(f_i − f̄_i)` (code: `f̄_i − f_i`, switch `feature_mlp`). Offset
 //! `Δx̂_i = x̄_i − x_i` (code's sign). Attention `A = softmax((LN(Δf) W_q)(LN(f) W_k)ᵀ / √d)` over

@@ -1,5 +1,6 @@
 //! Mamba-1 block (Gu & Dao 2023; `mamba_ssm` 1.1.1 `Mamba`), used by CAM aggregation (d_model 512,
-//! d_state 16, d_conv 4) and COM (d_model 256, d_state 64, d_conv 2), ARCHITECTURE §3 "Mamba block":
+//! d_state 16, d_conv 4) and COM (d_model 256, d_state 64, d_conv 2), docs/architecture.md §3
+//! "Mamba block":
 //!
 //! `[x, z] = in_proj(u)`; `x = SiLU(causal depthwise conv1d(x))`; `[δ, B, C] = x_proj(x)`;
 //! `Δ = softplus(dt_proj(δ))`; `A = −exp(A_log)`; scan `h_t = exp(Δ_t A) ⊙ h_{t−1} + Δ_t B_t x_t`,

@@ -1,4 +1,4 @@
-//! Pose heads (ARCHITECTURE §3.10): `[mean over points of the propagation output; ĝ_t]` →
+//! Pose heads (docs/architecture.md §3.10): `[mean over points of the propagation output; ĝ_t]` →
 //! hidden layers (LeakyReLU 0.1) → a unit quaternion (w, x, y, z) and a translation.
 
 use burn::nn::{Initializer, LinearConfig};

@@ -1,5 +1,5 @@
-//! Propagation (authors' code, not in the paper; ARCHITECTURE §3.7): a second multi-scale set
-//! abstraction over the frame-1 points of G with input `[frame-1 features; G; relative xyz]`,
+//! Propagation (authors' code, not in the paper; docs/architecture.md §3.7): a second multi-scale
+//! set abstraction over the frame-1 points of G with input `[frame-1 features; G; relative xyz]`,
 //! CMFlow/RaFlow's flow-embedding stage. Off = the state is pooled from G directly.
 
 use burn::prelude::*;

@@ -1,5 +1,5 @@
-//! CAM resilience registration (paper §III-C, Eq. 4–6; ARCHITECTURE §3.5), run for Q1→Q2 and
-//! R1→R2 with separate weights.
+//! CAM resilience registration (paper §III-C, Eq. 4–6; docs/architecture.md §3.5), run for Q1→Q2
+//! and R1→R2 with separate weights.
 //!
 //! For each source point i its K nearest target points j; `q = [f; x]`;
 //! `d_ij = α ⊙ (q_ij − q_i)/(σ + ε) + β_aff` with σ the (unbiased) standard deviation over all

@@ -1,6 +1,6 @@
-//! Multi-scale set abstraction without down-sampling (ARCHITECTURE §3.1; also the propagation stage
-//! §3.7): every point queries its ball neighbourhood at each scale, a shared MLP runs on
-//! `[x_j − x_i, feat_j]`, max over the K neighbours, a per-point MLP, scales concatenated.
+//! Multi-scale set abstraction without down-sampling (docs/architecture.md §3.1; also the
+//! propagation stage §3.7): every point queries its ball neighbourhood at each scale, a shared MLP
+//! runs on `[x_j − x_i, feat_j]`, max over the K neighbours, a per-point MLP, scales concatenated.
 //!
 //! The first linear layer is factorised: `W·[x_j − x_i; f_j] = (W_x x_j + W_f f_j) − W_x x_i`, so it
 //! runs once per point and is gathered per neighbour instead of running on N·K rows. The result is
