@@ -102,6 +102,9 @@ pub enum DataError {
     #[error("{path}: {message}")]
     MalformedClipsToml { path: PathBuf, message: String },
 
+    #[error("{path}: not a ronet-train run config: {message}")]
+    MalformedRunConfig { path: PathBuf, message: String },
+
     #[error("{path}: {count} poses for {frames} frames")]
     PoseCountMismatch {
         path: PathBuf,

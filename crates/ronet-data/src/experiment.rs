@@ -212,6 +212,62 @@ impl DataConfig {
     }
 }
 
+/// A run's experiment config, in the run directory beside its best checkpoint (`ronet-train` writes
+/// it; `ronet-eval --ckpt` reads its `[data]` and `[crop]`).
+pub const RUN_CONFIG_FILE: &str = "config.toml";
+
+/// The `[data]` and `[crop]` tables of a run's config.toml (the rest is the trainer's).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct RunExperiment {
+    pub data: DataConfig,
+    pub crop: CropConfig,
+}
+
+impl RunExperiment {
+    /// The run config of the checkpoint `weights`: [`RUN_CONFIG_FILE`] in its folder or the one
+    /// above (for `last/`); `None` when there is none. Its `data.root` is as the run was given it:
+    /// a relative root that is not there from the working directory is looked up from the run
+    /// folder's parent folders (the folder the run was started in is one of them for a run
+    /// directory below it, as `runs/NAME`).
+    pub fn beside(weights: &Path) -> Result<Option<(PathBuf, RunExperiment)>> {
+        let dir = weights.parent().unwrap_or(Path::new("."));
+        let Some(path) = [
+            dir.join(RUN_CONFIG_FILE),
+            dir.join("..").join(RUN_CONFIG_FILE),
+        ]
+        .into_iter()
+        .find(|p| p.is_file()) else {
+            return Ok(None);
+        };
+        let io = |error| DataError::Io {
+            path: path.clone(),
+            error,
+        };
+        let text = std::fs::read_to_string(&path).map_err(io)?;
+        let malformed = |message: String| DataError::MalformedRunConfig {
+            path: path.clone(),
+            message,
+        };
+        let mut run: RunExperiment = toml::from_str(&text).map_err(|e| malformed(e.to_string()))?;
+        let mut ranges = crate::ranges::Ranges::new();
+        run.crop.check_ranges("crop", &mut ranges);
+        ranges.finish().map_err(|e| malformed(e.to_string()))?;
+        let root = &run.data.root;
+        if root.is_relative() && !root.exists() {
+            let absolute = std::path::absolute(&path).map_err(io)?;
+            if let Some(found) = absolute
+                .ancestors()
+                .skip(1)
+                .map(|a| a.join(root))
+                .find(|p| p.exists())
+            {
+                run.data.root = found;
+            }
+        }
+        Ok(Some((path, run)))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -314,6 +370,36 @@ mod tests {
         assert!(
             err.to_string().contains("no `validation` sequences"),
             "{err}"
+        );
+    }
+
+    #[test]
+    fn the_run_config_beside_a_checkpoint_is_found_checked_and_its_root_resolved() {
+        let dir = tempfile::tempdir().unwrap();
+        let run = dir.path().join("runs/a");
+        std::fs::create_dir_all(run.join("last")).unwrap();
+        std::fs::create_dir_all(dir.path().join("data/tree")).unwrap();
+        let weights = run.join("last/model.bpk");
+        assert!(RunExperiment::beside(&weights).unwrap().is_none());
+        let config = run.join(RUN_CONFIG_FILE);
+        let text = |z_max: f32| {
+            format!(
+                "seed = 0\n[data]\nroot = \"data/tree\"\ntrain = \"train\"\nvalidation = []\n\
+                 test = \"test\"\n[crop]\nfov_crop = true\nz_min_m = -3.0\nz_max_m = {z_max:?}\n\
+                 [training]\nepochs = 2\n"
+            )
+        };
+        std::fs::write(&config, text(3.0)).unwrap();
+        // From last/, the run folder's config; the relative root from the folder above `runs/`.
+        let (found, experiment) = RunExperiment::beside(&weights).unwrap().unwrap();
+        assert_eq!(found, run.join("last/..").join(RUN_CONFIG_FILE));
+        assert!(experiment.data.root.ends_with("data/tree") && experiment.data.root.is_absolute());
+        std::fs::write(&config, text(-5.0)).unwrap();
+        let error = RunExperiment::beside(&weights).unwrap_err().to_string();
+        assert!(
+            error.contains("config.toml: not a ronet-train run config")
+                && error.contains("z_min_m"),
+            "{error}"
         );
     }
 }

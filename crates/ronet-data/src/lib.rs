@@ -36,7 +36,7 @@ pub mod vod;
 pub use clips::{ClipSpec, ClipTable, Split};
 pub use cloud::{Field, PointCloud};
 pub use error::{DataError, Result};
-pub use experiment::{CropConfig, DataConfig, SplitSelection};
+pub use experiment::{CropConfig, DataConfig, RunExperiment, SplitSelection};
 pub use geometry::Pose;
 pub use preprocess::{PreprocessConfig, SampledFrame};
 pub use samples::{AugmentConfig, ClipRef, ClipSample, Dataset, PairSample};

@@ -20,6 +20,9 @@ use crate::config::ModelConfig;
 use crate::error::{ModelError, Result};
 use crate::network::CaoRonet;
 
+/// The weights file of a checkpoint in a folder (a run, `last/`, an import): `model.toml` beside it.
+pub const WEIGHTS_FILE: &str = "model.bpk";
+
 /// The config file beside a weights file: `model.bpk` → `model.toml`.
 pub fn config_path(weights: &Path) -> PathBuf {
     weights.with_extension("toml")

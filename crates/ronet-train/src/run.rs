@@ -21,12 +21,21 @@ use ronet_data::output::{OutputKind, StagedDir, write_atomic};
 use ronet_model::{CaoRonet, checkpoint};
 use serde::{Deserialize, Serialize};
 
+use crate::config::TrainConfig;
 use crate::error::{Result, TrainError};
+
+const OPTIMIZER_FILE: &str = "optimizer.bpk";
+const STATE_FILE: &str = "state.toml";
 
 /// The run's `last/` folder (model, optimizer and training state, written as one unit).
 const LAST_CHECKPOINT: OutputKind = OutputKind {
     name: "ronet-train last checkpoint",
-    unmarked_entries: &["model.bpk", "model.toml", "optimizer.bpk", "state.toml"],
+    unmarked_entries: &[
+        checkpoint::WEIGHTS_FILE,
+        "model.toml",
+        OPTIMIZER_FILE,
+        STATE_FILE,
+    ],
 };
 
 /// A held run directory lock; dropping it removes `run.lock`.
@@ -152,12 +161,12 @@ impl RunDir {
     }
 
     pub fn config(&self) -> PathBuf {
-        self.path.join("config.toml")
+        self.path.join(ronet_data::experiment::RUN_CONFIG_FILE)
     }
 
     /// The best checkpoint (what `ronet-eval --ckpt` takes).
     pub fn best(&self) -> PathBuf {
-        self.path.join("model.bpk")
+        self.path.join(checkpoint::WEIGHTS_FILE)
     }
 
     pub fn last(&self) -> PathBuf {
@@ -234,7 +243,7 @@ impl RunDir {
         let old = self.path.join(".last.old");
         [last, old]
             .into_iter()
-            .find(|d| d.join("state.toml").is_file())
+            .find(|d| d.join(STATE_FILE).is_file())
     }
 
     /// Reads the state of the latest complete checkpoint.
@@ -242,7 +251,7 @@ impl RunDir {
         let Some(dir) = self.last_complete() else {
             return Ok(None);
         };
-        let path = dir.join("state.toml");
+        let path = dir.join(STATE_FILE);
         let text =
             std::fs::read_to_string(&path).map_err(|error| TrainError::io(path.clone(), error))?;
         let state = toml::from_str(&text).map_err(|e| TrainError::BadState {
@@ -260,16 +269,82 @@ impl RunDir {
         state: &TrainState,
     ) -> Result<()> {
         let staged = StagedDir::new(&self.last(), LAST_CHECKPOINT)?;
-        checkpoint::save(model, &staged.path().join("model.bpk"))?;
-        let optim_path = staged.path().join("optimizer.bpk");
+        checkpoint::save(model, &staged.path().join(checkpoint::WEIGHTS_FILE))?;
+        let optim_path = staged.path().join(OPTIMIZER_FILE);
         let bytes = optim.into_bytes().map_err(|e| TrainError::BadState {
             path: optim_path.clone(),
             message: e.to_string(),
         })?;
         write_atomic(&optim_path, &bytes)?;
         let state_toml = toml::to_string(state).expect("train state serialises");
-        write_atomic(&staged.path().join("state.toml"), state_toml.as_bytes())?;
+        write_atomic(&staged.path().join(STATE_FILE), state_toml.as_bytes())?;
         staged.publish()?;
+        Ok(())
+    }
+
+    /// The model and optimizer of the checkpoint folder `dir` ([`RunDir::read_state`]'s), the
+    /// optimizer's state read into `fresh` (the run's configured optimizer).
+    pub fn read_last(
+        &self,
+        dir: &Path,
+        device: &burn::prelude::Device,
+        fresh: ModuleOptimizer,
+    ) -> Result<(CaoRonet, ModuleOptimizer)> {
+        let model = checkpoint::load(&dir.join(checkpoint::WEIGHTS_FILE), device)?;
+        let path = dir.join(OPTIMIZER_FILE);
+        let bytes = std::fs::read(&path).map_err(|error| TrainError::io(path.clone(), error))?;
+        let optim = fresh
+            .from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
+            .map_err(|e| TrainError::BadState {
+                path,
+                message: e.to_string(),
+            })?;
+        Ok((model, optim))
+    }
+
+    /// The experiment config the run recorded.
+    pub fn read_config(&self) -> Result<TrainConfig> {
+        let path = self.config();
+        let text =
+            std::fs::read_to_string(&path).map_err(|error| TrainError::io(path.clone(), error))?;
+        TrainConfig::parse(&text, &path)
+    }
+
+    /// Writes the experiment config as run, with a header saying where it came from.
+    pub fn write_config(&self, config: &TrainConfig, source: &Path) -> Result<()> {
+        let header = format!(
+            "# ronet-train run config (from {}); `ronet-eval --ckpt {}` reads [data] and [crop]\n",
+            source.display(),
+            self.best().display()
+        );
+        let text = format!("{header}{}", config.to_toml());
+        Ok(write_atomic(&self.config(), text.as_bytes())?)
+    }
+
+    /// `--overwrite`: empties a run directory (one with a `config.toml`; anything else is refused)
+    /// except the lock this process holds.
+    pub fn clear(&self) -> Result<()> {
+        if !self.config().is_file() {
+            return Err(TrainError::Config {
+                path: self.path.clone(),
+                message:
+                    "--overwrite only replaces a run directory (this folder has no config.toml)"
+                        .into(),
+            });
+        }
+        let io = |error| TrainError::io(self.path.clone(), error);
+        for entry in std::fs::read_dir(&self.path).map_err(io)? {
+            let path = entry.map_err(io)?.path();
+            if path == self.lock_file() {
+                continue;
+            }
+            let removed = if path.is_dir() {
+                std::fs::remove_dir_all(&path)
+            } else {
+                std::fs::remove_file(&path)
+            };
+            removed.map_err(|error| TrainError::io(path, error))?;
+        }
         Ok(())
     }
 

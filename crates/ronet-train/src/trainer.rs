@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use burn::optim::{GradientsParams, ModuleOptimizer};
+use burn::prelude::Device;
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 use ronet_data::samples::{
@@ -21,11 +22,11 @@ use ronet_eval::Protocol;
 use ronet_eval::learned::evaluate_odometer;
 use ronet_model::config::FeatureScaling;
 use ronet_model::loss::PoseTargets;
-use ronet_model::{Backend, CaoRonet, ModelConfig, Odometer, PairBatch, checkpoint};
+use ronet_model::{Backend, CaoRonet, ModelConfig, Odometer, PairBatch};
 
 use crate::config::TrainConfig;
 use crate::error::{Result, TrainError};
-use crate::run::{Best, EpochRow, RunDir, TrainState};
+use crate::run::{Best, EpochRow, RunDir, RunLock, TrainState};
 
 /// How to run (everything that is not the experiment itself).
 #[derive(Debug, Clone)]
@@ -236,13 +237,70 @@ pub fn train(config: &TrainConfig, config_path: &Path, options: &TrainOptions) -
     result
 }
 
-/// [`train`]; sets `started` once the run directory is this process's (created and locked).
+/// [`train`]; sets `started` once the run directory is this process's (created and locked). The
+/// phases read like the pipeline: open the run, initialise or resume, log the plan, the epochs
+/// (steps, then the epoch's end), finish.
 fn train_run(
     config: &TrainConfig,
     config_path: &Path,
     options: &TrainOptions,
     started: &mut bool,
 ) -> Result<Outcome> {
+    let (run, lock, state, resume_from) = open_run(config, config_path, options)?;
+    let device = options.backend.device()?.autodiff();
+    let setup = setup(config, config_path)?;
+    run.create()?;
+    let lock = match lock {
+        Some(lock) => lock,
+        None => run.lock()?,
+    };
+    *started = true;
+    run.write_config(config, config_path)?;
+
+    device.seed(config.seed);
+    let (model, optim) = match &resume_from {
+        Some(dir) => run.read_last(dir, &device, config.optimizer())?,
+        None => (setup.model_config.init(&device), config.optimizer()),
+    };
+    if model.config() != &setup.model_config {
+        return Err(TrainError::ResumeConfigMismatch {
+            run_dir: run.path.clone(),
+            config: config_path.into(),
+            key: "model".into(),
+        });
+    }
+    let plan = Plan::new(config, setup.clips.len());
+    let mut training = Training {
+        config,
+        options,
+        progress: bars(options.progress, config.training.epochs),
+        setup,
+        run,
+        _lock: lock,
+        device,
+        model,
+        optim,
+        state,
+        plan,
+        steps_this_call: 0,
+    };
+    training.log_start(resume_from.is_some())?;
+    while training.state.epoch < config.training.epochs && !training.state.stopped_by_time {
+        if let Some(outcome) = training.run_epoch()? {
+            return Ok(outcome);
+        }
+    }
+    training.finish()
+}
+
+/// Locks an existing run directory, clears it for `--overwrite`, and decides where training
+/// starts: a fresh state, or (with `--resume`) the latest complete checkpoint of a run whose
+/// recorded config matches this one in everything but its length.
+fn open_run(
+    config: &TrainConfig,
+    config_path: &Path,
+    options: &TrainOptions,
+) -> Result<(RunDir, Option<RunLock>, TrainState, Option<PathBuf>)> {
     let run = RunDir::new(&options.run_dir);
     // Held until the run ends: a second ronet-train into this directory is refused meanwhile.
     let lock = if run.path.is_dir() {
@@ -251,36 +309,11 @@ fn train_run(
         None
     };
     if options.overwrite && !options.resume && run.path.exists() {
-        if !run.config().is_file() {
-            return Err(TrainError::Config {
-                path: run.path.clone(),
-                message:
-                    "--overwrite only replaces a run directory (this folder has no config.toml)"
-                        .into(),
-            });
-        }
-        // Everything but the lock this process holds.
-        let io = |error| TrainError::io(run.path.clone(), error);
-        for entry in std::fs::read_dir(&run.path).map_err(io)? {
-            let path = entry.map_err(io)?.path();
-            if path == run.lock_file() {
-                continue;
-            }
-            let removed = if path.is_dir() {
-                std::fs::remove_dir_all(&path)
-            } else {
-                std::fs::remove_file(&path)
-            };
-            removed.map_err(|error| TrainError::io(path, error))?;
-        }
+        run.clear()?;
     }
-    let existing = run.read_state()?;
-    let (mut state, resume_from) = match (options.resume, existing) {
+    let (state, resume_from) = match (options.resume, run.read_state()?) {
         (true, Some((state, dir))) => {
-            let text = std::fs::read_to_string(run.config())
-                .map_err(|error| TrainError::io(run.config(), error))?;
-            let recorded = TrainConfig::parse(&text, &run.config())?;
-            let recorded = with_resumable_keys(&recorded, config);
+            let recorded = with_resumable_keys(&run.read_config()?, config);
             if let Some(key) = first_difference(&recorded, config) {
                 return Err(TrainError::ResumeConfigMismatch {
                     run_dir: run.path.clone(),
@@ -303,271 +336,332 @@ fn train_run(
         }
         (false, None) => (TrainState::default(), None),
     };
-    let device = options.backend.device()?.autodiff();
-    let setup = setup(config, config_path)?;
-    run.create()?;
-    let _lock = match lock {
-        Some(lock) => lock,
-        None => run.lock()?,
-    };
-    *started = true;
-    let header = format!(
-        "# ronet-train run config (from {}); `ronet-eval --ckpt {}` reads [data] and [crop]\n",
-        config_path.display(),
-        run.best().display()
-    );
-    ronet_data::output::write_atomic(
-        &run.config(),
-        format!("{header}{}", config.to_toml()).as_bytes(),
-    )?;
+    Ok((run, lock, state, resume_from))
+}
 
-    device.seed(config.seed);
-    let (mut model, mut optim): (CaoRonet, ModuleOptimizer) = match &resume_from {
-        Some(dir) => {
-            let model = checkpoint::load(&dir.join("model.bpk"), &device)?;
-            let optim_path = dir.join("optimizer.bpk");
-            let bytes = std::fs::read(&optim_path)
-                .map_err(|error| TrainError::io(optim_path.clone(), error))?;
-            let optim = config
-                .optimizer()
-                .from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
-                .map_err(|e| TrainError::BadState {
-                    path: optim_path,
-                    message: e.to_string(),
-                })?;
-            (model, optim)
-        }
-        None => (setup.model_config.init(&device), config.optimizer()),
-    };
-    if model.config() != &setup.model_config {
-        return Err(TrainError::ResumeConfigMismatch {
-            run_dir: run.path.clone(),
-            config: config_path.into(),
-            key: "model".into(),
-        });
-    }
-    let t = &config.training;
-    let started_line = format!(
-        "{} run: {} train clips of {} pairs from {} sequences, {} validation sequences, batch {} clips, epochs {}, backend {:?}{}",
-        if resume_from.is_some() {
-            "resumed"
-        } else {
-            "started"
-        },
-        setup.clips.len(),
-        t.clip_len,
-        setup.train.sequences.len(),
-        setup.validation.sequences.len(),
-        t.batch_clips,
-        t.epochs,
-        options.backend,
-        if resume_from.is_some() {
-            format!(
-                " at epoch {}, step {}",
-                state.epoch + 1,
-                state.step_in_epoch
-            )
-        } else {
-            String::new()
-        }
-    );
-    run.log(&started_line)?;
-    for cut in &setup.cuts {
-        run.log(&format!("note: {cut}"))?;
-    }
+/// The run's length: steps per epoch, the planned steps and their learning rates.
+struct Plan {
+    steps_per_epoch: usize,
+    planned: usize,
+    summed_lr: f64,
+    /// The step by which half of the summed rate is spent.
+    half_spent: usize,
+}
 
-    let steps_per_epoch = {
-        let all = setup.clips.len().div_ceil(t.batch_clips);
-        if t.max_steps_per_epoch > 0 {
+impl Plan {
+    fn new(config: &TrainConfig, clips: usize) -> Plan {
+        let t = &config.training;
+        let all = clips.div_ceil(t.batch_clips);
+        let steps_per_epoch = if t.max_steps_per_epoch > 0 {
             all.min(t.max_steps_per_epoch)
         } else {
             all
-        }
-    };
-    let planned = config.planned_steps(steps_per_epoch);
-    let rates: Vec<f64> = config.learning_rates(planned, steps_per_epoch).collect();
-    let summed: f64 = rates.iter().sum();
-    let half_spent = rates
-        .iter()
-        .scan(0.0, |spent, rate| {
-            *spent += rate;
-            Some(*spent)
-        })
-        .position(|spent| spent >= 0.5 * summed)
-        .map_or(planned, |step| step + 1);
-    let o = &config.optimizer;
-    let warmup = match o.warmup_steps {
-        0 => String::new(),
-        n => format!(" after {n} warm-up steps"),
-    };
-    let time_bound = if t.max_minutes > 0.0 {
-        format!(", at most {} min of training", t.max_minutes)
-    } else {
-        String::new()
-    };
-    let plan_line = format!(
-        "plan: {planned} steps ({} epochs of {steps_per_epoch}), {} schedule from lr {:.2e}{}, summed lr {summed:.4} (half of it spent by step {half_spent}), {} weight decay {}{}",
-        t.epochs, o.schedule, o.lr, warmup, o.weight_decay_mode, o.weight_decay, time_bound
-    );
-    run.log(&plan_line)?;
-    if let Some(scaling) = &setup.model_config.feature_scaling {
-        let fields: Vec<String> = setup
-            .model_config
-            .features
-            .iter()
-            .zip(scaling)
-            .map(|(f, s)| format!("({} - {:.4}) / {:.4}", f.name(), s.shift, s.scale))
-            .collect();
-        run.log(&format!(
-            "input features scaled with the training split's statistics: {}",
-            fields.join(", ")
-        ))?;
-    }
-    let (multi, epoch_bar, step_bar) = bars(options.progress, t.epochs);
-    let _ = multi.println(&started_line);
-    let _ = multi.println(&plan_line);
-    epoch_bar.set_position(state.epoch as u64);
-    let budget_s = t.max_minutes * 60.0;
-    if state.stopped_by_time && (budget_s == 0.0 || state.train_seconds < budget_s) {
-        // Resumed with more time: the time-stopped epoch counts as done, training goes on.
-        state.stopped_by_time = false;
-    }
-    let mut steps_this_call = 0usize;
-
-    while state.epoch < t.epochs && !state.stopped_by_time {
-        let epoch = state.epoch;
-        let mut lr = config.learning_rate(epoch, state.global_step, steps_per_epoch);
-        let order = match &setup.clip_weights {
-            Some(weights) => weighted_epoch_order(weights, config.seed, epoch as u64),
-            None => epoch_order(setup.clips.len(), config.seed, epoch as u64),
         };
+        let planned = config.planned_steps(steps_per_epoch);
+        let rates: Vec<f64> = config.learning_rates(planned, steps_per_epoch).collect();
+        let summed_lr: f64 = rates.iter().sum();
+        let half_spent = rates
+            .iter()
+            .scan(0.0, |spent, rate| {
+                *spent += rate;
+                Some(*spent)
+            })
+            .position(|spent| spent >= 0.5 * summed_lr)
+            .map_or(planned, |step| step + 1);
+        Plan {
+            steps_per_epoch,
+            planned,
+            summed_lr,
+            half_spent,
+        }
+    }
+
+    fn line(&self, config: &TrainConfig) -> String {
+        let (t, o) = (&config.training, &config.optimizer);
+        let warmup = match o.warmup_steps {
+            0 => String::new(),
+            n => format!(" after {n} warm-up steps"),
+        };
+        let time_bound = if t.max_minutes > 0.0 {
+            format!(", at most {} min of training", t.max_minutes)
+        } else {
+            String::new()
+        };
+        format!(
+            "plan: {} steps ({} epochs of {}), {} schedule from lr {:.2e}{}, summed lr {:.4} (half of it spent by step {}), {} weight decay {}{}",
+            self.planned,
+            t.epochs,
+            self.steps_per_epoch,
+            o.schedule,
+            o.lr,
+            warmup,
+            self.summed_lr,
+            self.half_spent,
+            o.weight_decay_mode,
+            o.weight_decay,
+            time_bound
+        )
+    }
+}
+
+/// The progress bars: all of them, the epochs', the steps'.
+type Bars = (MultiProgress, ProgressBar, ProgressBar);
+
+/// A run in progress: what the phases read and advance.
+struct Training<'a> {
+    config: &'a TrainConfig,
+    options: &'a TrainOptions,
+    setup: Setup,
+    run: RunDir,
+    _lock: RunLock,
+    device: Device,
+    model: CaoRonet,
+    optim: ModuleOptimizer,
+    state: TrainState,
+    plan: Plan,
+    progress: Bars,
+    steps_this_call: usize,
+}
+
+/// What one optimiser step measured.
+struct StepRecord {
+    lr: f64,
+    pairs: usize,
+    loss: f32,
+    loss_t: f32,
+    loss_q: f32,
+    data_seconds: f64,
+    seconds: f64,
+}
+
+impl Training<'_> {
+    /// The start line, the notes of the data's cuts, the plan and the input scaling, to the log and
+    /// the terminal.
+    fn log_start(&mut self, resumed: bool) -> Result<()> {
+        let (t, setup, state) = (&self.config.training, &self.setup, &mut self.state);
+        let started_line = format!(
+            "{} run: {} train clips of {} pairs from {} sequences, {} validation sequences, batch {} clips, epochs {}, backend {:?}{}",
+            if resumed { "resumed" } else { "started" },
+            setup.clips.len(),
+            t.clip_len,
+            setup.train.sequences.len(),
+            setup.validation.sequences.len(),
+            t.batch_clips,
+            t.epochs,
+            self.options.backend,
+            if resumed {
+                format!(
+                    " at epoch {}, step {}",
+                    state.epoch + 1,
+                    state.step_in_epoch
+                )
+            } else {
+                String::new()
+            }
+        );
+        self.run.log(&started_line)?;
+        for cut in &setup.cuts {
+            self.run.log(&format!("note: {cut}"))?;
+        }
+        let plan_line = self.plan.line(self.config);
+        self.run.log(&plan_line)?;
+        if let Some(scaling) = &setup.model_config.feature_scaling {
+            let fields: Vec<String> = setup
+                .model_config
+                .features
+                .iter()
+                .zip(scaling)
+                .map(|(f, s)| format!("({} - {:.4}) / {:.4}", f.name(), s.shift, s.scale))
+                .collect();
+            self.run.log(&format!(
+                "input features scaled with the training split's statistics: {}",
+                fields.join(", ")
+            ))?;
+        }
+        let (multi, epoch_bar, _) = &self.progress;
+        let _ = multi.println(&started_line);
+        let _ = multi.println(&plan_line);
+        epoch_bar.set_position(state.epoch as u64);
+        let budget_s = t.max_minutes * 60.0;
+        if state.stopped_by_time && (budget_s == 0.0 || state.train_seconds < budget_s) {
+            // Resumed with more time: the time-stopped epoch counts as done, training goes on.
+            state.stopped_by_time = false;
+        }
+        Ok(())
+    }
+
+    /// The steps left of the current epoch, then its end. `Some` when `stop_after_steps` ended the
+    /// invocation mid-epoch.
+    fn run_epoch(&mut self) -> Result<Option<Outcome>> {
+        let (config, t) = (self.config, &self.config.training);
+        let epoch = self.state.epoch;
+        let steps_per_epoch = self.plan.steps_per_epoch;
+        let mut lr = config.learning_rate(epoch, self.state.global_step, steps_per_epoch);
+        let order = match &self.setup.clip_weights {
+            Some(weights) => weighted_epoch_order(weights, config.seed, epoch as u64),
+            None => epoch_order(self.setup.clips.len(), config.seed, epoch as u64),
+        };
+        let step_bar = &self.progress.2;
         step_bar.set_length(steps_per_epoch as u64);
-        step_bar.set_position(state.step_in_epoch as u64);
+        step_bar.set_position(self.state.step_in_epoch as u64);
         let epoch_started = Instant::now();
-        while state.step_in_epoch < steps_per_epoch {
-            let step = state.step_in_epoch;
-            lr = config.learning_rate(epoch, state.global_step, steps_per_epoch);
-            let step_started = Instant::now();
-            let chosen =
-                &order[step * t.batch_clips..((step + 1) * t.batch_clips).min(order.len())];
-            let clips: Vec<ClipSample> = chosen
-                .par_iter()
-                .map(|&i| {
-                    let mut rng = clip_rng(config.seed, epoch as u64, i as u64);
-                    setup.train.clip(&setup.clips[i], &config.augment, &mut rng)
-                })
-                .collect::<ronet_data::Result<_>>()?;
-            let pairs: Vec<_> = clips.iter().flat_map(|c| &c.pairs).collect();
-            let batch =
-                PairBatch::from_samples(pairs.iter().copied(), &setup.model_config, &device)?;
-            let poses: Vec<_> = pairs.iter().map(|p| p.target_from_source).collect();
-            let targets = PoseTargets::from_poses(&poses, &device);
-            let data_seconds = step_started.elapsed().as_secs_f64();
-
-            let output = model.forward_clips(&batch, t.clip_len);
-            let parts = model.loss(&output, &targets, t.translation_norm);
-            let loss: f32 = parts.total.clone().into_scalar();
-            if !loss.is_finite() {
-                let message = TrainError::NonFiniteLoss {
-                    value: loss,
-                    epoch: epoch + 1,
-                    step: step + 1,
-                    kept: run.last_complete(),
-                };
-                return Err(message);
-            }
-            let loss_t: f32 = parts.translation.clone().into_scalar();
-            let loss_q: f32 = parts.rotation.clone().into_scalar();
-            let grads = GradientsParams::from_grads(parts.total.backward(), &model);
-            model = optim.step(lr, model, grads);
-            let step_seconds = step_started.elapsed().as_secs_f64();
-
-            let sums = &mut state.running;
-            sums.steps += 1;
-            sums.pairs += pairs.len();
-            sums.loss += f64::from(loss);
-            sums.translation += f64::from(loss_t);
-            sums.rotation += f64::from(loss_q);
-            sums.data_seconds += data_seconds;
-            sums.model_seconds += step_seconds - data_seconds;
-            state.train_seconds += step_seconds;
-            state.step_in_epoch += 1;
-            state.global_step += 1;
-            steps_this_call += 1;
-            step_bar.set_position(state.step_in_epoch as u64);
-            step_bar.set_message(format!(
-                "loss {:.4} (mean {:.4}) lr {lr:.2e} {:.2} pairs/s",
-                loss,
-                sums.loss / sums.steps as f64,
-                sums.pairs as f64 / (sums.data_seconds + sums.model_seconds)
-            ));
-            if !options.progress
-                && state
-                    .step_in_epoch
-                    .is_multiple_of(steps_per_epoch.div_ceil(10))
-            {
-                eprintln!(
-                    "epoch {}/{} step {}/{}: {}",
-                    epoch + 1,
-                    t.epochs,
-                    state.step_in_epoch,
-                    steps_per_epoch,
-                    step_bar.message()
-                );
-            }
-            if budget_s > 0.0 && state.train_seconds >= budget_s {
-                state.stopped_by_time = true;
+        let budget_s = t.max_minutes * 60.0;
+        while self.state.step_in_epoch < steps_per_epoch {
+            let step = self.train_step(&order)?;
+            lr = step.lr;
+            self.record(&step);
+            if budget_s > 0.0 && self.state.train_seconds >= budget_s {
+                self.state.stopped_by_time = true;
                 break;
             }
-            if options.stop_after_steps == Some(steps_this_call) {
-                return Ok(Outcome {
-                    run_dir: run.path.clone(),
-                    state,
+            if self.options.stop_after_steps == Some(self.steps_this_call) {
+                return Ok(Some(Outcome {
+                    run_dir: self.run.path.clone(),
+                    state: self.state.clone(),
                     peak_rss_mib: peak_rss_mib(),
-                });
+                }));
             }
             if t.checkpoint_every_steps > 0
-                && state.global_step.is_multiple_of(t.checkpoint_every_steps)
-                && state.step_in_epoch < steps_per_epoch
+                && self
+                    .state
+                    .global_step
+                    .is_multiple_of(t.checkpoint_every_steps)
+                && self.state.step_in_epoch < steps_per_epoch
             {
-                run.write_last(&model, &optim, &state)?;
+                self.run.write_last(&self.model, &self.optim, &self.state)?;
             }
         }
+        self.end_epoch(lr, epoch_started)?;
+        Ok(None)
+    }
 
-        // Epoch end (or the time budget): validate, record, checkpoint.
-        let last_epoch = epoch + 1 == t.epochs || state.stopped_by_time;
-        let validation = if (epoch + 1).is_multiple_of(config.validation.every_epochs) || last_epoch
+    /// One optimiser step on the next `batch_clips` clips of the epoch's `order`.
+    fn train_step(&mut self, order: &[usize]) -> Result<StepRecord> {
+        let (config, t, setup) = (self.config, &self.config.training, &self.setup);
+        let (epoch, step) = (self.state.epoch, self.state.step_in_epoch);
+        let lr = config.learning_rate(epoch, self.state.global_step, self.plan.steps_per_epoch);
+        let started = Instant::now();
+        let chosen = &order[step * t.batch_clips..((step + 1) * t.batch_clips).min(order.len())];
+        let clips: Vec<ClipSample> = chosen
+            .par_iter()
+            .map(|&i| {
+                let mut rng = clip_rng(config.seed, epoch as u64, i as u64);
+                setup.train.clip(&setup.clips[i], &config.augment, &mut rng)
+            })
+            .collect::<ronet_data::Result<_>>()?;
+        let pairs: Vec<_> = clips.iter().flat_map(|c| &c.pairs).collect();
+        let batch =
+            PairBatch::from_samples(pairs.iter().copied(), &setup.model_config, &self.device)?;
+        let poses: Vec<_> = pairs.iter().map(|p| p.target_from_source).collect();
+        let targets = PoseTargets::from_poses(&poses, &self.device);
+        let data_seconds = started.elapsed().as_secs_f64();
+
+        let output = self.model.forward_clips(&batch, t.clip_len);
+        let parts = self.model.loss(&output, &targets, t.translation_norm);
+        let loss: f32 = parts.total.clone().into_scalar();
+        if !loss.is_finite() {
+            return Err(TrainError::NonFiniteLoss {
+                value: loss,
+                epoch: epoch + 1,
+                step: step + 1,
+                kept: self.run.last_complete(),
+            });
+        }
+        let loss_t: f32 = parts.translation.clone().into_scalar();
+        let loss_q: f32 = parts.rotation.clone().into_scalar();
+        let grads = GradientsParams::from_grads(parts.total.backward(), &self.model);
+        self.model = self.optim.step(lr, self.model.clone(), grads);
+        Ok(StepRecord {
+            lr,
+            pairs: pairs.len(),
+            loss,
+            loss_t,
+            loss_q,
+            data_seconds,
+            seconds: started.elapsed().as_secs_f64(),
+        })
+    }
+
+    /// Adds a step to the epoch's sums and the state, and shows it.
+    fn record(&mut self, step: &StepRecord) {
+        let (t, state) = (&self.config.training, &mut self.state);
+        let sums = &mut state.running;
+        sums.steps += 1;
+        sums.pairs += step.pairs;
+        sums.loss += f64::from(step.loss);
+        sums.translation += f64::from(step.loss_t);
+        sums.rotation += f64::from(step.loss_q);
+        sums.data_seconds += step.data_seconds;
+        sums.model_seconds += step.seconds - step.data_seconds;
+        state.train_seconds += step.seconds;
+        state.step_in_epoch += 1;
+        state.global_step += 1;
+        self.steps_this_call += 1;
+        let step_bar = &self.progress.2;
+        step_bar.set_position(state.step_in_epoch as u64);
+        step_bar.set_message(format!(
+            "loss {:.4} (mean {:.4}) lr {:.2e} {:.2} pairs/s",
+            step.loss,
+            sums.loss / sums.steps as f64,
+            step.lr,
+            sums.pairs as f64 / (sums.data_seconds + sums.model_seconds)
+        ));
+        let steps_per_epoch = self.plan.steps_per_epoch;
+        if !self.options.progress
+            && state
+                .step_in_epoch
+                .is_multiple_of(steps_per_epoch.div_ceil(10))
         {
-            let mut odometer = Odometer::new(model.clone(), &device);
-            let (row, _) = evaluate_odometer(
-                &mut odometer,
-                &setup.validation,
-                &setup.protocol,
-                config.validation.batch_pairs,
-            )?;
-            match (row.report.mean.t_rel, row.report.mean.r_rel) {
-                (Some(t_rel), Some(r_rel)) => Some(Best {
-                    epoch: epoch + 1,
-                    t_rel,
-                    r_rel,
-                }),
-                _ => {
-                    return Err(TrainError::NoValidationSegments {
-                        sequences: setup
-                            .validation
-                            .sequences
-                            .iter()
-                            .map(|s| s.name.as_str())
-                            .collect::<Vec<_>>()
-                            .join(", "),
-                    });
-                }
-            }
-        } else {
-            None
-        };
+            eprintln!(
+                "epoch {}/{} step {}/{}: {}",
+                state.epoch + 1,
+                t.epochs,
+                state.step_in_epoch,
+                steps_per_epoch,
+                step_bar.message()
+            );
+        }
+    }
+
+    /// The streaming odometer over the validation sequences, scored with the run's protocol.
+    fn validate(&self) -> Result<Best> {
+        let mut odometer = Odometer::new(self.model.clone(), &self.device);
+        let (row, _) = evaluate_odometer(
+            &mut odometer,
+            &self.setup.validation,
+            &self.setup.protocol,
+            self.config.validation.batch_pairs,
+        )?;
+        match (row.report.mean.t_rel, row.report.mean.r_rel) {
+            (Some(t_rel), Some(r_rel)) => Ok(Best {
+                epoch: self.state.epoch + 1,
+                t_rel,
+                r_rel,
+            }),
+            _ => Err(TrainError::NoValidationSegments {
+                sequences: self
+                    .setup
+                    .validation
+                    .sequences
+                    .iter()
+                    .map(|s| s.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            }),
+        }
+    }
+
+    /// The end of an epoch (or of the time budget): validate, record, checkpoint, log.
+    fn end_epoch(&mut self, lr: f64, epoch_started: Instant) -> Result<()> {
+        let (config, t) = (self.config, &self.config.training);
+        let epoch = self.state.epoch;
+        let last_epoch = epoch + 1 == t.epochs || self.state.stopped_by_time;
+        let validation = ((epoch + 1).is_multiple_of(config.validation.every_epochs) || last_epoch)
+            .then(|| self.validate())
+            .transpose()?;
+        let state = &mut self.state;
         let sums = std::mem::take(&mut state.running);
-        let (w_t, w_q) = model.loss_weight_values();
+        let (w_t, w_q) = self.model.loss_weight_values();
         let steps = sums.steps.max(1) as f64;
         let busy = (sums.data_seconds + sums.model_seconds).max(1e-9);
         let row = EpochRow {
@@ -591,7 +685,7 @@ fn train_run(
             _ => false,
         };
         if improved {
-            run.write_best(&model)?;
+            self.run.write_best(&self.model)?;
             state.best = validation.clone();
         }
         let line = format!(
@@ -615,9 +709,10 @@ fn train_run(
         state.history.push(row);
         state.epoch += 1;
         state.step_in_epoch = 0;
-        run.write_last(&model, &optim, &state)?;
-        run.write_metrics(&state.history)?;
-        run.log(&line)?;
+        self.run.write_last(&self.model, &self.optim, state)?;
+        self.run.write_metrics(&state.history)?;
+        self.run.log(&line)?;
+        let (multi, epoch_bar, _) = &self.progress;
         let _ = multi.println(&line);
         epoch_bar.set_position(state.epoch as u64);
         if state.stopped_by_time {
@@ -626,38 +721,46 @@ fn train_run(
                 state.train_seconds / 60.0,
                 t.max_minutes
             );
-            run.log(&line)?;
+            self.run.log(&line)?;
             let _ = multi.println(&line);
         }
+        Ok(())
     }
-    step_bar.finish_and_clear();
-    epoch_bar.finish();
-    let peak = peak_rss_mib();
-    let summary = format!(
-        "done: {} epochs, {} steps, {:.1} min of training, summed lr {:.4}; best {}; peak memory {}",
-        state.history.len(),
-        state.global_step,
-        state.train_seconds / 60.0,
-        config.summed_learning_rate(state.global_step, steps_per_epoch),
-        state
-            .best
-            .as_ref()
-            .map(|b| format!(
-                "epoch {} (val t_rel {:.4} m/m, r_rel {:.4} deg/m) in {}",
-                b.epoch,
-                b.t_rel,
-                b.r_rel,
-                run.best().display()
-            ))
-            .unwrap_or_else(|| "none".into()),
-        peak.map(|m| format!("{m:.0} MiB"))
-            .unwrap_or_else(|| "n/a".into())
-    );
-    run.log(&summary)?;
-    let _ = multi.println(&summary);
-    Ok(Outcome {
-        run_dir: run.path.clone(),
-        state,
-        peak_rss_mib: peak,
-    })
+
+    /// The summary line, and what the run produced.
+    fn finish(self) -> Result<Outcome> {
+        let (multi, epoch_bar, step_bar) = &self.progress;
+        step_bar.finish_and_clear();
+        epoch_bar.finish();
+        let (state, run) = (self.state, self.run);
+        let peak = peak_rss_mib();
+        let summary = format!(
+            "done: {} epochs, {} steps, {:.1} min of training, summed lr {:.4}; best {}; peak memory {}",
+            state.history.len(),
+            state.global_step,
+            state.train_seconds / 60.0,
+            self.config
+                .summed_learning_rate(state.global_step, self.plan.steps_per_epoch),
+            state
+                .best
+                .as_ref()
+                .map(|b| format!(
+                    "epoch {} (val t_rel {:.4} m/m, r_rel {:.4} deg/m) in {}",
+                    b.epoch,
+                    b.t_rel,
+                    b.r_rel,
+                    run.best().display()
+                ))
+                .unwrap_or_else(|| "none".into()),
+            peak.map(|m| format!("{m:.0} MiB"))
+                .unwrap_or_else(|| "n/a".into())
+        );
+        run.log(&summary)?;
+        let _ = multi.println(&summary);
+        Ok(Outcome {
+            run_dir: run.path.clone(),
+            state,
+            peak_rss_mib: peak,
+        })
+    }
 }

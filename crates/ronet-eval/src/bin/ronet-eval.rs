@@ -7,8 +7,8 @@ use anyhow::{Context as _, bail};
 use clap::Parser;
 use ronet_data::output::{check_not_an_input, check_replaceable};
 use ronet_data::{
-    CropConfig, DataConfig, PreprocessConfig, Sequence, SequenceSet, Split, SplitSelection,
-    load_sequences, sequence::is_part_of,
+    CropConfig, DataConfig, PreprocessConfig, RunExperiment, Sequence, SequenceSet, Split,
+    SplitSelection, load_sequences, sequence::is_part_of,
 };
 use ronet_eval::baselines::run::evaluate_methods;
 use ronet_eval::baselines::{BaselineConfig, Method, mean_step};
@@ -115,18 +115,9 @@ impl SplitArg {
     }
 }
 
-/// The `[data]` and `[crop]` tables of a run's config.toml (the rest is the trainer's).
-#[derive(Debug, serde::Deserialize)]
-struct RunData {
-    data: DataConfig,
-    crop: CropConfig,
-}
-
-/// The run config of a checkpoint: `config.toml` in its folder or the one above (for `last/`).
-/// Its `data.root` is as the run was given it: a relative root that is not there from the working
-/// directory is looked up from the run folder's parent folders (the folder the run was started in
-/// is one of them for a run directory below it, as `runs/NAME`).
-fn run_data(ckpt: &Path) -> anyhow::Result<Option<(PathBuf, RunData)>> {
+/// The run config beside a checkpoint ([`RunExperiment::beside`]), after checking that the
+/// checkpoint is there.
+fn run_data(ckpt: &Path) -> anyhow::Result<Option<(PathBuf, RunExperiment)>> {
     if !ckpt.is_file() {
         let hint = if ckpt.extension().is_some_and(|e| e == "mpk") {
             ": ronet checkpoints are Burn 0.22 burnpack files, NAME.bpk beside NAME.toml \
@@ -136,35 +127,7 @@ fn run_data(ckpt: &Path) -> anyhow::Result<Option<(PathBuf, RunData)>> {
         };
         bail!("{}: no such checkpoint file{hint}", ckpt.display());
     }
-    let dir = ckpt.parent().unwrap_or(Path::new("."));
-    for candidate in [dir.join("config.toml"), dir.join("../config.toml")] {
-        if candidate.is_file() {
-            let text = std::fs::read_to_string(&candidate)
-                .with_context(|| format!("reading {}", candidate.display()))?;
-            let mut parsed: RunData = toml::from_str(&text).map_err(|e| {
-                anyhow::anyhow!("{}: not a ronet-train run config: {e}", candidate.display())
-            })?;
-            let mut ranges = ronet_data::ranges::Ranges::new();
-            parsed.crop.check_ranges("crop", &mut ranges);
-            ranges
-                .finish()
-                .map_err(|e| anyhow::anyhow!("{}: {e}", candidate.display()))?;
-            let root = &parsed.data.root;
-            if root.is_relative() && !root.exists() {
-                let run_dir = std::path::absolute(&candidate)?;
-                if let Some(found) = run_dir
-                    .ancestors()
-                    .skip(1)
-                    .map(|a| a.join(root))
-                    .find(|p| p.exists())
-                {
-                    parsed.data.root = found;
-                }
-            }
-            return Ok(Some((candidate, parsed)));
-        }
-    }
-    Ok(None)
+    Ok(RunExperiment::beside(ckpt)?)
 }
 
 /// The rows of the table and the tracks to plot, with the JSON document to print.

@@ -100,7 +100,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Config { preset } => print!("{}", ModelConfig::preset(&preset)?.to_toml()),
         Command::Import { pytorch, out } => {
             let model = import::import_pytorch(&pytorch, &Device::flex())?;
-            let weights = out.join("model.bpk");
+            let weights = out.join(checkpoint::WEIGHTS_FILE);
             if weights.exists() {
                 anyhow::bail!("{} exists; not replacing it", weights.display());
             }
@@ -156,7 +156,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
 
 fn forward(ckpt: &Path, inputs: &Path, out: &Path, backend: Backend) -> anyhow::Result<()> {
     let weights = if ckpt.is_dir() {
-        ckpt.join("model.bpk")
+        ckpt.join(checkpoint::WEIGHTS_FILE)
     } else {
         ckpt.to_path_buf()
     };

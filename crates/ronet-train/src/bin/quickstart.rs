@@ -93,7 +93,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         stop_after_steps: None,
     };
     let outcome = train(&config, &cli.config, &options)?;
-    let ckpt = outcome.run_dir.join("model.bpk");
+    let ckpt = ronet_train::RunDir::new(&outcome.run_dir).best();
 
     eprintln!("[3/3] evaluating {} on the test split ...", ckpt.display());
     let set = load_sequences(root)?.split_at_empty_frames(&config.crop.preprocess(1, &[]))?;

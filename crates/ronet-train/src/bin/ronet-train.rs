@@ -94,7 +94,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     if let Some(best) = &outcome.state.best {
         println!(
             "best checkpoint: {} (epoch {}, validation t_rel {:.4} m/m, r_rel {:.4} deg/m)",
-            outcome.run_dir.join("model.bpk").display(),
+            ronet_train::RunDir::new(&outcome.run_dir).best().display(),
             best.epoch,
             best.t_rel,
             best.r_rel
