@@ -115,6 +115,18 @@ impl CropConfig {
 }
 
 impl DataConfig {
+    /// `root` with its own split: train and test as the root assigns them, no validation (what
+    /// `ronet-eval` takes for a root given without a run).
+    pub fn of_root(root: &Path) -> DataConfig {
+        DataConfig {
+            root: root.to_owned(),
+            train: SplitSelection::Train,
+            train_sequences: Vec::new(),
+            validation: Vec::new(),
+            test: SplitSelection::Test,
+        }
+    }
+
     /// The training sequences: those of `train` (only those of `train_sequences` when given), the
     /// validation ones left out.
     pub fn training(&self, set: &SequenceSet) -> Result<Vec<Sequence>> {

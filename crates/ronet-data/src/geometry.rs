@@ -116,13 +116,13 @@ pub fn pose_from_ypr(translation: Vector3<f64>, yaw: f64, pitch: f64, roll: f64)
 }
 
 /// Applies a pose to a point.
-pub fn transform_point(p: &Pose, x: [f32; 3]) -> [f32; 3] {
-    let v = transform_vector(p, &Vector3::new(x[0] as f64, x[1] as f64, x[2] as f64));
+pub fn transform_point_f32(p: &Pose, x: [f32; 3]) -> [f32; 3] {
+    let v = transform_point(p, &Vector3::new(x[0] as f64, x[1] as f64, x[2] as f64));
     [v.x as f32, v.y as f32, v.z as f32]
 }
 
 /// Applies a pose to an f64 point: `R x + t`.
-pub fn transform_vector(p: &Pose, x: &Vector3<f64>) -> Vector3<f64> {
+pub fn transform_point(p: &Pose, x: &Vector3<f64>) -> Vector3<f64> {
     p.fixed_view::<3, 3>(0, 0) * x + p.fixed_view::<3, 1>(0, 3)
 }
 
@@ -141,7 +141,7 @@ mod tests {
     #[test]
     fn ypr_is_z_then_y_then_x() {
         let p = pose_from_ypr(Vector3::zeros(), std::f64::consts::FRAC_PI_2, 0.0, 0.0);
-        let x = transform_point(&p, [1.0, 0.0, 0.0]);
+        let x = transform_point_f32(&p, [1.0, 0.0, 0.0]);
         assert!((x[1] - 1.0).abs() < 1e-6 && x[0].abs() < 1e-6);
         assert!((rotation_angle(&p) - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
     }

@@ -8,7 +8,7 @@ use crate::cloud::field_list;
 use crate::error::Result;
 use crate::preprocess::PreprocessConfig;
 use crate::sequence::{DataRoot, SequenceCut, SequenceSet};
-use crate::synth::stats::{RealismStats, StatsAccumulator};
+use crate::stats::{RealismStats, StatsAccumulator};
 use crate::vod::VodRoot;
 
 /// One frame on disk.

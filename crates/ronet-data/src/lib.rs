@@ -9,6 +9,7 @@
 //! * [`neighbors`]: reference FPS / kNN / ball query, the oracle of the model's custom ops;
 //! * [`samples`]: pairs, clips, sequence flip and rigid offsets (§2.5);
 //! * [`synth`]: the synthetic VoD generator (§2.6);
+//! * [`stats`]: the realism statistics of radar data, synthetic or real, against the real targets;
 //! * [`inspect`]: per-frame and per-sequence statistics of a data root;
 //! * [`output`]: atomic files and staged output folders;
 //! * [`bag`]: ROS 1 bags and ROS 2 MCAP files as sources of radar sequences.
@@ -29,6 +30,7 @@ pub mod radar_sequence;
 pub mod ranges;
 pub mod samples;
 pub mod sequence;
+pub mod stats;
 pub mod synth;
 
 pub mod vod;

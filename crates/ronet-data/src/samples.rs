@@ -14,7 +14,7 @@ use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
 use crate::error::Result;
-use crate::geometry::{Pose, inverse, pose_from_ypr, rotation_angle, transform_point};
+use crate::geometry::{Pose, inverse, pose_from_ypr, rotation_angle, transform_point_f32};
 use crate::preprocess::{PreprocessConfig, SampledFrame};
 use crate::sequence::Sequence;
 
@@ -202,7 +202,7 @@ pub fn apply_offset(pair: &mut PairSample, a: &Pose, which: PairFrame) {
         }
     };
     for p in &mut frame.positions {
-        *p = transform_point(a, *p);
+        *p = transform_point_f32(a, *p);
     }
 }
 

@@ -194,7 +194,7 @@ fn real_forward_2d_sequences_are_inside_their_own_targets() {
     let mut stats = ronet_data::inspect::inspect(dir.path(), &PreprocessConfig::default())
         .unwrap()
         .stats;
-    stats.target = ronet_data::synth::stats::RealTarget::Automotive2d;
+    stats.target = ronet_data::stats::RealTarget::Automotive2d;
     assert!(
         stats.within_targets(),
         "outside: {:?}\n{}",

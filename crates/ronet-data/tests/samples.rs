@@ -4,7 +4,7 @@ mod common;
 
 use common::write_folder;
 use nalgebra::Vector3;
-use ronet_data::geometry::{Pose, inverse, pose_from_ypr, transform_point};
+use ronet_data::geometry::{Pose, inverse, pose_from_ypr, transform_point_f32};
 use ronet_data::samples::{
     PairFrame, apply_offset, clip_refs, clip_rng, clip_rotation_deg, epoch_order, mirror_pair,
     weighted_epoch_order,
@@ -35,7 +35,7 @@ fn moving_sequence(dir: &std::path::Path, n: usize) -> Dataset {
             let inv = inverse(p);
             world
                 .iter()
-                .map(|w| transform_point(&inv, [w.x as f32, w.y as f32, w.z as f32]))
+                .map(|w| transform_point_f32(&inv, [w.x as f32, w.y as f32, w.z as f32]))
                 .collect()
         })
         .collect();
@@ -59,7 +59,7 @@ fn residual(pair: &PairSample) -> f32 {
             continue;
         };
         matched += 1;
-        let p = transform_point(&pair.target_from_source, pair.source.positions[i]);
+        let p = transform_point_f32(&pair.target_from_source, pair.source.positions[i]);
         let q = pair.target.positions[j];
         worst = worst.max((0..3).map(|d| (p[d] - q[d]).abs()).fold(0.0, f32::max));
     }

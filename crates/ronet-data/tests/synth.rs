@@ -303,7 +303,7 @@ fn auto_2d_statistics_are_inside_the_real_2d_targets() {
     let report = generate(&root, &options(ProfileName::Auto2d, 5, 300, 0), false).unwrap();
     assert_eq!(
         report.stats.target,
-        ronet_data::synth::stats::RealTarget::Automotive2d
+        ronet_data::stats::RealTarget::Automotive2d
     );
     assert!(
         report.stats.within_targets(),

@@ -40,7 +40,7 @@ pub fn umeyama_se3(est: &[Vector3<f64>], gt: &[Vector3<f64>]) -> Pose {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ronet_data::geometry::{pose_from_ypr, transform_point};
+    use ronet_data::geometry::{pose_from_ypr, transform_point_f32};
 
     #[test]
     fn recovers_a_known_rigid_transform() {
@@ -51,7 +51,7 @@ mod tests {
         let gt: Vec<Vector3<f64>> = est
             .iter()
             .map(|p| {
-                let q = transform_point(&a, [p.x as f32, p.y as f32, p.z as f32]);
+                let q = transform_point_f32(&a, [p.x as f32, p.y as f32, p.z as f32]);
                 Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64)
             })
             .collect();

@@ -104,14 +104,20 @@ pub enum EvalError {
     #[error("unknown method `{name}` (known: {known})")]
     UnknownMethod { name: String, known: String },
 
-    #[error("{0}")]
-    NoSequences(String),
+    #[error(
+        "constant-velocity repeats the mean step of the training split, and there is none here (no train sequences in the data)"
+    )]
+    NoMeanStep,
 
     #[error(transparent)]
     Checkpoint(#[from] ronet_model::ModelError),
 
-    #[error("model on sequence `{sequence}`: {message}")]
-    Model { sequence: String, message: String },
+    // Not `source`: the message carries the cause, and a chained source would print it twice.
+    #[error("model on sequence `{sequence}`: {error}")]
+    Model {
+        sequence: String,
+        error: ronet_model::ModelError,
+    },
 
     #[error("plot {path}: {message}")]
     Plot { path: PathBuf, message: String },

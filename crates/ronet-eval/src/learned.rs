@@ -50,7 +50,7 @@ pub fn evaluate_odometer(
             .run_sequence(&input, batch)
             .map_err(|e| EvalError::Model {
                 sequence: dataset.sequences[s].name.clone(),
-                message: e.to_string(),
+                error: e,
             })?;
         seconds += started.elapsed().as_secs_f64();
         frames += input.len();

@@ -10,7 +10,7 @@
 //! ([`RotationForm::Tool`]); [`RotationForm::Rigid`] is the accurate form for exact rotations.
 
 use nalgebra::Vector3;
-use ronet_data::geometry::{Pose, inverse, rotation, transform_vector, translation};
+use ronet_data::geometry::{Pose, inverse, rotation, transform_point, translation};
 use serde::{Deserialize, Serialize};
 
 use crate::align::umeyama_se3;
@@ -304,7 +304,7 @@ pub fn absolute_errors(gt: &[Pose], est: &[Pose], alignment: Alignment) -> Vec<f
     pe.iter()
         .zip(&pg)
         .map(|(e, g)| {
-            let a = transform_vector(&gt_from_est, e);
+            let a = transform_point(&gt_from_est, e);
             (a - g).norm()
         })
         .collect()

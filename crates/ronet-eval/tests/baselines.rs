@@ -4,6 +4,7 @@
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use ronet_data::geometry::transform_point;
 use ronet_data::geometry::{Pose, inverse, pose_from_ypr, rotation_angle, translation};
 use ronet_eval::baselines::cloud::Cloud;
 use ronet_eval::baselines::doppler::{
@@ -15,9 +16,7 @@ use ronet_eval::baselines::icp::{
 };
 use ronet_eval::baselines::kiss::{Kiss, KissConfig};
 use ronet_eval::baselines::ndt::{NdtConfig, ndt};
-use ronet_eval::baselines::{
-    BaselineConfig, BaselineError, Method, RadarFrame, odometer, transform,
-};
+use ronet_eval::baselines::{BaselineConfig, BaselineError, Method, RadarFrame, odometer};
 
 /// A street-like scene: two façades, a kerb line, poles and a car, ~260 points, in radar coordinates.
 fn scene(rng: &mut ChaCha8Rng) -> Vec<Vector3<f64>> {
@@ -75,7 +74,7 @@ fn pair(outlier_fraction: f64, noise_m: f64, seed: u64) -> Pair {
     let source: Vec<Vector3<f64>> = world.iter().map(|p| p + jitter(&mut rng)).collect();
     let mut target: Vec<Vector3<f64>> = world
         .iter()
-        .map(|p| transform(&truth, p) + jitter(&mut rng))
+        .map(|p| transform_point(&truth, p) + jitter(&mut rng))
         .collect();
     let outliers = (outlier_fraction * target.len() as f64) as usize;
     for i in 0..outliers {
@@ -149,7 +148,7 @@ fn kiss_tracks_a_constant_motion_with_outliers() {
         let radar_from_world = inverse(&pose);
         let mut frame: Vec<Vector3<f64>> = world
             .iter()
-            .map(|p| transform(&radar_from_world, p))
+            .map(|p| transform_point(&radar_from_world, p))
             .collect();
         for i in 0..frame.len() / 5 {
             frame[(i * 5 + k) % world.len()] = Vector3::new(
@@ -298,7 +297,7 @@ fn real_frame_times_set_the_doppler_integral_and_the_constant_velocity_guess() {
         ));
         let points: Vec<Vector3<f64>> = world
             .iter()
-            .map(|p| transform(&radar_from_world, p))
+            .map(|p| transform_point(&radar_from_world, p))
             .collect();
         // Static points seen from a radar moving at v: v_r = −r̂ · v.
         let v = Vector3::new(speed, 0.0, 0.0);
@@ -347,7 +346,7 @@ fn planar_pair(seed: u64) -> Pair {
     }
     let motion = pose_from_ypr(Vector3::new(0.6, 0.05, 0.0), 1.5f64.to_radians(), 0.0, 0.0);
     let truth = inverse(&motion);
-    let target = world.iter().map(|p| transform(&truth, p)).collect();
+    let target = world.iter().map(|p| transform_point(&truth, p)).collect();
     Pair {
         source: world,
         target,
@@ -395,7 +394,7 @@ fn a_corridor_keeps_the_unobservable_motion_from_the_guess() {
     }
     let motion = pose_from_ypr(Vector3::new(0.6, 0.05, 0.0), 0.5f64.to_radians(), 0.0, 0.0);
     let truth = inverse(&motion);
-    let target: Vec<Vector3<f64>> = walls.iter().map(|p| transform(&truth, p)).collect();
+    let target: Vec<Vector3<f64>> = walls.iter().map(|p| transform_point(&truth, p)).collect();
     let (s, t) = (Cloud::new(walls), Cloud::new(target));
     // The guess: the right lateral motion and yaw, 0.5 m forward instead of 0.6.
     let guess = inverse(&pose_from_ypr(
@@ -435,7 +434,7 @@ fn a_collinear_scan_reports_the_rotation_about_its_line() {
         .map(|i| Vector3::new(3.0 + i as f64 * 0.5, 3.0, 0.5))
         .collect();
     let truth = inverse(&pose_from_ypr(Vector3::new(0.0, 0.2, 0.0), 0.0, 0.0, 0.0));
-    let target: Vec<Vector3<f64>> = fence.iter().map(|p| transform(&truth, p)).collect();
+    let target: Vec<Vector3<f64>> = fence.iter().map(|p| transform_point(&truth, p)).collect();
     let (s, t) = (Cloud::new(fence), Cloud::new(target));
     let est = icp_point_to_point(&s, &t, &Pose::identity(), &Po2poConfig::default()).unwrap();
     assert!(!est.unobservable.is_empty());
@@ -465,13 +464,13 @@ fn kiss_doppler_drops_moving_points_and_tracks_the_motion() {
         let mut points = Vec::new();
         let mut radial_velocity = Vec::new();
         for p in &world {
-            let q = transform(&radar_from_world, p);
+            let q = transform_point(&radar_from_world, p);
             radial_velocity.push(-q.normalize().dot(&v));
             points.push(q);
         }
         for i in 0..15 {
             let p = Vector3::new(30.0 + 0.3 * i as f64, -1.5, 0.5) + car_velocity * t;
-            let q = transform(&radar_from_world, &p);
+            let q = transform_point(&radar_from_world, &p);
             radial_velocity.push(q.normalize().dot(&(car_velocity - v)));
             points.push(q);
         }

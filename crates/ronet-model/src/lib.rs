@@ -32,12 +32,14 @@ pub mod odometer;
 #[allow(deprecated)] // the NdArray backend type is deprecated upstream; we still support it
 pub mod ops;
 pub mod parity;
+pub mod pose;
 pub mod summary;
 
 pub use backend::Backend;
 pub use batch::PairBatch;
 pub use config::ModelConfig;
 pub use error::{ModelError, Result};
-pub use network::{CaoRonet, PoseOutput};
+pub use network::CaoRonet;
 pub use odometer::Odometer;
+pub use pose::PoseOutput;
 pub use summary::Summary;

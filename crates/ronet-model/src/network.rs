@@ -20,6 +20,7 @@ use crate::modules::registration::Registration;
 use crate::modules::set_abstraction::SetAbstraction;
 use crate::odometer::window_start;
 use crate::ops::{farthest_point_sample, farthest_point_sample_skipping_origin, gather_points};
+use crate::pose::PoseOutput;
 
 /// The network; build it with [`ModelConfig::init`].
 #[derive(Module, Debug)]
@@ -60,15 +61,6 @@ impl PairEncoding {
             state: Tensor::cat(state, 0),
         }
     }
-}
-
-/// Predicted relative poses `T = target_from_source`.
-#[derive(Debug, Clone)]
-pub struct PoseOutput {
-    /// Unit quaternions (w, x, y, z), `[B, 4]`.
-    pub rotation: Tensor<2>,
-    /// Translations in metres, `[B, 3]`.
-    pub translation: Tensor<2>,
 }
 
 impl ModelConfig {

@@ -13,8 +13,8 @@ use ronet_data::preprocess::SampledFrame;
 use crate::batch::{PairBatch, check_frame};
 use crate::config::WindowKind;
 use crate::error::Result;
-use crate::loss::output_poses;
 use crate::network::CaoRonet;
+use crate::pose::output_poses;
 
 #[derive(Debug)]
 pub struct Odometer {

@@ -13,8 +13,9 @@ use burn::prelude::*;
 
 use crate::batch::PairBatch;
 use crate::import::{ImportError, import_pytorch};
-use crate::network::{CaoRonet, PairEncoding, PoseOutput};
+use crate::network::{CaoRonet, PairEncoding};
 use crate::npy::{Array, NpyError};
+use crate::pose::PoseOutput;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ParityError {

@@ -112,7 +112,7 @@ fn a_model_from_a_training_device_runs_in_inference_mode() {
 fn the_authors_window_agrees_across_the_three_apis() {
     use ronet_model::PairBatch;
     use ronet_model::config::Compat;
-    use ronet_model::loss::output_poses;
+    use ronet_model::pose::output_poses;
 
     let device = Device::flex();
     device.seed(8);

@@ -25,7 +25,7 @@ use rand_chacha::ChaCha8Rng;
 use ronet_data::geometry::{self, Pose};
 use ronet_data::samples::clip_refs;
 use ronet_data::{Dataset, PairSample, load_sequences};
-use ronet_model::loss::output_poses;
+use ronet_model::pose::output_poses;
 use ronet_model::{Backend, CaoRonet, ModelConfig, PairBatch, checkpoint};
 use ronet_train::TrainConfig;
 

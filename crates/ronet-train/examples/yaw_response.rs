@@ -17,7 +17,7 @@ use std::path::Path;
 use anyhow::bail;
 use burn::module::Module;
 use ronet_data::{Dataset, SplitSelection, load_sequences};
-use ronet_model::loss::output_poses;
+use ronet_model::pose::output_poses;
 use ronet_model::{Backend, PairBatch, checkpoint};
 use ronet_train::TrainConfig;
 

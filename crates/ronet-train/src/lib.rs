@@ -6,11 +6,11 @@
 
 pub mod config;
 pub mod error;
-pub mod run;
+pub mod run_dir;
 pub mod trainer;
 
 pub use config::TrainConfig;
 pub use error::{Result, TrainError};
 pub use ronet_model::Backend;
-pub use run::RunDir;
+pub use run_dir::RunDir;
 pub use trainer::{Outcome, TrainOptions, train};

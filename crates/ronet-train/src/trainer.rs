@@ -26,7 +26,7 @@ use ronet_model::{Backend, CaoRonet, ModelConfig, Odometer, PairBatch};
 
 use crate::config::TrainConfig;
 use crate::error::{Result, TrainError};
-use crate::run::{Best, EpochRow, RunDir, RunLock, TrainState};
+use crate::run_dir::{Best, EpochRow, RunDir, RunLock, TrainState};
 
 /// How to run (everything that is not the experiment itself).
 #[derive(Debug, Clone)]

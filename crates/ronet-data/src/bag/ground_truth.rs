@@ -122,10 +122,10 @@ impl FrameTree {
             return Ok(Pose::identity());
         }
         // Breadth-first over frames; an edge (p, c) joins p and c both ways.
-        let mut neighbours: HashMap<&str, Vec<(&str, &str, &str)>> = HashMap::new();
+        let mut neighbors: HashMap<&str, Vec<(&str, &str, &str)>> = HashMap::new();
         for (p, c) in self.dynamic.keys().chain(self.fixed.keys()) {
-            neighbours.entry(p).or_default().push((c, p, c));
-            neighbours.entry(c).or_default().push((p, p, c));
+            neighbors.entry(p).or_default().push((c, p, c));
+            neighbors.entry(c).or_default().push((p, p, c));
         }
         let mut came_from: HashMap<&str, (&str, &str, &str)> = HashMap::new();
         let mut seen: HashSet<&str> = HashSet::from([frame]);
@@ -134,7 +134,7 @@ impl FrameTree {
             if at == target {
                 break;
             }
-            for &(next, p, c) in neighbours.get(at).into_iter().flatten() {
+            for &(next, p, c) in neighbors.get(at).into_iter().flatten() {
                 if seen.insert(next) {
                     came_from.insert(next, (at, p, c));
                     queue.push_back(next);

@@ -10,7 +10,6 @@
 pub mod ego;
 pub mod profile;
 pub mod sensor;
-pub mod stats;
 pub mod world;
 
 use std::path::{Path, PathBuf};
@@ -28,10 +27,10 @@ use crate::error::{DataError, Result};
 use crate::geometry::{Pose, inverse, pose_from_ypr};
 use crate::output::{OutputKind, StagedDir, check_replaceable};
 use crate::preprocess::PreprocessConfig;
+use crate::stats::{self, RealismStats, StatsAccumulator};
 use crate::vod::{Calib, FramePoses, VodRoot};
 pub use profile::{Profile, ProfileName};
 use sensor::{Detection, Scan};
-use stats::{RealismStats, StatsAccumulator};
 use world::World;
 
 /// VoD's radar runs at about 13 Hz.

@@ -61,7 +61,7 @@ impl Cloud {
         max_d2: f64,
     ) -> impl Iterator<Item = (Vector3<f64>, usize, f64)> + 'a {
         source.iter().filter_map(move |p| {
-            let pt = ronet_data::geometry::transform_vector(t, p);
+            let pt = ronet_data::geometry::transform_point(t, p);
             self.nearest(&pt)
                 .filter(|&(_, d2)| d2 <= max_d2)
                 .map(|(j, d2)| (pt, j, d2))

@@ -10,7 +10,7 @@ use super::BaselineError;
 use super::cloud::{Cloud, regularise};
 use super::icp::{IterationConfig, Solution, gauss_newton};
 use super::solver::point_jacobian;
-use super::transform;
+use ronet_data::geometry::transform_point;
 
 /// GICP parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -96,7 +96,7 @@ pub fn gicp(
         let r = rotation(t);
         let mut found = 0;
         for (p, c_p) in source.points.iter().zip(&cs) {
-            let pt = transform(t, p);
+            let pt = transform_point(t, p);
             let Some((j, d2)) = target.nearest(&pt) else {
                 continue;
             };

@@ -9,11 +9,12 @@ use nalgebra::{Matrix3, Vector3};
 use ronet_data::geometry::{Pose, inverse, rotation, rotation_angle, translation};
 use serde::{Deserialize, Serialize};
 
+use super::BaselineError;
 use super::cloud::Cloud;
 use super::doppler::VelocityConfig;
 use super::icp::{IterationConfig, Kernel, Solution, gauss_newton};
 use super::solver::{Jacobian3, Unobservable, skew};
-use super::{BaselineError, transform};
+use ronet_data::geometry::transform_point;
 
 /// KISS parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -262,8 +263,10 @@ impl Kiss {
 
     /// Adds a frame at `pose` and returns the step from the previous one (None for the first).
     fn accept(&mut self, frame: &Cloud, time_s: f64, pose: Pose, last: Pose) -> Option<Pose> {
-        self.map
-            .add(frame.points.iter().map(|p| transform(&pose, p)), &self.cfg);
+        self.map.add(
+            frame.points.iter().map(|p| transform_point(&pose, p)),
+            &self.cfg,
+        );
         self.map
             .remove_far(&translation(&pose), self.cfg.max_range_m);
         self.poses.push(pose);

@@ -80,8 +80,6 @@ pub fn check_step(t: &Pose) -> Result<(), BaselineError> {
     Ok(())
 }
 
-pub use ronet_data::geometry::transform_vector as transform;
-
 /// The classical methods.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -260,6 +258,12 @@ impl VelocityConfig {
 }
 
 impl BaselineConfig {
+    /// With `constant-velocity`'s step: the [`mean_step`] of the training sequences.
+    pub fn with_mean_step_of(mut self, training: &[ronet_data::Sequence]) -> BaselineConfig {
+        self.mean_step = mean_step(training);
+        self
+    }
+
     pub fn read(path: &std::path::Path) -> crate::Result<BaselineConfig> {
         let text = std::fs::read_to_string(path).map_err(|e| crate::EvalError::Io {
             path: path.to_owned(),
@@ -400,8 +404,9 @@ impl Step {
     }
 }
 
-/// A running odometer: frames in, `target_from_source` of each step out.
-pub trait Odometer {
+/// A classical method running over a sequence: frames in, `target_from_source` of each step out
+/// (the learned model's streaming counterpart is `ronet_model::Odometer`).
+pub trait BaselineOdometer {
     /// Consumes the next frame; returns the step from the previous frame (None for the first frame).
     fn push(&mut self, frame: RadarFrame) -> Option<Step>;
 }
@@ -448,7 +453,7 @@ impl<'a> FrameToFrame<'a> {
     }
 }
 
-impl Odometer for FrameToFrame<'_> {
+impl BaselineOdometer for FrameToFrame<'_> {
     fn push(&mut self, frame: RadarFrame) -> Option<Step> {
         let velocity = match (&self.velocity_config, &frame.radial_velocity) {
             (Some(cfg), Some(v_r)) => {
@@ -498,7 +503,7 @@ impl Odometer for FrameToFrame<'_> {
 
 struct KissOdometer(Kiss);
 
-impl Odometer for KissOdometer {
+impl BaselineOdometer for KissOdometer {
     fn push(&mut self, frame: RadarFrame) -> Option<Step> {
         kiss_step(&mut self.0, &frame.cloud, frame.time_s, None)
     }
@@ -541,7 +546,7 @@ struct KissDopplerOdometer<'a> {
     frames: u64,
 }
 
-impl Odometer for KissDopplerOdometer<'_> {
+impl BaselineOdometer for KissDopplerOdometer<'_> {
     fn push(&mut self, frame: RadarFrame) -> Option<Step> {
         let cfg = self.cfg;
         let velocity = frame
@@ -588,7 +593,7 @@ struct Repeat {
     started: bool,
 }
 
-impl Odometer for Repeat {
+impl BaselineOdometer for Repeat {
     fn push(&mut self, _frame: RadarFrame) -> Option<Step> {
         std::mem::replace(&mut self.started, true).then(|| Step::predicted(self.step))
     }
@@ -598,7 +603,7 @@ impl Odometer for Repeat {
 ///
 /// # Panics
 /// For `constant-velocity` without `cfg.mean_step` (the runner fills it in or refuses first).
-pub fn odometer<'a>(method: Method, cfg: &'a BaselineConfig) -> Box<dyn Odometer + 'a> {
+pub fn odometer<'a>(method: Method, cfg: &'a BaselineConfig) -> Box<dyn BaselineOdometer + 'a> {
     fn geometric<'a>(
         f: impl Fn(&Cloud, &Cloud, &Pose) -> Result<Solution, BaselineError> + 'a,
     ) -> FrameToFrame<'a> {

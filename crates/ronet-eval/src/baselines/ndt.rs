@@ -14,7 +14,7 @@ use super::BaselineError;
 use super::cloud::{Cloud, mean_covariance, regularise};
 use super::icp::{IterationConfig, Solution, gauss_newton};
 use super::solver::point_jacobian;
-use super::transform;
+use ronet_data::geometry::transform_point;
 
 /// NDT parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -102,7 +102,7 @@ pub fn ndt(
     gauss_newton(guess, it, |t, ne| {
         let mut found = 0;
         for p in &source.points {
-            let pt = transform(t, p);
+            let pt = transform_point(t, p);
             // The 2 x 2 x 2 block of voxels nearest to the point (Magnusson's neighbourhood).
             let base = key(&pt, cfg.voxel_m);
             let side = |c: f64, k: i64| {

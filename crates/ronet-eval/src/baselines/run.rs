@@ -127,9 +127,7 @@ pub fn evaluate_methods(
     protocol: &Protocol,
 ) -> Result<(Vec<MethodReport>, Vec<SequenceTracks>)> {
     if methods.contains(&Method::ConstantVelocity) && cfg.mean_step.is_none() {
-        return Err(EvalError::NoSequences(
-            "constant-velocity repeats the mean step of the training split, and there is none here (no train sequences in the data)".into(),
-        ));
+        return Err(EvalError::NoMeanStep);
     }
     for &m in methods {
         if m.needs_velocity()

@@ -11,7 +11,7 @@ use ronet_data::{
     SplitSelection, load_sequences, sequence::is_part_of,
 };
 use ronet_eval::baselines::run::evaluate_methods;
-use ronet_eval::baselines::{BaselineConfig, Method, mean_step};
+use ronet_eval::baselines::{BaselineConfig, Method};
 use ronet_eval::inputs::{pair_by_name, read_collection};
 use ronet_eval::learned::evaluate_checkpoint;
 use ronet_eval::output::{RESULTS, SequenceTracks, results_markdown, write_outputs};
@@ -264,12 +264,11 @@ fn parse_methods(cli: &Cli) -> anyhow::Result<Vec<Method>> {
 }
 
 fn baseline_config(cli: &Cli, training: &[Sequence]) -> anyhow::Result<BaselineConfig> {
-    let mut config = match &cli.config {
+    let config = match &cli.config {
         Some(path) => BaselineConfig::read(path)?,
         None => BaselineConfig::default(),
     };
-    config.mean_step = mean_step(training);
-    Ok(config)
+    Ok(config.with_mean_step_of(training))
 }
 
 /// Whether two paths name the same file or folder (as written, when either does not exist).
@@ -296,16 +295,7 @@ fn from_checkpoint(cli: &Cli, ckpt: &Path, protocol: &Protocol) -> anyhow::Resul
             }
             (d, run.crop.clone())
         }
-        (None, Some(root)) => (
-            DataConfig {
-                root: root.clone(),
-                train: SplitSelection::Train,
-                train_sequences: Vec::new(),
-                validation: Vec::new(),
-                test: SplitSelection::Test,
-            },
-            CropConfig::default(),
-        ),
+        (None, Some(root)) => (DataConfig::of_root(root), CropConfig::default()),
         (None, None) => bail!(
             "{}: no run config.toml beside the checkpoint, so pass --data ROOT",
             ckpt.display()
@@ -335,13 +325,7 @@ fn from_checkpoint(cli: &Cli, ckpt: &Path, protocol: &Protocol) -> anyhow::Resul
 
 fn from_methods(cli: &Cli, root: &Path, protocol: &Protocol) -> anyhow::Result<Evaluated> {
     let methods = parse_methods(cli)?;
-    let data = DataConfig {
-        root: root.to_owned(),
-        train: SplitSelection::Train,
-        train_sequences: Vec::new(),
-        validation: Vec::new(),
-        test: SplitSelection::Test,
-    };
+    let data = DataConfig::of_root(root);
     let selection = match cli.split.unwrap_or(SplitArg::Test) {
         SplitArg::Validation => {
             bail!("--split validation needs --ckpt (a run's validation sequences)")

@@ -76,8 +76,8 @@ impl Aggregation {
             .forward(residual + self.mamba.forward_projected(x, z));
         let encoded = encoded.reshape([batch, points, len, d]);
 
-        let neighbour_xyz = gather_groups(xyz.clone(), seq_idx); // [B, P, 3K, 3]
-        let squared = (neighbour_xyz - xyz.unsqueeze_dim::<4>(2))
+        let neighbor_xyz = gather_groups(xyz.clone(), seq_idx); // [B, P, 3K, 3]
+        let squared = (neighbor_xyz - xyz.unsqueeze_dim::<4>(2))
             .powi_scalar(2)
             .sum_dim(3); // [B, P, 3K, 1]
         let inv = if self.quirks.aggregation_inverse_square {
@@ -100,11 +100,11 @@ impl Aggregation {
         } else {
             knn_excluding_self(xyz.clone(), self.k)
         };
-        let neighbours = gather_groups(xyz, idx.clone()); // [B, P, K, 3]
-        let [batch, points, k, _] = neighbours.dims();
+        let neighbors = gather_groups(xyz, idx.clone()); // [B, P, K, 3]
+        let [batch, points, k, _] = neighbors.dims();
         let orders = (0..3)
             .map(|axis| {
-                let key = neighbours
+                let key = neighbors
                     .clone()
                     .narrow(3, axis, 1)
                     .reshape([batch, points, k]);

@@ -139,7 +139,7 @@ fn fps_kernel<F: Float, I: Int>(
 /// with none inside, the nearest point of all `k` times (see
 /// `ronet_data::neighbors::{knn, knn_excluding, ball_query, ball_query_first}`).
 #[cube(launch)]
-fn neighbours_kernel<F: Float, I: Int>(
+fn neighbors_kernel<F: Float, I: Int>(
     points: &Tensor<F>,
     queries: &Tensor<F>,
     out: &mut Tensor<I>,
@@ -581,7 +581,7 @@ fn sum_over_sequences(parts: CubeTensor, shape: impl Into<Shape>) -> CubeTensor 
     out
 }
 
-fn neighbours(
+fn neighbors(
     points: CubeTensor,
     queries: CubeTensor,
     k: usize,
@@ -600,7 +600,7 @@ fn neighbours(
         dtype_to_storage_type(points.dtype),
         dtype_to_storage_type(INDEX_DTYPE),
     ];
-    neighbours_kernel::launch(
+    neighbors_kernel::launch(
         &out.client,
         count,
         dim,
@@ -654,7 +654,7 @@ impl PointOps for CubeBackend {
             !exclude_self || (q == n && n > 1),
             "knn excluding self needs queries == points and at least two points"
         );
-        neighbours(points, queries, k, f32::MAX, exclude_self, false)
+        neighbors(points, queries, k, f32::MAX, exclude_self, false)
     }
 
     fn ball_query(
@@ -664,7 +664,7 @@ impl PointOps for CubeBackend {
         k: usize,
         first_in_order: bool,
     ) -> IntTensor<Self> {
-        neighbours(points, queries, k, radius * radius, false, first_in_order)
+        neighbors(points, queries, k, radius * radius, false, first_in_order)
     }
 
     fn causal_conv_silu(

@@ -5,7 +5,7 @@
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use ronet_data::geometry::{Pose, pose_from_ypr, transform_point};
+use ronet_data::geometry::{Pose, pose_from_ypr, transform_point_f32};
 use ronet_data::preprocess::SampledFrame;
 use ronet_model::ModelConfig;
 
@@ -42,7 +42,7 @@ pub fn sequence(config: &ModelConfig, pairs: usize, seed: u64) -> (Vec<SampledFr
         let frame_from_world = world_from_frame.try_inverse().unwrap();
         let pts = world
             .iter()
-            .map(|p| transform_point(&frame_from_world, *p))
+            .map(|p| transform_point_f32(&frame_from_world, *p))
             .collect();
         frames.push(frame(pts, &mut rng, config.features.len()));
         if k < pairs {

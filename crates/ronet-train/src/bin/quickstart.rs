@@ -18,7 +18,7 @@ use clap::Parser;
 use ronet_data::load_sequences;
 use ronet_data::synth::{META_FILE, ProfileName, SynthOptions, generate, is_current};
 use ronet_eval::Protocol;
-use ronet_eval::baselines::{BaselineConfig, Method, mean_step};
+use ronet_eval::baselines::{BaselineConfig, Method};
 use ronet_eval::learned::evaluate_checkpoint;
 use ronet_eval::output::{results_markdown, write_outputs};
 use ronet_eval::report::methods_json;
@@ -99,10 +99,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     let set = load_sequences(root)?.split_at_empty_frames(&config.crop.preprocess(1, &[]))?;
     let test = config.data.select(&set, config.data.test)?;
     let training = config.data.training(&set)?;
-    let baselines = BaselineConfig {
-        mean_step: mean_step(&training),
-        ..BaselineConfig::default()
-    };
+    let baselines = BaselineConfig::default().with_mean_step_of(&training);
     let methods = [
         Method::ZeroMotion,
         Method::ConstantVelocity,
