@@ -328,89 +328,10 @@ impl ModelConfig {
         }
     }
 
-    /// docs/architecture.md §3 sizes (~15.5 M parameters, ~71 GFLOP per pair).
+    /// docs/architecture.md §3 sizes (~15.5 M parameters, ~71 GFLOP per pair):
+    /// `configs/model/paper.toml`.
     pub fn paper() -> ModelConfig {
-        let scales = vec![
-            Scale {
-                radius_m: 2.0,
-                k: 4,
-            },
-            Scale {
-                radius_m: 4.0,
-                k: 8,
-            },
-            Scale {
-                radius_m: 8.0,
-                k: 16,
-            },
-            Scale {
-                radius_m: 16.0,
-                k: 32,
-            },
-        ];
-        ModelConfig {
-            preset: "paper".into(),
-            num_points: 256,
-            features: vec![Field::Vr, Field::Rcs],
-            norm: NormKind::Batch,
-            grouping: Grouping::First,
-            feature_scaling: None,
-            backbone: SetAbstractionConfig {
-                scales: scales.clone(),
-                group_mlp: vec![32, 32, 64],
-                point_mlp: vec![64, 64, 64],
-            },
-            completion: LocalCompletionConfig {
-                enabled: true,
-                anchors: 64,
-                radius_m: 4.0,
-                k: 8,
-                feature_mlp: true,
-            },
-            large_scale_points: 64,
-            registration: RegistrationConfig {
-                k: 8,
-                mlp: vec![512, 512, 512],
-                weight_hidden: 8,
-                feature_matching: true,
-            },
-            aggregation: AggregationConfig {
-                enabled: true,
-                k: 8,
-                mamba: MambaSizes {
-                    d_state: 16,
-                    d_conv: 4,
-                    expand: 2,
-                },
-                weight_eps_m: 0.1,
-            },
-            propagation: PropagationConfig {
-                enabled: true,
-                set_abstraction: SetAbstractionConfig {
-                    scales,
-                    group_mlp: vec![512, 256, 64],
-                    point_mlp: vec![64, 64, 64],
-                },
-            },
-            clip_window: ClipWindowConfig {
-                mode: ClipWindowMode::Bidirectional,
-                window: WindowKind::Clip,
-                length: 5,
-                blocks: 5,
-                mamba: MambaSizes {
-                    d_state: 64,
-                    d_conv: 2,
-                    expand: 2,
-                },
-                ffn_ratio: 4,
-                attention_heads: 4,
-            },
-            head: PoseHeadConfig {
-                hidden: vec![256, 128],
-                rotation_residual_scale: 0.0,
-            },
-            compat: Compat::Ronet,
-        }
+        embedded_preset("paper", include_str!("../../../configs/model/paper.toml"))
     }
 
     /// The `paper` sizes as the authors' code builds and runs them (what `ronet-model import`
@@ -427,99 +348,15 @@ impl ModelConfig {
         c
     }
 
-    /// Quarter widths (~1.2 M parameters, ~3.2 nominal GFLOP per pair): trains on a 2-core CPU.
+    /// Quarter widths (~1.2 M parameters, ~3.2 nominal GFLOP per pair): trains on a 2-core CPU;
+    /// `configs/model/small.toml`.
     pub fn small() -> ModelConfig {
-        let mut c = Self::paper();
-        c.preset = "small".into();
-        // Every `small` run so far grouped by nearest; `first` is an ablation row (docs/training.md).
-        c.grouping = Grouping::Nearest;
-        c.backbone.group_mlp = vec![16, 16, 32];
-        c.backbone.point_mlp = vec![32, 32];
-        c.registration.mlp = vec![128, 128, 128];
-        c.aggregation.mamba.expand = 1;
-        c.propagation.set_abstraction.group_mlp = vec![64, 32];
-        c.propagation.set_abstraction.point_mlp = vec![32, 32];
-        c.clip_window.blocks = 2;
-        c.clip_window.mamba.d_state = 16;
-        c.head.hidden = vec![128, 64];
-        c
+        embedded_preset("small", include_str!("../../../configs/model/small.toml"))
     }
 
-    /// ~66 k parameters, 48 points: for tests.
+    /// ~66 k parameters, 48 points: for tests; `configs/model/tiny.toml`.
     pub fn tiny() -> ModelConfig {
-        let scales = vec![
-            Scale {
-                radius_m: 4.0,
-                k: 4,
-            },
-            Scale {
-                radius_m: 16.0,
-                k: 8,
-            },
-        ];
-        ModelConfig {
-            preset: "tiny".into(),
-            num_points: 48,
-            features: vec![Field::Vr, Field::Rcs],
-            norm: NormKind::Batch,
-            grouping: Grouping::Nearest,
-            feature_scaling: None,
-            backbone: SetAbstractionConfig {
-                scales: scales.clone(),
-                group_mlp: vec![8, 16],
-                point_mlp: vec![16],
-            },
-            completion: LocalCompletionConfig {
-                enabled: true,
-                anchors: 8,
-                radius_m: 4.0,
-                k: 4,
-                feature_mlp: true,
-            },
-            large_scale_points: 8,
-            registration: RegistrationConfig {
-                k: 4,
-                mlp: vec![32, 32],
-                weight_hidden: 4,
-                feature_matching: true,
-            },
-            aggregation: AggregationConfig {
-                enabled: true,
-                k: 4,
-                mamba: MambaSizes {
-                    d_state: 4,
-                    d_conv: 4,
-                    expand: 2,
-                },
-                weight_eps_m: 0.1,
-            },
-            propagation: PropagationConfig {
-                enabled: true,
-                set_abstraction: SetAbstractionConfig {
-                    scales,
-                    group_mlp: vec![32, 16],
-                    point_mlp: vec![16],
-                },
-            },
-            clip_window: ClipWindowConfig {
-                mode: ClipWindowMode::Bidirectional,
-                window: WindowKind::Clip,
-                length: 5,
-                blocks: 1,
-                mamba: MambaSizes {
-                    d_state: 4,
-                    d_conv: 2,
-                    expand: 2,
-                },
-                ffn_ratio: 2,
-                attention_heads: 2,
-            },
-            head: PoseHeadConfig {
-                hidden: vec![32],
-                rotation_residual_scale: 0.0,
-            },
-            compat: Compat::Ronet,
-        }
+        embedded_preset("tiny", include_str!("../../../configs/model/tiny.toml"))
     }
 
     /// Backbone channels per point, C.
@@ -739,6 +576,13 @@ impl ModelConfig {
     }
 }
 
+/// A preset from its file in `configs/model/`, embedded at build time: the files are the one
+/// source of the presets' sizes (a malformed file fails every test that builds a model).
+fn embedded_preset(name: &str, text: &str) -> ModelConfig {
+    ModelConfig::from_toml(text, &format!("configs/model/{name}.toml"))
+        .unwrap_or_else(|e| panic!("the embedded preset does not parse: {e}"))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -750,29 +594,6 @@ mod tests {
             config.validate().unwrap();
             let back = ModelConfig::from_toml(&config.to_toml(), "test").unwrap();
             assert_eq!(back, config, "{name}");
-        }
-    }
-
-    #[test]
-    fn config_files_equal_the_presets() {
-        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/model");
-        for name in ["paper", "small", "tiny"] {
-            let path = dir.join(format!("{name}.toml"));
-            let text = std::fs::read_to_string(&path).unwrap();
-            let parsed = ModelConfig::from_toml(&text, &path.display().to_string()).unwrap();
-            assert_eq!(
-                parsed,
-                ModelConfig::preset(name).unwrap(),
-                "{}",
-                path.display()
-            );
-            // Key for key: re-serialising the file's config gives the file's body.
-            let body: String = text
-                .lines()
-                .skip_while(|l| l.starts_with('#') || l.is_empty())
-                .map(|l| format!("{l}\n"))
-                .collect();
-            assert_eq!(body, parsed.to_toml(), "{}", path.display());
         }
     }
 

@@ -116,11 +116,16 @@ impl Profile {
             path: path.to_owned(),
             error: e,
         })?;
+        Profile::parse(&text, path)
+    }
+
+    /// [`Profile::read`] of a text; `origin` names it in errors.
+    pub fn parse(text: &str, origin: &std::path::Path) -> crate::Result<Profile> {
         let invalid = |message: String| crate::DataError::InvalidArgument {
-            path: path.to_owned(),
+            path: origin.to_owned(),
             message,
         };
-        let profile: Profile = toml::from_str(&text).map_err(|e| invalid(e.to_string()))?;
+        let profile: Profile = toml::from_str(text).map_err(|e| invalid(e.to_string()))?;
         profile.check_ranges().map_err(invalid)?;
         Ok(profile)
     }
@@ -213,124 +218,18 @@ impl Profile {
         r.finish()
     }
 
+    /// A built-in profile: its file in `configs/synth/`, embedded at build time (the files are the
+    /// one source of the presets; a malformed one fails every test that generates data).
     pub fn preset(name: ProfileName) -> Profile {
-        let vod = Profile {
-            cruise_speed_min_mps: 2.0,
-            cruise_speed_max_mps: 13.0,
-            accel_mps2: 1.5,
-            decel_mps2: 2.0,
-            lateral_accel_max_mps2: 2.0,
-            stops_per_min: 1.5,
-            stop_duration_s: [2.0, 10.0],
-            pitch_roll_jitter_deg: 0.15,
-            // Fitted to the real clips' ground truth: in their turns (|yaw| > 0.5° per frame) the
-            // radar's sideways step is that of a point 3.25 m ahead of the turning centre
-            // (delft_19 3.23, delft_23 3.54, delft_26 3.15 m; VoD's radar is in the front bumper).
-            radar_lever_arm_m: 3.25,
-            straight_length_m: [15.0, 80.0],
-            straight_radius_m: [60.0, 250.0],
-            curve_radius_m: [12.0, 50.0],
-            junction_turn_prob: 0.35,
-            facade_offset_m: [7.0, 16.0],
-            facade_gap_prob: 0.1,
-            parked_car_prob: 0.25,
-            pole_spacing_m: [12.0, 35.0],
-            tree_spacing_m: [12.0, 35.0],
-            bush_spacing_m: [10.0, 30.0],
-            moving_cars_per_100m: 0.8,
-            cyclists_per_100m: 1.0,
-            pedestrians_per_100m: 1.5,
-            rays: 1000,
-            scatterer_density_scale: 1.6,
-            max_range_m: 100.0,
-            azimuth_fov_deg: 60.0,
-            rcs_threshold_at_5m_dbsm: -51.0,
-            range_loss_db_per_decade: 30.0,
-            detection_softness_db: 1.5,
-            edge_gain_loss_db: 35.0,
-            range_noise_m: 0.08,
-            azimuth_noise_deg: 0.2,
-            elevation_noise_deg: 0.3,
-            // Calibrated against icp-po2po and kiss on the real clips (docs/measurements.md): white
-            // elevation noise alone (1°) made frame-to-frame ICP rotation twice as bad as on real
-            // data, and kiss translation three times too good.
-            range_bias_m: 0.0,
-            azimuth_bias_deg: 1.0,
-            elevation_bias_deg: 1.0,
-            velocity_noise_mps: 0.04,
-            rcs_fluctuation_db: 1.5,
-            facade_ghost_prob: 0.25,
-            ground_ghost_prob: 0.08,
-            ground_return_prob: 0.1,
-            ground_return_max_range_m: 30.0,
-            ground_rcs_dbsm: -40.0,
-            clutter_per_frame: 12.0,
-            degraded_fraction: 0.0,
-            planar: false,
+        let text = match name {
+            ProfileName::VodLike => include_str!("../../../../configs/synth/vod-like.toml"),
+            ProfileName::Easy => include_str!("../../../../configs/synth/easy.toml"),
+            ProfileName::Hard => include_str!("../../../../configs/synth/hard.toml"),
+            ProfileName::Auto2d => include_str!("../../../../configs/synth/auto-2d.toml"),
         };
-        match name {
-            ProfileName::VodLike => vod,
-            ProfileName::Easy => Profile {
-                cruise_speed_max_mps: 6.0,
-                stops_per_min: 0.3,
-                junction_turn_prob: 0.2,
-                moving_cars_per_100m: 0.0,
-                cyclists_per_100m: 0.0,
-                pedestrians_per_100m: 0.0,
-                range_noise_m: 0.03,
-                azimuth_noise_deg: 0.1,
-                elevation_noise_deg: 0.5,
-                azimuth_bias_deg: 0.0,
-                elevation_bias_deg: 0.0,
-                facade_ghost_prob: 0.0,
-                ground_ghost_prob: 0.0,
-                clutter_per_frame: 2.0,
-                ..vod
-            },
-            ProfileName::Hard => Profile {
-                cruise_speed_max_mps: 14.0,
-                stops_per_min: 1.2,
-                junction_turn_prob: 0.5,
-                parked_car_prob: 0.6,
-                moving_cars_per_100m: 2.5,
-                cyclists_per_100m: 2.5,
-                pedestrians_per_100m: 4.0,
-                azimuth_noise_deg: 1.0,
-                elevation_noise_deg: 3.0,
-                rcs_fluctuation_db: 6.0,
-                facade_ghost_prob: 0.45,
-                ground_ghost_prob: 0.15,
-                clutter_per_frame: 25.0,
-                degraded_fraction: 0.15,
-                ..vod
-            },
-            ProfileName::Auto2d => Profile {
-                cruise_speed_min_mps: 14.0,
-                cruise_speed_max_mps: 24.0,
-                lateral_accel_max_mps2: 3.0,
-                stops_per_min: 0.1,
-                pitch_roll_jitter_deg: 0.0,
-                radar_lever_arm_m: 3.9,
-                straight_length_m: [100.0, 400.0],
-                straight_radius_m: [300.0, 1000.0],
-                curve_radius_m: [60.0, 250.0],
-                junction_turn_prob: 0.1,
-                facade_offset_m: [8.0, 25.0],
-                rays: 2000,
-                scatterer_density_scale: 1.7,
-                rcs_threshold_at_5m_dbsm: -33.0,
-                range_loss_db_per_decade: 24.0,
-                facade_gap_prob: 0.05,
-                elevation_noise_deg: 0.0,
-                elevation_bias_deg: 0.0,
-                velocity_noise_mps: 0.1,
-                ground_return_prob: 0.0,
-                ground_ghost_prob: 0.0,
-                clutter_per_frame: 4.0,
-                planar: true,
-                ..vod
-            },
-        }
+        let origin = format!("configs/synth/{}.toml", name.name());
+        Profile::parse(text, origin.as_ref())
+            .unwrap_or_else(|e| panic!("the embedded profile does not parse: {e}"))
     }
 }
 
@@ -339,22 +238,14 @@ mod tests {
     use super::*;
 
     #[test]
-    fn shipped_profile_files_equal_the_presets() {
-        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/synth");
+    fn every_preset_parses() {
         for name in [
             ProfileName::VodLike,
             ProfileName::Easy,
             ProfileName::Hard,
             ProfileName::Auto2d,
         ] {
-            let path = dir.join(format!("{}.toml", name.name()));
-            let file = Profile::read(&path).unwrap_or_else(|e| panic!("{e}"));
-            assert_eq!(
-                file,
-                Profile::preset(name),
-                "{} differs from the preset",
-                path.display()
-            );
+            Profile::preset(name).check_ranges().unwrap();
         }
     }
 
