@@ -23,10 +23,14 @@ pub struct PreprocessConfig {
     pub features: Vec<Field>,
 }
 
+/// Points per frame the network sees (every preset's `num_points`) and the classical methods keep
+/// at most (`[input] max_points`), unless configured otherwise.
+pub const DEFAULT_POINTS: usize = 256;
+
 impl Default for PreprocessConfig {
     fn default() -> Self {
         Self {
-            num_points: 256,
+            num_points: DEFAULT_POINTS,
             fov_crop: true,
             z_min_m: -3.0,
             z_max_m: 3.0,

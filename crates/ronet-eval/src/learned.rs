@@ -91,7 +91,7 @@ pub fn evaluate_checkpoint(
     batch: usize,
 ) -> Result<(Vec<MethodReport>, Vec<SequenceTracks>)> {
     let model = ronet_model::checkpoint::load(ckpt, device)?;
-    let preprocess = crop.preprocess(model.config().num_points, &model.config().features);
+    let preprocess = model.config().preprocess(crop);
     let dataset = Dataset::new(sequences.to_vec(), preprocess.clone())?;
     let mut odometer = Odometer::new(model, device);
     let (row, estimates) = evaluate_odometer(&mut odometer, &dataset, protocol, batch)?;

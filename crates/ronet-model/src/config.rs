@@ -359,6 +359,12 @@ impl ModelConfig {
         embedded_preset("tiny", include_str!("../../../configs/model/tiny.toml"))
     }
 
+    /// The preprocessing of this model's input: the crop of `crop` with the model's point count and
+    /// features (the one place the two meet; training and `ronet-eval --ckpt` both call it).
+    pub fn preprocess(&self, crop: &ronet_data::CropConfig) -> ronet_data::PreprocessConfig {
+        crop.preprocess(self.num_points, &self.features)
+    }
+
     /// Backbone channels per point, C.
     pub fn local_channels(&self) -> usize {
         self.backbone.out_channels()

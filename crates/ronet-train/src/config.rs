@@ -244,7 +244,7 @@ impl TrainConfig {
 
     /// The preprocessing: the crop of `[crop]` with the model's point count and features.
     pub fn preprocess(&self, model: &ModelConfig) -> PreprocessConfig {
-        self.crop.preprocess(model.num_points, &model.features)
+        model.preprocess(&self.crop)
     }
 
     /// The optimiser as configured: Adam with coupled weight decay, or AdamW.

@@ -165,7 +165,9 @@ pub struct InputConfig {
 
 impl Default for InputConfig {
     fn default() -> Self {
-        Self { max_points: 256 }
+        Self {
+            max_points: ronet_data::preprocess::DEFAULT_POINTS,
+        }
     }
 }
 
