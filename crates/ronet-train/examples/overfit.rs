@@ -30,7 +30,7 @@ use ronet_model::loss::PoseTargets;
 use ronet_model::pose::output_poses;
 use ronet_model::{Backend, CaoRonet, ModelConfig, PairBatch};
 use ronet_train::TrainConfig;
-use ronet_train::trainer::feature_scaling;
+use ronet_train::setup::feature_scaling;
 
 #[path = "common/yaw.rs"]
 mod yaw;

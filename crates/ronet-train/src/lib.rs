@@ -1,12 +1,16 @@
 //! ronet-train: training CAO-RONet from one complete TOML config per experiment.
 //!
 //! * [`config`]: the experiment config ([`TrainConfig`]), model preset + overrides, Adam settings;
-//! * [`trainer`]: the training loop ([`train`]) and the backends;
-//! * [`run`]: the run directory (best and last checkpoints, resumable state, metrics, log).
+//! * [`trainer`]: the training loop ([`train`]) in its phases;
+//! * [`setup`]: what a run prepares once (data, clips, input scaling, the plan);
+//! * [`run_dir`]: the run directory (best and last checkpoints, resumable state, metrics, log);
+//! * `resume`: where a run starts (fresh, resumed, or refused).
 
 pub mod config;
 pub mod error;
+mod resume;
 pub mod run_dir;
+pub mod setup;
 pub mod trainer;
 
 pub use config::TrainConfig;

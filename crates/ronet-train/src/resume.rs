@@ -1,0 +1,89 @@
+//! Where a run starts: a fresh state in a new run directory (or one cleared by `--overwrite`), the
+//! latest complete checkpoint of a run whose recorded config matches in everything but its length
+//! (`--resume`), or a refusal naming why.
+
+use std::path::{Path, PathBuf};
+
+use crate::config::TrainConfig;
+use crate::error::{Result, TrainError};
+use crate::run_dir::{RunDir, RunLock, TrainState};
+use crate::trainer::TrainOptions;
+
+/// Locks an existing run directory, clears it for `--overwrite`, and decides where training
+/// starts: a fresh state, or (with `--resume`) the latest complete checkpoint of a run whose
+/// recorded config matches this one in everything but its length.
+pub(crate) fn open_run(
+    config: &TrainConfig,
+    config_path: &Path,
+    options: &TrainOptions,
+) -> Result<(RunDir, Option<RunLock>, TrainState, Option<PathBuf>)> {
+    let run = RunDir::new(&options.run_dir);
+    // Held until the run ends: a second ronet-train into this directory is refused meanwhile.
+    let lock = if run.path.is_dir() {
+        Some(run.lock()?)
+    } else {
+        None
+    };
+    if options.overwrite && !options.resume && run.path.exists() {
+        run.clear()?;
+    }
+    let (state, resume_from) = match (options.resume, run.read_state()?) {
+        (true, Some((state, dir))) => {
+            let recorded = with_resumable_keys(&run.read_config()?, config);
+            if let Some(key) = first_difference(&recorded, config) {
+                return Err(TrainError::ResumeConfigMismatch {
+                    run_dir: run.path.clone(),
+                    config: config_path.into(),
+                    key,
+                });
+            }
+            (state, Some(dir))
+        }
+        (true, None) => {
+            return Err(TrainError::NothingToResume {
+                run_dir: run.path.clone(),
+            });
+        }
+        (false, Some((state, _))) => {
+            return Err(TrainError::RunExists {
+                run_dir: run.path.clone(),
+                epoch: state.epoch,
+            });
+        }
+        (false, None) => (TrainState::default(), None),
+    };
+    Ok((run, lock, state, resume_from))
+}
+
+/// The first top-level key (or `section.key`) where two configs differ.
+fn first_difference(a: &TrainConfig, b: &TrainConfig) -> Option<String> {
+    let (a, b): (toml::Table, toml::Table) = (
+        toml::from_str(&a.to_toml()).expect("parses"),
+        toml::from_str(&b.to_toml()).expect("parses"),
+    );
+    for (section, value) in &a {
+        match (value, b.get(section)) {
+            (toml::Value::Table(x), Some(toml::Value::Table(y))) => {
+                for (key, v) in x {
+                    if y.get(key) != Some(v) {
+                        return Some(format!("{section}.{key}"));
+                    }
+                }
+                if let Some(key) = y.keys().find(|k| !x.contains_key(*k)) {
+                    return Some(format!("{section}.{key}"));
+                }
+            }
+            (v, other) if other != Some(v) => return Some(section.clone()),
+            _ => {}
+        }
+    }
+    b.keys().find(|k| !a.contains_key(*k)).cloned()
+}
+
+/// Keys a resumed run may change: how long to train.
+fn with_resumable_keys(run: &TrainConfig, new: &TrainConfig) -> TrainConfig {
+    let mut run = run.clone();
+    run.training.epochs = new.training.epochs;
+    run.training.max_minutes = new.training.max_minutes;
+    run
+}

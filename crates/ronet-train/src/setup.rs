@@ -1,0 +1,192 @@
+//! What a run prepares once before its first step: the data (training clips and their sampling
+//! odds, the validation sequences), the model config with its input scaling, and the plan (steps
+//! and learning rates).
+
+use std::path::Path;
+
+use rayon::prelude::*;
+use ronet_data::samples::{ClipRef, clip_refs, clip_rotation_deg};
+use ronet_data::{Dataset, SplitSelection, load_sequences};
+use ronet_eval::Protocol;
+use ronet_model::ModelConfig;
+use ronet_model::config::FeatureScaling;
+
+use crate::config::TrainConfig;
+use crate::error::{Result, TrainError};
+
+/// Everything the loop needs, prepared once.
+pub(crate) struct Setup {
+    pub(crate) model_config: ModelConfig,
+    pub(crate) train: Dataset,
+    pub(crate) validation: Dataset,
+    pub(crate) clips: Vec<ClipRef>,
+    /// Sampling odds of the clips (`training.turn_weight_per_deg`); `None` = uniform.
+    pub(crate) clip_weights: Option<Vec<f64>>,
+    pub(crate) protocol: Protocol,
+    /// Where the data's sequences were split (gaps, jumps, frames the crop empties), for the log.
+    pub(crate) cuts: Vec<String>,
+}
+
+pub(crate) fn setup(config: &TrainConfig, config_path: &Path) -> Result<Setup> {
+    let mut model_config = config.model_config(config_path)?;
+    let preprocess = config.preprocess(&model_config);
+    let set = load_sequences(&config.data.root)?.split_at_empty_frames(&preprocess)?;
+    let cuts = set.cuts.iter().map(|c| c.to_string()).collect();
+    let train = config.data.training(&set)?;
+    let validation = config.data.select(&set, SplitSelection::Validation)?;
+    let clips = clip_refs(
+        &train,
+        config.training.clip_len,
+        config.augment.sequence_flip,
+    );
+    if clips.is_empty() {
+        return Err(TrainError::Config {
+            path: config_path.into(),
+            message: format!(
+                "no clip of {} pairs fits in the training sequences of {}",
+                config.training.clip_len,
+                config.data.root.display()
+            ),
+        });
+    }
+    let per_deg = config.training.turn_weight_per_deg;
+    let clip_weights = (per_deg > 0.0).then(|| {
+        clips
+            .iter()
+            .map(|clip| 1.0 + per_deg * clip_rotation_deg(&train, clip))
+            .collect()
+    });
+    let train = Dataset::new(train, preprocess.clone())?;
+    if config.training.normalize_features {
+        model_config.feature_scaling = Some(feature_scaling(&train, config)?);
+    }
+    Ok(Setup {
+        model_config,
+        clip_weights,
+        train,
+        validation: Dataset::new(validation, preprocess)?,
+        clips,
+        protocol: Protocol::preset(config.validation.protocol),
+        cuts,
+    })
+}
+
+/// `training.normalize_features`: mean and standard deviation of each feature over every valid
+/// point of the training frames (cropped and sampled as the network sees them); a velocity that the
+/// sequence flip negates keeps shift 0 and is scaled by its RMS, so a flipped clip stays the exact
+/// negation.
+pub fn feature_scaling(train: &Dataset, config: &TrainConfig) -> Result<Vec<FeatureScaling>> {
+    let features = &train.preprocess.features;
+    let f = features.len();
+    let frames: Vec<(usize, usize)> = train
+        .sequences
+        .iter()
+        .enumerate()
+        .flat_map(|(s, seq)| (0..seq.len()).map(move |k| (s, k)))
+        .collect();
+    // Per feature: count, sum, sum of squares (f64, summed in frame order: reproducible).
+    let moments = frames
+        .par_iter()
+        .map(|&(s, k)| {
+            let frame = train.frame(s, k, None)?;
+            let mut m = vec![[0.0f64; 3]; f];
+            for row in frame
+                .features
+                .chunks_exact(f.max(1))
+                .take(frame.valid_points)
+            {
+                for (acc, &v) in m.iter_mut().zip(row) {
+                    let v = f64::from(v);
+                    acc[0] += 1.0;
+                    acc[1] += v;
+                    acc[2] += v * v;
+                }
+            }
+            Ok(m)
+        })
+        .collect::<ronet_data::Result<Vec<_>>>()?;
+    Ok((0..f)
+        .map(|i| {
+            let [n, sum, squares] = moments.iter().fold([0.0; 3], |a, m| {
+                [a[0] + m[i][0], a[1] + m[i][1], a[2] + m[i][2]]
+            });
+            let negated_by_flip = config.augment.sequence_flip && features[i].is_velocity();
+            let n = n.max(1.0); // no points at all: shift 0, scale 1
+            let mean = sum / n;
+            let shift = if negated_by_flip { 0.0 } else { mean };
+            // RMS about the shift: E[(v − shift)²].
+            let spread = (squares / n - 2.0 * shift * mean + shift * shift)
+                .max(0.0)
+                .sqrt();
+            FeatureScaling {
+                shift: shift as f32,
+                scale: if spread > 1e-6 { spread as f32 } else { 1.0 },
+            }
+        })
+        .collect())
+}
+
+/// The run's length: steps per epoch, the planned steps and their learning rates.
+pub(crate) struct Plan {
+    pub(crate) steps_per_epoch: usize,
+    pub(crate) planned: usize,
+    pub(crate) summed_lr: f64,
+    /// The step by which half of the summed rate is spent.
+    pub(crate) half_spent: usize,
+}
+
+impl Plan {
+    pub(crate) fn new(config: &TrainConfig, clips: usize) -> Plan {
+        let t = &config.training;
+        let all = clips.div_ceil(t.batch_clips);
+        let steps_per_epoch = if t.max_steps_per_epoch > 0 {
+            all.min(t.max_steps_per_epoch)
+        } else {
+            all
+        };
+        let planned = config.planned_steps(steps_per_epoch);
+        let rates: Vec<f64> = config.learning_rates(planned, steps_per_epoch).collect();
+        let summed_lr: f64 = rates.iter().sum();
+        let half_spent = rates
+            .iter()
+            .scan(0.0, |spent, rate| {
+                *spent += rate;
+                Some(*spent)
+            })
+            .position(|spent| spent >= 0.5 * summed_lr)
+            .map_or(planned, |step| step + 1);
+        Plan {
+            steps_per_epoch,
+            planned,
+            summed_lr,
+            half_spent,
+        }
+    }
+
+    pub(crate) fn line(&self, config: &TrainConfig) -> String {
+        let (t, o) = (&config.training, &config.optimizer);
+        let warmup = match o.warmup_steps {
+            0 => String::new(),
+            n => format!(" after {n} warm-up steps"),
+        };
+        let time_bound = if t.max_minutes > 0.0 {
+            format!(", at most {} min of training", t.max_minutes)
+        } else {
+            String::new()
+        };
+        format!(
+            "plan: {} steps ({} epochs of {}), {} schedule from lr {:.2e}{}, summed lr {:.4} (half of it spent by step {}), {} weight decay {}{}",
+            self.planned,
+            t.epochs,
+            self.steps_per_epoch,
+            o.schedule,
+            o.lr,
+            warmup,
+            self.summed_lr,
+            self.half_spent,
+            o.weight_decay_mode,
+            o.weight_decay,
+            time_bound
+        )
+    }
+}
