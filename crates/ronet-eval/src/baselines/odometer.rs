@@ -1,0 +1,333 @@
+//! Running a method over a sequence: the frame it sees, the step it returns (with the reason for a
+//! fallback), and one [`BaselineOdometer`] per kind of method.
+
+use nalgebra::Vector3;
+use ronet_data::geometry::Pose;
+
+use super::cloud::Cloud;
+use super::doppler::{self, doppler_icp_step, doppler_step, ego_velocity};
+use super::gicp::gicp;
+use super::icp::{Solution, icp_point_to_plane, icp_point_to_point};
+use super::kiss::{self, FrameVelocity, Kiss, KissDopplerConfig};
+use super::ndt::ndt;
+use super::solver::Unobservable;
+use super::{BaselineConfig, BaselineError, Method, check_step};
+
+/// One frame for the methods.
+#[derive(Debug)]
+pub struct RadarFrame {
+    pub cloud: Cloud,
+    /// Raw radial velocity per point, where the data has it.
+    pub radial_velocity: Option<Vec<f64>>,
+    /// When the scan was taken, in seconds: the constant-velocity guess and the Doppler
+    /// integration use the real time between scans.
+    pub time_s: f64,
+}
+
+/// `step` for an interval `factor` times as long: translation and rotation angle scaled (the
+/// constant-velocity guess across a dropped scan). Unchanged within 1e-9 of 1, so nominal frame
+/// times that differ only by rounding leave it bit-identical.
+pub fn scale_step(step: &Pose, factor: f64) -> Pose {
+    if (factor - 1.0).abs() <= 1e-9 || !factor.is_finite() {
+        return *step;
+    }
+    let r = crate::trajectory::nearest_rotation(&step.fixed_view::<3, 3>(0, 0).into_owned());
+    let mut out = Pose::identity();
+    out.fixed_view_mut::<3, 3>(0, 0)
+        .copy_from(nalgebra::Rotation3::new(r.scaled_axis() * factor).matrix());
+    out.fixed_view_mut::<3, 1>(0, 3)
+        .copy_from(&(ronet_data::geometry::translation(step) * factor));
+    out
+}
+
+/// One step of an odometer: the motion from the previous frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Step {
+    pub target_from_source: Pose,
+    /// Set when the step could not be registered and is the constant-velocity guess.
+    pub fallback: Option<BaselineError>,
+    /// The directions the registration could not determine, kept from the guess.
+    pub unobservable: Unobservable,
+}
+
+impl Step {
+    fn registered(solution: Solution) -> Step {
+        Step {
+            target_from_source: solution.pose,
+            fallback: None,
+            unobservable: solution.unobservable,
+        }
+    }
+
+    fn predicted(t: Pose) -> Step {
+        Step {
+            target_from_source: t,
+            fallback: None,
+            unobservable: Unobservable::default(),
+        }
+    }
+
+    fn guessed(guess: Pose, why: BaselineError) -> Step {
+        Step {
+            target_from_source: guess,
+            fallback: Some(why),
+            unobservable: Unobservable::default(),
+        }
+    }
+}
+
+/// A classical method running over a sequence: frames in, `target_from_source` of each step out
+/// (the learned model's streaming counterpart is `ronet_model::Odometer`).
+pub trait BaselineOdometer {
+    /// Consumes the next frame; returns the step from the previous frame (None for the first frame).
+    fn push(&mut self, frame: RadarFrame) -> Option<Step>;
+}
+
+/// A registration function: (source, its velocity, target, its velocity, guess, seconds between
+/// the two scans) → target_from_source; called only with at least 3 points on each side.
+type RegisterFn<'a> = dyn Fn(
+        &Cloud,
+        Option<&Vector3<f64>>,
+        &Cloud,
+        Option<&Vector3<f64>>,
+        &Pose,
+        f64,
+    ) -> Result<Solution, BaselineError>
+    + 'a;
+
+/// Frame-to-frame registration with a constant-velocity initial guess (and, for the Doppler
+/// methods, each frame's ego velocity).
+struct FrameToFrame<'a> {
+    register: Box<RegisterFn<'a>>,
+    velocity_config: Option<doppler::VelocityConfig>,
+    previous: Option<RadarFrame>,
+    previous_velocity: Option<Vector3<f64>>,
+    /// The last registered step and the seconds it took (None before the first).
+    last_step: Pose,
+    last_dt: Option<f64>,
+    frames: u64,
+}
+
+impl<'a> FrameToFrame<'a> {
+    fn new(
+        register: Box<RegisterFn<'a>>,
+        velocity_config: Option<doppler::VelocityConfig>,
+    ) -> Self {
+        FrameToFrame {
+            register,
+            velocity_config,
+            previous: None,
+            previous_velocity: None,
+            last_step: Pose::identity(),
+            last_dt: None,
+            frames: 0,
+        }
+    }
+}
+
+impl BaselineOdometer for FrameToFrame<'_> {
+    fn push(&mut self, frame: RadarFrame) -> Option<Step> {
+        let velocity = match (&self.velocity_config, &frame.radial_velocity) {
+            (Some(cfg), Some(v_r)) => {
+                Some(ego_velocity(&frame.cloud.points, v_r, cfg, self.frames))
+            }
+            _ => None,
+        };
+        self.frames += 1;
+        let velocity_ok = velocity.as_ref().and_then(|v| v.as_ref().ok()).copied();
+        let previous_velocity = std::mem::replace(&mut self.previous_velocity, velocity_ok);
+        let previous = self.previous.replace(frame)?;
+        let current = self.previous.as_ref().expect("just stored");
+        let dt = current.time_s - previous.time_s;
+        let guess = match self.last_dt {
+            Some(last_dt) => scale_step(&self.last_step, dt / last_dt),
+            None => self.last_step,
+        };
+        let (source, target) = (&previous.cloud, &current.cloud);
+        let result = if source.len() < 3 || target.len() < 3 {
+            Err(BaselineError::TooFewPoints {
+                source_points: source.len(),
+                target_points: target.len(),
+                needed: 3,
+            })
+        } else if let Some(Err(e)) = velocity {
+            Err(e)
+        } else {
+            (self.register)(
+                source,
+                previous_velocity.as_ref(),
+                target,
+                velocity_ok.as_ref(),
+                &guess,
+                dt,
+            )
+        };
+        Some(match result.and_then(|s| check_step(&s.pose).map(|()| s)) {
+            Ok(s) => {
+                self.last_step = s.pose;
+                self.last_dt = Some(dt);
+                Step::registered(s)
+            }
+            Err(e) => Step::guessed(guess, e),
+        })
+    }
+}
+
+struct KissOdometer(Kiss);
+
+impl BaselineOdometer for KissOdometer {
+    fn push(&mut self, frame: RadarFrame) -> Option<Step> {
+        kiss_step(&mut self.0, &frame.cloud, frame.time_s, None)
+    }
+}
+
+/// One frame through KISS (guided by a Doppler step where given); a frame that cannot be
+/// registered keeps the prediction.
+fn kiss_step(
+    kiss: &mut Kiss,
+    cloud: &Cloud,
+    time_s: f64,
+    doppler: Option<&kiss::DopplerStep>,
+) -> Option<Step> {
+    let n = cloud.len();
+    let result = if n < 3 {
+        Err(BaselineError::TooFewPoints {
+            source_points: n,
+            target_points: n,
+            needed: 3,
+        })
+    } else {
+        kiss.push_guided(cloud, time_s, doppler)
+    };
+    match result {
+        Ok(step) => step.map(Step::registered),
+        Err(e) => kiss
+            .push_prediction(cloud, time_s, doppler)
+            .map(|guess| Step::guessed(guess, e)),
+    }
+}
+
+/// KISS with the Doppler ego velocity: moving points dropped by their radial velocity, the step's
+/// translation from the two frames' velocities as the prediction and as a term of the registration
+/// (weighted by the velocities' information, relative to the position noise), the adaptive
+/// threshold floored at the position noise. A frame without a velocity estimate is plain KISS.
+struct KissDopplerOdometer<'a> {
+    kiss: Kiss,
+    cfg: &'a KissDopplerConfig,
+    previous: Option<FrameVelocity>,
+    frames: u64,
+}
+
+impl BaselineOdometer for KissDopplerOdometer<'_> {
+    fn push(&mut self, frame: RadarFrame) -> Option<Step> {
+        let cfg = self.cfg;
+        let velocity = frame
+            .radial_velocity
+            .as_ref()
+            .filter(|v_r| frame.cloud.len() >= 3 && v_r.len() == frame.cloud.len())
+            .and_then(|v_r| {
+                let v = ego_velocity(&frame.cloud.points, v_r, &cfg.velocity, self.frames).ok()?;
+                let (kept, information) = kiss::static_points(&frame.cloud.points, v_r, &v, cfg);
+                let current = FrameVelocity {
+                    velocity: v,
+                    information,
+                    time_s: frame.time_s,
+                };
+                Some((Cloud::new(kept), current))
+            });
+        self.frames += 1;
+        let (cloud, doppler) = match velocity {
+            Some((kept, current)) => {
+                let rotation = self
+                    .kiss
+                    .predicted_step(frame.time_s)
+                    .fixed_view::<3, 3>(0, 0)
+                    .into_owned();
+                let doppler = self
+                    .previous
+                    .replace(current)
+                    .and_then(|p| kiss::doppler_step_between(&p, &current, &rotation, cfg));
+                let cloud = if kept.len() >= 3 { kept } else { frame.cloud };
+                (cloud, doppler)
+            }
+            None => {
+                self.previous = None;
+                (frame.cloud, None)
+            }
+        };
+        kiss_step(&mut self.kiss, &cloud, frame.time_s, doppler.as_ref())
+    }
+}
+
+/// A predictor: the same step every frame.
+struct Repeat {
+    step: Pose,
+    started: bool,
+}
+
+impl BaselineOdometer for Repeat {
+    fn push(&mut self, _frame: RadarFrame) -> Option<Step> {
+        std::mem::replace(&mut self.started, true).then(|| Step::predicted(self.step))
+    }
+}
+
+/// A fresh odometer for one sequence.
+///
+/// # Panics
+/// For `constant-velocity` without `cfg.mean_step` (the runner fills it in or refuses first).
+pub fn odometer<'a>(method: Method, cfg: &'a BaselineConfig) -> Box<dyn BaselineOdometer + 'a> {
+    fn geometric<'a>(
+        f: impl Fn(&Cloud, &Cloud, &Pose) -> Result<Solution, BaselineError> + 'a,
+    ) -> FrameToFrame<'a> {
+        let step: Box<RegisterFn<'a>> = Box::new(move |s, _, t, _, g, _| f(s, t, g));
+        FrameToFrame::new(step, None)
+    }
+    match method {
+        Method::IcpPo2po => Box::new(geometric(move |s, t, g| {
+            icp_point_to_point(s, t, g, &cfg.icp_po2po)
+        })),
+        Method::IcpPo2pl => Box::new(geometric(move |s, t, g| {
+            icp_point_to_plane(s, t, g, &cfg.icp_po2pl)
+        })),
+        Method::Gicp => Box::new(geometric(move |s, t, g| gicp(s, t, g, &cfg.gicp))),
+        Method::Ndt => Box::new(geometric(move |s, t, g| ndt(s, t, g, &cfg.ndt))),
+        Method::Kiss => Box::new(KissOdometer(Kiss::new(cfg.kiss.clone()))),
+        Method::KissDoppler => Box::new(KissDopplerOdometer {
+            kiss: Kiss::new(cfg.kiss_doppler.kiss.clone()),
+            cfg: &cfg.kiss_doppler,
+            previous: None,
+            frames: 0,
+        }),
+        Method::ZeroMotion => Box::new(Repeat {
+            step: Pose::identity(),
+            started: false,
+        }),
+        Method::ConstantVelocity => Box::new(Repeat {
+            step: cfg
+                .mean_step
+                .expect("constant-velocity needs the mean training step"),
+            started: false,
+        }),
+        Method::Doppler | Method::DopplerIcp => {
+            let velocity = if method == Method::Doppler {
+                cfg.doppler.velocity.clone()
+            } else {
+                cfg.doppler_icp.velocity.clone()
+            };
+            let step: Box<RegisterFn<'a>> = Box::new(move |s, vs, t, vt, g, dt| {
+                let (Some(vs), Some(vt)) = (vs, vt) else {
+                    return Err(BaselineError::TooFewCorrespondences {
+                        found: 0,
+                        needed: 3,
+                    });
+                };
+                if method == Method::Doppler {
+                    doppler_step(s, t, vs, vt, g, dt, &cfg.doppler)
+                } else {
+                    doppler_icp_step(s, t, vs, vt, g, dt, &cfg.doppler_icp)
+                }
+            });
+            Box::new(FrameToFrame::new(step, Some(velocity)))
+        }
+    }
+}
