@@ -6,7 +6,7 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 use super::profile::Profile;
-use super::world::Route;
+use super::route::Route;
 use crate::geometry::{Pose, pose_from_ypr};
 
 /// Radar height above the ground (m); VoD's radar sits in the front bumper.

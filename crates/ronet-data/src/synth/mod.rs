@@ -9,7 +9,9 @@
 
 pub mod ego;
 pub mod profile;
+pub mod route;
 pub mod sensor;
+pub mod shape;
 pub mod world;
 
 use std::path::{Path, PathBuf};

@@ -8,7 +8,8 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal, Poisson};
 
 use super::profile::Profile;
-use super::world::{Placed, Shape, World};
+use super::shape::Shape;
+use super::world::{Placed, World};
 use crate::geometry::{Pose, inverse};
 
 /// Half-width of the radar's elevation beam (deg): surfaces outside it are not illuminated.
