@@ -155,11 +155,24 @@ pub fn compare(
     fixture: &Fixture,
     device: &Device,
 ) -> Result<Vec<Comparison>, ParityError> {
-    let f = fixture;
     let mut out = Vec::new();
+    compare_frame_modules(model, fixture, device, &mut out)?;
+    compare_cam(model, fixture, device, &mut out)?;
+    compare_propagation_and_heads(model, fixture, device, &mut out)?;
+    compare_clip_window(model, fixture, device, &mut out)?;
+    compare_outputs(model, fixture, device, &mut out)?;
+    Ok(out)
+}
+
+/// The backbone and LCM of each frame.
+fn compare_frame_modules(
+    model: &CaoRonet,
+    f: &Fixture,
+    device: &Device,
+    out: &mut Vec<Comparison>,
+) -> Result<(), ParityError> {
     let (pc1, pc2) = (f.points("pc1", device)?, f.points("pc2", device)?);
     let (ft1, ft2) = (f.points("ft1", device)?, f.points("ft2", device)?);
-
     for (call, xyz, ft) in [(0, &pc1, &ft1), (1, &pc2, &ft2)] {
         let ours = model.backbone.forward(xyz.clone(), ft.clone());
         let theirs = f.points(&format!("acts_a/mse_layer.call{call}.out0"), device)?;
@@ -190,6 +203,16 @@ pub fn compare(
         }
     }
 
+    Ok(())
+}
+
+/// CAM at both scales: registration and aggregation.
+fn compare_cam(
+    model: &CaoRonet,
+    f: &Fixture,
+    device: &Device,
+    out: &mut Vec<Comparison>,
+) -> Result<(), ParityError> {
     let input = |k: usize| f.points(&format!("acts_a/fc_layer.call0.in{k}"), device);
     let scales = [
         (&model.registration_dense, &model.aggregation_dense, 0),
@@ -218,6 +241,16 @@ pub fn compare(
         f.points("acts_a/fc_layer.call0.out0", device)?,
     ));
 
+    Ok(())
+}
+
+/// The propagation and the heads, each on the fixture's inputs.
+fn compare_propagation_and_heads(
+    model: &CaoRonet,
+    f: &Fixture,
+    device: &Device,
+    out: &mut Vec<Comparison>,
+) -> Result<(), ParityError> {
     if let Some(prop) = &model.propagation {
         let xyz = f.points("acts_a/mse_layer2.call0.in0", device)?;
         let features = f.points("acts_a/mse_layer2.call0.in1", device)?;
@@ -250,6 +283,16 @@ pub fn compare(
         f.tensor::<2>("out_a.odm_t", device)?,
     ));
 
+    Ok(())
+}
+
+/// COM on the fixture's windows of 2 to 5 states.
+fn compare_clip_window(
+    model: &CaoRonet,
+    f: &Fixture,
+    device: &Device,
+    out: &mut Vec<Comparison>,
+) -> Result<(), ParityError> {
     for j in 1..5 {
         let window = f.tensor::<3>(&format!("acts_clip/call{j}/attn.0.call0.in0"), device)?;
         let theirs = f.tensor::<3>(&format!("acts_clip/call{j}/attn.4.call0.out0"), device)?;
@@ -264,6 +307,18 @@ pub fn compare(
         ));
     }
 
+    Ok(())
+}
+
+/// The whole network: the pair, and the clip with history.
+fn compare_outputs(
+    model: &CaoRonet,
+    f: &Fixture,
+    device: &Device,
+    out: &mut Vec<Comparison>,
+) -> Result<(), ParityError> {
+    let (pc1, pc2) = (f.points("pc1", device)?, f.points("pc2", device)?);
+    let (ft1, ft2) = (f.points("ft1", device)?, f.points("ft2", device)?);
     let ones = |b: usize, n: usize| Tensor::<2>::ones([b, n], device);
     let n = pc1.dims()[1];
     let pair = PairBatch {
@@ -300,7 +355,7 @@ pub fn compare(
             f.tensor::<2>(&format!("clip/call{j}.odm_t"), device)?,
         ));
     }
-    Ok(out)
+    Ok(())
 }
 
 /// [`CaoRonet::forward_clips`] on the fixture's clip with its pairs encoded one at a time, as the
