@@ -156,11 +156,21 @@ pub fn compare(
     device: &Device,
 ) -> Result<Vec<Comparison>, ParityError> {
     let mut out = Vec::new();
-    compare_frame_modules(model, fixture, device, &mut out)?;
+    let pair = [
+        (
+            fixture.points("pc1", device)?,
+            fixture.points("ft1", device)?,
+        ),
+        (
+            fixture.points("pc2", device)?,
+            fixture.points("ft2", device)?,
+        ),
+    ];
+    compare_frame_modules(model, fixture, device, &pair, &mut out)?;
     compare_cam(model, fixture, device, &mut out)?;
     compare_propagation_and_heads(model, fixture, device, &mut out)?;
     compare_clip_window(model, fixture, device, &mut out)?;
-    compare_outputs(model, fixture, device, &mut out)?;
+    compare_outputs(model, fixture, device, pair, &mut out)?;
     Ok(out)
 }
 
@@ -169,11 +179,11 @@ fn compare_frame_modules(
     model: &CaoRonet,
     f: &Fixture,
     device: &Device,
+    pair: &[(Tensor<3>, Tensor<3>); 2],
     out: &mut Vec<Comparison>,
 ) -> Result<(), ParityError> {
-    let (pc1, pc2) = (f.points("pc1", device)?, f.points("pc2", device)?);
-    let (ft1, ft2) = (f.points("ft1", device)?, f.points("ft2", device)?);
-    for (call, xyz, ft) in [(0, &pc1, &ft1), (1, &pc2, &ft2)] {
+    let [(pc1, ft1), (pc2, ft2)] = pair;
+    for (call, xyz, ft) in [(0, pc1, ft1), (1, pc2, ft2)] {
         let ours = model.backbone.forward(xyz.clone(), ft.clone());
         let theirs = f.points(&format!("acts_a/mse_layer.call{call}.out0"), device)?;
         out.push(Comparison::of(
@@ -184,7 +194,7 @@ fn compare_frame_modules(
     }
 
     if let Some(lcm) = &model.completion {
-        for (call, xyz) in [(0, &pc1), (1, &pc2)] {
+        for (call, xyz) in [(0, pc1), (1, pc2)] {
             let features = f.tensor::<3>(&format!("acts_a/encoder.call{call}.in0"), device)?;
             let n = features.dims()[1];
             let (new_xyz, new_f) = lcm.forward(xyz.clone(), features);
@@ -315,10 +325,10 @@ fn compare_outputs(
     model: &CaoRonet,
     f: &Fixture,
     device: &Device,
+    pair: [(Tensor<3>, Tensor<3>); 2],
     out: &mut Vec<Comparison>,
 ) -> Result<(), ParityError> {
-    let (pc1, pc2) = (f.points("pc1", device)?, f.points("pc2", device)?);
-    let (ft1, ft2) = (f.points("ft1", device)?, f.points("ft2", device)?);
+    let [(pc1, ft1), (pc2, ft2)] = pair;
     let ones = |b: usize, n: usize| Tensor::<2>::ones([b, n], device);
     let n = pc1.dims()[1];
     let pair = PairBatch {
