@@ -1,0 +1,77 @@
+//! Fusion metadata: the output shapes and dtypes of the ops, known before the kernels run.
+
+use burn::backend::fusion::custom::TensorSpec;
+use burn::tensor::Shape;
+
+use super::INDEX_DTYPE;
+
+pub(crate) fn fps_meta(points: &TensorSpec, m: &usize) -> TensorSpec {
+    TensorSpec::new(Shape::new([points.shape[0], *m]), INDEX_DTYPE)
+}
+
+pub(crate) fn knn_meta(
+    _points: &TensorSpec,
+    queries: &TensorSpec,
+    k: &usize,
+    _exclude_self: &bool,
+) -> TensorSpec {
+    TensorSpec::new(
+        Shape::new([queries.shape[0], queries.shape[1], *k]),
+        INDEX_DTYPE,
+    )
+}
+
+pub(crate) fn ball_query_meta(
+    _points: &TensorSpec,
+    queries: &TensorSpec,
+    _radius: &f32,
+    k: &usize,
+    _first_in_order: &bool,
+) -> TensorSpec {
+    TensorSpec::new(
+        Shape::new([queries.shape[0], queries.shape[1], *k]),
+        INDEX_DTYPE,
+    )
+}
+
+pub(crate) fn conv_backward_meta(
+    x: &TensorSpec,
+    weight: &TensorSpec,
+    bias: &TensorSpec,
+    _grad_out: &TensorSpec,
+) -> (TensorSpec, TensorSpec, TensorSpec) {
+    (x.clone(), weight.clone(), bias.clone())
+}
+
+#[allow(clippy::too_many_arguments, clippy::type_complexity)]
+pub(crate) fn scan_backward_meta(
+    u: &TensorSpec,
+    delta: &TensorSpec,
+    delta_bias: &TensorSpec,
+    a: &TensorSpec,
+    b: &TensorSpec,
+    c: &TensorSpec,
+    d: &TensorSpec,
+    z: &TensorSpec,
+    _grad_out: &TensorSpec,
+) -> (
+    TensorSpec,
+    TensorSpec,
+    TensorSpec,
+    TensorSpec,
+    TensorSpec,
+    TensorSpec,
+    TensorSpec,
+    TensorSpec,
+) {
+    (
+        u.clone(),
+        delta.clone(),
+        delta_bias.clone(),
+        a.clone(),
+        b.clone(),
+        c.clone(),
+        d.clone(),
+        z.clone(),
+    )
+}
