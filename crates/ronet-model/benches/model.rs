@@ -35,9 +35,12 @@ fn sync<const D: usize>(t: Tensor<D>) -> f32 {
     t.sum().into_scalar::<f32>()
 }
 
+/// Device name and device of every CPU backend measured.
+type Backends = [(&'static str, Device); 2];
+
 fn main() {
     let quick = std::env::var_os("RONET_BENCH_QUICK").is_some();
-    let reps = |full: usize| if quick { 3.min(full) } else { full };
+    let reps = move |full: usize| if quick { 3.min(full) } else { full };
     #[allow(deprecated)]
     let backends = [("flex", Device::flex()), ("ndarray", Device::ndarray())];
 
@@ -46,11 +49,36 @@ fn main() {
         rayon::current_num_threads()
     );
     println!("| measurement | flex | ndarray |\n|---|---:|---:|");
+    let paper_flex = forward_rows(&backends, &reps);
+    training_row(&backends, &reps);
+    let ratio_flex = scan_row(&backends, &reps);
+    let matmul_flex = matmul_row(&backends, &reps);
+    let summary = Summary::of(&ModelConfig::paper().init(&Device::flex()));
+    let secs = paper_flex.as_secs_f64();
+    println!(
+        "\n`paper` forward on flex: {:.3} s per pair; nominal {:.1} GFLOP → {:.0} GFLOP/s effective, \
+         executed {:.1} GFLOP → {:.0} GFLOP/s achieved; 1024³ matmul {:.0} GFLOP/s",
+        secs,
+        summary.nominal_flops() / 1e9,
+        summary.nominal_flops() / 1e9 / secs,
+        summary.executed_flops() / 1e9,
+        summary.executed_flops() / 1e9 / secs,
+        matmul_flex
+    );
+    println!(
+        "targets: paper forward <= 1.0 s ({}), custom scan >= 5x the naive loop on flex ({})",
+        if secs <= 1.0 { "met" } else { "NOT met" },
+        if ratio_flex >= 5.0 { "met" } else { "NOT met" }
+    );
+}
+
+/// Forward per pair of each preset; returns `paper`'s time on flex.
+fn forward_rows(backends: &Backends, reps: &dyn Fn(usize) -> usize) -> Duration {
     let mut paper_flex = Duration::ZERO;
     for preset in ["paper", "small", "tiny"] {
         let config = ModelConfig::preset(preset).unwrap();
         let mut cells = Vec::new();
-        for (name, device) in &backends {
+        for (name, device) in backends {
             let model = config.init(device);
             let batch = pairs(&config, 1, device);
             let runs = match preset {
@@ -70,9 +98,13 @@ fn main() {
         );
     }
 
-    // Training step of `small`: 4 clips of 5 pairs, forward + backward + Adam.
+    paper_flex
+}
+
+/// Training step of `small`: 4 clips of 5 pairs, forward + backward + Adam.
+fn training_row(backends: &Backends, reps: &dyn Fn(usize) -> usize) {
     let mut cells = Vec::new();
-    for (_, device) in &backends {
+    for (_, device) in backends {
         let device = device.clone().autodiff();
         let config = ModelConfig::small();
         let mut model = config.init(&device);
@@ -92,12 +124,15 @@ fn main() {
         "| training step, `small`, 4 clips × 5 pairs | {} | {} |",
         cells[0], cells[1]
     );
+}
 
-    // Scan: custom op vs the naive per-step loop, forward + backward, CAM-like shape.
+/// Scan: custom op vs the naive per-step loop, forward + backward, CAM-like shape; returns the
+/// ratio on flex.
+fn scan_row(backends: &Backends, reps: &dyn Fn(usize) -> usize) -> f64 {
     let (s, l, e, n) = (64, 24, 256, 16);
     let mut cells = Vec::new();
     let mut ratio_flex = 0.0;
-    for (name, device) in &backends {
+    for (name, device) in backends {
         let device = device.clone().autodiff();
         let rand3 = |shape: [usize; 3], lo: f64, hi: f64| {
             Tensor::<3>::random(shape, Distribution::Uniform(lo, hi), &device)
@@ -142,11 +177,15 @@ fn main() {
         cells[0], cells[1]
     );
 
-    // Matmul rate in the same process.
+    ratio_flex
+}
+
+/// Matmul rate in the same process; returns flex's GFLOP/s.
+fn matmul_row(backends: &Backends, reps: &dyn Fn(usize) -> usize) -> f64 {
     let mut cells = Vec::new();
     let mut matmul_flex = 0.0;
     let size = 1024;
-    for (name, device) in &backends {
+    for (name, device) in backends {
         let x = Tensor::<2>::random([size, size], Distribution::Default, device);
         let y = Tensor::<2>::random([size, size], Distribution::Default, device);
         let t = time(reps(15), || sync(x.clone().matmul(y.clone())));
@@ -158,21 +197,5 @@ fn main() {
     }
     println!("| matmul {size}³ | {} | {} |", cells[0], cells[1]);
 
-    let summary = Summary::of(&ModelConfig::paper().init(&Device::flex()));
-    let secs = paper_flex.as_secs_f64();
-    println!(
-        "\n`paper` forward on flex: {:.3} s per pair; nominal {:.1} GFLOP → {:.0} GFLOP/s effective, \
-         executed {:.1} GFLOP → {:.0} GFLOP/s achieved; 1024³ matmul {:.0} GFLOP/s",
-        secs,
-        summary.nominal_flops() / 1e9,
-        summary.nominal_flops() / 1e9 / secs,
-        summary.executed_flops() / 1e9,
-        summary.executed_flops() / 1e9 / secs,
-        matmul_flex
-    );
-    println!(
-        "targets: paper forward <= 1.0 s ({}), custom scan >= 5x the naive loop on flex ({})",
-        if secs <= 1.0 { "met" } else { "NOT met" },
-        if ratio_flex >= 5.0 { "met" } else { "NOT met" }
-    );
+    matmul_flex
 }
