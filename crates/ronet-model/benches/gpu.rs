@@ -73,11 +73,24 @@ fn devices() -> Vec<(&'static str, Device)> {
     devices
 }
 
+type Case<'a> = (&'a str, Box<dyn Fn(&Device) -> Duration + 'a>);
+
 fn main() {
     let quick = std::env::var_os("RONET_BENCH_QUICK").is_some();
-    let reps = |full: usize| if quick { 3.min(full) } else { full };
+    let reps = move |full: usize| if quick { 3.min(full) } else { full };
     let devices = devices();
     let names: Vec<&str> = devices.iter().map(|d| d.0).collect();
+    print_header(&names);
+    for (label, run) in &op_cases(&reps) {
+        let times: Vec<Duration> = devices.iter().map(|(_, d)| run(d)).collect();
+        print_row(label, &times);
+    }
+    if std::env::var_os("RONET_BENCH_NETWORK").is_some() {
+        network_rows(&devices, &reps);
+    }
+}
+
+fn print_header(names: &[&str]) {
     println!(
         "## ronet-model custom ops: {} ({} CPU threads)\n",
         names.join(" vs "),
@@ -96,15 +109,17 @@ fn main() {
         "|---|{}",
         "---:|".repeat(names.len() + usize::from(names.len() == 2))
     );
+}
 
+/// Each custom op at the sizes the network runs it.
+fn op_cases<'a>(reps: &'a dyn Fn(usize) -> usize) -> Vec<Case<'a>> {
     // 16 pairs = 32 frames of 320 points; the backbone's first scale: 256 queries, k = 32.
     let (frames, n, m, k) = (32, 320, 256, 32);
-    type Case<'a> = (&'a str, Box<dyn Fn(&Device) -> Duration + 'a>);
     let scan = (1024, 24, 512, 16);
-    let cases: Vec<Case> = vec![
+    vec![
         (
             "FPS [32, 320] → 256",
-            Box::new(|d: &Device| {
+            Box::new(move |d: &Device| {
                 time(
                     reps(15),
                     || uniform([frames, n, 3], -40.0, 40.0, d),
@@ -114,7 +129,7 @@ fn main() {
         ),
         (
             "ball query [32, 320], 256 queries, r 4 m, k 32",
-            Box::new(|d: &Device| {
+            Box::new(move |d: &Device| {
                 time(
                     reps(15),
                     || {
@@ -127,7 +142,7 @@ fn main() {
         ),
         (
             "kNN [32, 320], 320 queries, k 8",
-            Box::new(|d: &Device| {
+            Box::new(move |d: &Device| {
                 time(
                     reps(15),
                     || uniform([frames, n, 3], -40.0, 40.0, d),
@@ -137,7 +152,7 @@ fn main() {
         ),
         (
             "selective scan fwd [1024, 24, 512], N 16",
-            Box::new(|d: &Device| {
+            Box::new(move |d: &Device| {
                 time(
                     reps(7),
                     || scan_input(d, scan),
@@ -147,7 +162,7 @@ fn main() {
         ),
         (
             "selective scan fwd + bwd [1024, 24, 512], N 16",
-            Box::new(|d: &Device| {
+            Box::new(move |d: &Device| {
                 let d = d.clone().autodiff();
                 time(
                     reps(5),
@@ -168,7 +183,7 @@ fn main() {
         ),
         (
             "causal conv + SiLU fwd [1024, 24, 512], K 4",
-            Box::new(|d: &Device| {
+            Box::new(move |d: &Device| {
                 time(
                     reps(7),
                     || {
@@ -182,55 +197,52 @@ fn main() {
                 )
             }),
         ),
-    ];
-    for (label, run) in &cases {
-        let times: Vec<Duration> = devices.iter().map(|(_, d)| run(d)).collect();
-        print_row(label, &times);
-    }
+    ]
+}
 
-    if std::env::var_os("RONET_BENCH_NETWORK").is_some() {
-        let config = ModelConfig::paper();
-        for batch in [1, 16] {
-            let times: Vec<Duration> = devices
-                .iter()
-                .map(|(_, d)| {
-                    let model = config.init(d);
-                    let input = pairs(&config, batch, d);
-                    time(
-                        reps(5),
-                        || (),
-                        |_| floats(model.forward_clips(&input, 1).translation),
-                    )
-                })
-                .collect();
-            print_row(&format!("`paper` forward, batch {batch}"), &times);
-            let times: Vec<Duration> = devices
-                .iter()
-                .map(|(_, d)| {
-                    let d = d.clone().autodiff();
-                    let mut model = config.init(&d);
-                    let input = pairs(&config, batch, &d);
-                    let targets = PoseTargets::from_poses(
-                        &vec![ronet_data::geometry::Pose::identity(); batch],
-                        &d,
-                    );
-                    let mut optim = AdamConfig::new().init();
-                    time(
-                        reps(3),
-                        || (),
-                        |_| {
-                            let out = model.forward_clips(&input, 1);
-                            let loss = model.loss(&out, &targets, TranslationNorm::L2).total;
-                            let value = loss.clone().into_scalar::<f32>();
-                            let grads = GradientsParams::from_grads(loss.backward(), &model);
-                            model = optim.step(1e-4, model.clone(), grads);
-                            value
-                        },
-                    )
-                })
-                .collect();
-            print_row(&format!("`paper` training step, batch {batch}"), &times);
-        }
+/// The `paper` network's forward and training step, batch 1 and 16 (`RONET_BENCH_NETWORK`).
+fn network_rows(devices: &[(&str, Device)], reps: &dyn Fn(usize) -> usize) {
+    let config = ModelConfig::paper();
+    for batch in [1, 16] {
+        let times: Vec<Duration> = devices
+            .iter()
+            .map(|(_, d)| {
+                let model = config.init(d);
+                let input = pairs(&config, batch, d);
+                time(
+                    reps(5),
+                    || (),
+                    |_| floats(model.forward_clips(&input, 1).translation),
+                )
+            })
+            .collect();
+        print_row(&format!("`paper` forward, batch {batch}"), &times);
+        let times: Vec<Duration> = devices
+            .iter()
+            .map(|(_, d)| {
+                let d = d.clone().autodiff();
+                let mut model = config.init(&d);
+                let input = pairs(&config, batch, &d);
+                let targets = PoseTargets::from_poses(
+                    &vec![ronet_data::geometry::Pose::identity(); batch],
+                    &d,
+                );
+                let mut optim = AdamConfig::new().init();
+                time(
+                    reps(3),
+                    || (),
+                    |_| {
+                        let out = model.forward_clips(&input, 1);
+                        let loss = model.loss(&out, &targets, TranslationNorm::L2).total;
+                        let value = loss.clone().into_scalar::<f32>();
+                        let grads = GradientsParams::from_grads(loss.backward(), &model);
+                        model = optim.step(1e-4, model.clone(), grads);
+                        value
+                    },
+                )
+            })
+            .collect();
+        print_row(&format!("`paper` training step, batch {batch}"), &times);
     }
 }
 
