@@ -13,11 +13,25 @@
 
 use burn::nn::{LayerNorm, LayerNormConfig};
 use burn::prelude::*;
+use serde::{Deserialize, Serialize};
 
 use super::layers::PointMlp;
-use super::mamba::{Mamba, MambaConfig};
-use crate::config::{AggregationConfig, CodeQuirks, NormKind};
+use super::mamba::{Mamba, MambaConfig, MambaSizes};
+use crate::config::{CodeQuirks, NormKind};
 use crate::ops::{gather_groups, knn, knn_excluding_self};
+
+/// CAM correlation aggregation (docs/architecture.md §3.6).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AggregationConfig {
+    /// `false` = aggregation off (Tab. B4): the registration embeddings go on unchanged.
+    pub enabled: bool,
+    /// Self-neighbours K (the sequence is 3K long).
+    pub k: usize,
+    pub mamba: MambaSizes,
+    /// ε of the inverse-distance weights `1 / (d + ε)`, in metres.
+    pub weight_eps_m: f32,
+}
 
 #[derive(Module, Debug)]
 pub struct Aggregation {

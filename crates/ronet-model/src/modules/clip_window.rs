@@ -11,9 +11,50 @@
 use burn::nn::attention::{MhaInput, MultiHeadAttention, MultiHeadAttentionConfig};
 use burn::nn::{Gelu, LayerNorm, LayerNormConfig, Linear, LinearConfig};
 use burn::prelude::*;
+use serde::{Deserialize, Serialize};
 
-use super::mamba::{Mamba, MambaConfig};
-use crate::config::{ClipWindowConfig, ClipWindowMode};
+use super::mamba::{Mamba, MambaConfig, MambaSizes};
+
+/// How COM relates the current state to the window.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ClipWindowMode {
+    /// No optimisation: `ĝ_t = g_t` (ablation A1–A3).
+    Off,
+    /// Forward-in-time SSM only (Tab. C2).
+    Unidirectional,
+    /// Forward + reversed SSM with shared weights (the paper, Tab. C4).
+    Bidirectional,
+    /// The current state attends to the window (Tab. C1).
+    CrossAttention,
+}
+
+/// Which states the window holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WindowKind {
+    /// Reset every L frames from the sequence start (the paper).
+    Clip,
+    /// The last L states, reset only at a new sequence (Tab. C3).
+    Sliding,
+}
+
+/// COM, the clip-window optimiser (docs/architecture.md §3.9).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClipWindowConfig {
+    pub mode: ClipWindowMode,
+    pub window: WindowKind,
+    /// Window length L (also the training clip length).
+    pub length: usize,
+    /// Blocks I.
+    pub blocks: usize,
+    pub mamba: MambaSizes,
+    /// Feed-forward width as a multiple of the state size.
+    pub ffn_ratio: usize,
+    /// Heads of the cross-attention variant.
+    pub attention_heads: usize,
+}
 
 #[derive(Module, Debug)]
 pub struct FeedForward {

@@ -10,13 +10,28 @@
 use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig};
 use burn::prelude::*;
 use burn::tensor::activation::softmax;
+use serde::{Deserialize, Serialize};
 
 use super::layers::{Activation, Mlp};
-use crate::config::{CodeQuirks, Grouping, LocalCompletionConfig};
+use crate::config::{CodeQuirks, Grouping};
 use crate::ops::{
     ball_query, farthest_point_sample, farthest_point_sample_skipping_origin, gather_groups,
     gather_points,
 };
+
+/// LCM, local completion (docs/architecture.md §3.2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LocalCompletionConfig {
+    /// `false` = LCM off (ablation A1/A6): Q is the N raw points.
+    pub enabled: bool,
+    /// Anchors M (FPS from the N points).
+    pub anchors: usize,
+    pub radius_m: f32,
+    pub k: usize,
+    /// Paper: `Δf = MLP(f − f̄)`; `false` = the authors' code, `Δf = f̄ − f` (no MLP).
+    pub feature_mlp: bool,
+}
 
 #[derive(Module, Debug)]
 pub struct LocalCompletion {

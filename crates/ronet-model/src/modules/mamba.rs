@@ -15,10 +15,19 @@ use burn::module::Param;
 use burn::nn::{Linear, LinearConfig};
 use burn::prelude::*;
 use burn::tensor::Distribution;
+use serde::{Deserialize, Serialize};
 
 use super::layers::linear_rows;
-use crate::config::MambaSizes;
 use crate::ops::{ScanInput, causal_conv_silu, selective_scan};
+
+/// Mamba sizes; `d_model` comes from where the block sits.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MambaSizes {
+    pub d_state: usize,
+    pub d_conv: usize,
+    pub expand: usize,
+}
 
 /// Sizes of one Mamba block.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -3,9 +3,23 @@
 
 use burn::nn::{Initializer, LinearConfig};
 use burn::prelude::*;
+use serde::{Deserialize, Serialize};
 
 use super::layers::{Activation, Mlp};
-use crate::config::PoseHeadConfig;
+
+/// Pose heads (docs/architecture.md §3.10).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoseHeadConfig {
+    /// Hidden widths shared by the quaternion and the translation head.
+    pub hidden: Vec<usize>,
+    /// `0` (the paper and the authors' code): `q = normalise(raw)`. `s > 0` (ours, off in every
+    /// preset): `q = normalise((1 + raw_w, s·raw_x, s·raw_y, s·raw_z))`, a rotation that starts at the
+    /// identity (the quaternion layer is initialised to zero) and whose axis part moves `s` times
+    /// finer per optimiser step; absent = 0.
+    #[serde(default)]
+    pub rotation_residual_scale: f64,
+}
 
 /// The code's normalisation: `q / (sqrt(Σq² + 1e-10) + 1e-10)`.
 const QUAT_EPS: f64 = 1e-10;

@@ -3,9 +3,20 @@
 //! CMFlow/RaFlow's flow-embedding stage. Off = the state is pooled from G directly.
 
 use burn::prelude::*;
+use serde::{Deserialize, Serialize};
 
-use super::set_abstraction::SetAbstraction;
-use crate::config::{Grouping, NormKind, PropagationConfig};
+use super::set_abstraction::{SetAbstraction, SetAbstractionConfig};
+use crate::config::{Grouping, NormKind};
+
+/// Propagation set abstraction over the frame-1 points (code, not in the paper;
+/// docs/architecture.md §3.7).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PropagationConfig {
+    /// `false` = the state is pooled from G directly (the paper's description).
+    pub enabled: bool,
+    pub set_abstraction: SetAbstractionConfig,
+}
 
 #[derive(Module, Debug)]
 pub struct Propagation {

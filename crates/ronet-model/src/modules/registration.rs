@@ -13,10 +13,33 @@
 
 use burn::module::Param;
 use burn::prelude::*;
+use serde::{Deserialize, Serialize};
 
 use super::layers::{Activation, Mlp};
-use crate::config::RegistrationConfig;
 use crate::ops::{gather_groups, knn};
+
+/// CAM resilience registration (docs/architecture.md §3.5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RegistrationConfig {
+    /// Neighbours in the target set.
+    pub k: usize,
+    /// Widths of the matching MLP `h` (LeakyReLU 0.1); its last width is the embedding size.
+    pub mlp: Vec<usize>,
+    /// Hidden width of the two weight nets.
+    pub weight_hidden: usize,
+    /// Feature-similarity weighting `w^f` (Tab. B "Feature"); `false` = distance matching only.
+    pub feature_matching: bool,
+}
+
+impl RegistrationConfig {
+    pub fn out_channels(&self) -> usize {
+        *self
+            .mlp
+            .last()
+            .expect("registration.mlp is validated non-empty")
+    }
+}
 
 const SIGMA_EPS: f64 = 1e-5;
 const COS_EPS: f64 = 1e-8;

@@ -8,10 +8,44 @@
 //! its 1027-wide input this removes most of the authors' 31 GFLOP.
 
 use burn::prelude::*;
+use serde::{Deserialize, Serialize};
 
 use super::layers::{PointMlp, linear_rows};
-use crate::config::{Grouping, NormKind, Scale, SetAbstractionConfig};
+use crate::config::{Grouping, NormKind};
 use crate::ops::{ball_query, gather_groups};
+
+/// Multi-scale set abstraction (PointNet++ MSG without down-sampling), docs/architecture.md §3.1
+/// and §3.7.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SetAbstractionConfig {
+    /// `(radius in m, neighbours K)` per scale.
+    pub scales: Vec<Scale>,
+    /// Widths of the per-neighbour MLP (linear + BatchNorm + ReLU), input excluded.
+    pub group_mlp: Vec<usize>,
+    /// Widths of the per-point MLP after the max over K.
+    pub point_mlp: Vec<usize>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scale {
+    pub radius_m: f32,
+    pub k: usize,
+}
+
+impl SetAbstractionConfig {
+    /// Channels per point of the output (scales concatenated).
+    pub fn out_channels(&self) -> usize {
+        let last = self
+            .point_mlp
+            .last()
+            .or(self.group_mlp.last())
+            .copied()
+            .unwrap_or(0);
+        self.scales.len() * last
+    }
+}
 
 /// One scale: ball query, grouped MLP, max over K, point MLP.
 #[derive(Module, Debug)]
