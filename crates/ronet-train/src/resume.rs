@@ -28,7 +28,7 @@ pub(crate) fn open_run(
         run.clear()?;
     }
     let (state, resume_from) = match (options.resume, run.read_state()?) {
-        (true, Some((state, dir))) => {
+        (true, Some((mut state, dir))) => {
             let recorded = with_resumable_keys(&run.read_config()?, config);
             if let Some(key) = first_difference(&recorded, config) {
                 return Err(TrainError::ResumeConfigMismatch {
@@ -36,6 +36,11 @@ pub(crate) fn open_run(
                     config: config_path.into(),
                     key,
                 });
+            }
+            let budget_s = config.training.max_minutes * 60.0;
+            if state.stopped_by_time && (budget_s == 0.0 || state.train_seconds < budget_s) {
+                // Resumed with more time: the time-stopped epoch counts as done, training goes on.
+                state.stopped_by_time = false;
             }
             (state, Some(dir))
         }

@@ -58,7 +58,14 @@ pub fn peak_rss_mib() -> Option<f64> {
     Some(kib / 1024.0)
 }
 
-fn bars(progress: bool, epochs: usize) -> (MultiProgress, ProgressBar, ProgressBar) {
+/// The progress bars: the epochs' and the steps', drawn together.
+struct Bars {
+    multi: MultiProgress,
+    epoch: ProgressBar,
+    step: ProgressBar,
+}
+
+fn bars(progress: bool, epochs: usize) -> Bars {
     let multi = MultiProgress::with_draw_target(if progress {
         ProgressDrawTarget::stderr()
     } else {
@@ -74,7 +81,11 @@ fn bars(progress: bool, epochs: usize) -> (MultiProgress, ProgressBar, ProgressB
         ProgressStyle::with_template("  step {pos}/{len} {bar:30} [{elapsed} | eta {eta}] {msg}")
             .expect("valid template"),
     );
-    (multi, epoch_bar, step_bar)
+    Bars {
+        multi,
+        epoch: epoch_bar,
+        step: step_bar,
+    }
 }
 
 /// Trains as configured; see the module docs. With `resume`, continues from `run_dir/last/`.
@@ -145,9 +156,6 @@ fn train_run(
     training.finish()
 }
 
-/// The progress bars: all of them, the epochs', the steps'.
-type Bars = (MultiProgress, ProgressBar, ProgressBar);
-
 /// A run in progress: what the phases read and advance.
 struct Training<'a> {
     config: &'a TrainConfig,
@@ -178,8 +186,8 @@ struct StepRecord {
 impl Training<'_> {
     /// The start line, the notes of the data's cuts, the plan and the input scaling, to the log and
     /// the terminal.
-    fn log_start(&mut self, resumed: bool) -> Result<()> {
-        let (t, setup, state) = (&self.config.training, &self.setup, &mut self.state);
+    fn log_start(&self, resumed: bool) -> Result<()> {
+        let (t, setup, state) = (&self.config.training, &self.setup, &self.state);
         let started_line = format!(
             "{} run: {} train clips of {} pairs from {} sequences, {} validation sequences, batch {} clips, epochs {}, backend {:?}{}",
             if resumed { "resumed" } else { "started" },
@@ -219,15 +227,9 @@ impl Training<'_> {
                 fields.join(", ")
             ))?;
         }
-        let (multi, epoch_bar, _) = &self.progress;
-        let _ = multi.println(&started_line);
-        let _ = multi.println(&plan_line);
-        epoch_bar.set_position(state.epoch as u64);
-        let budget_s = t.max_minutes * 60.0;
-        if state.stopped_by_time && (budget_s == 0.0 || state.train_seconds < budget_s) {
-            // Resumed with more time: the time-stopped epoch counts as done, training goes on.
-            state.stopped_by_time = false;
-        }
+        let _ = self.progress.multi.println(&started_line);
+        let _ = self.progress.multi.println(&plan_line);
+        self.progress.epoch.set_position(state.epoch as u64);
         Ok(())
     }
 
@@ -242,7 +244,7 @@ impl Training<'_> {
             Some(weights) => weighted_epoch_order(weights, config.seed, epoch as u64),
             None => epoch_order(self.setup.clips.len(), config.seed, epoch as u64),
         };
-        let step_bar = &self.progress.2;
+        let step_bar = &self.progress.step;
         step_bar.set_length(steps_per_epoch as u64);
         step_bar.set_position(self.state.step_in_epoch as u64);
         let epoch_started = Instant::now();
@@ -338,7 +340,7 @@ impl Training<'_> {
         state.step_in_epoch += 1;
         state.global_step += 1;
         self.steps_this_call += 1;
-        let step_bar = &self.progress.2;
+        let step_bar = &self.progress.step;
         step_bar.set_position(state.step_in_epoch as u64);
         step_bar.set_message(format!(
             "loss {:.4} (mean {:.4}) lr {:.2e} {:.2} pairs/s",
@@ -453,7 +455,11 @@ impl Training<'_> {
         self.run.write_last(&self.model, &self.optim, state)?;
         self.run.write_metrics(&state.history)?;
         self.run.log(&line)?;
-        let (multi, epoch_bar, _) = &self.progress;
+        let Bars {
+            multi,
+            epoch: epoch_bar,
+            ..
+        } = &self.progress;
         let _ = multi.println(&line);
         epoch_bar.set_position(state.epoch as u64);
         if state.stopped_by_time {
@@ -470,7 +476,11 @@ impl Training<'_> {
 
     /// The summary line, and what the run produced.
     fn finish(self) -> Result<Outcome> {
-        let (multi, epoch_bar, step_bar) = &self.progress;
+        let Bars {
+            multi,
+            epoch: epoch_bar,
+            step: step_bar,
+        } = &self.progress;
         step_bar.finish_and_clear();
         epoch_bar.finish();
         let (state, run) = (self.state, self.run);
