@@ -93,7 +93,7 @@ fn run() -> anyhow::Result<()> {
     let training_device = device.clone().autodiff();
     let model = checkpoint::load(weights, &training_device)?;
     let model_config = model.config().clone();
-    let data = Dataset::new(train, config.preprocess(&model_config))?;
+    let data = Dataset::new(train, model_config.preprocess(&config.crop))?;
     let clips = clip_refs(&data.sequences, 1, config.augment.sequence_flip);
     if clips.len() < count {
         bail!(

@@ -113,7 +113,7 @@ fn run() -> anyhow::Result<()> {
     let set = load_sequences(&config.data.root)?;
     let train = Dataset::new(
         config.data.training(&set)?,
-        config.preprocess(&model_config),
+        model_config.preprocess(&config.crop),
     )?;
     if config.training.normalize_features {
         model_config.feature_scaling = Some(feature_scaling(&train, &config)?);

@@ -53,7 +53,7 @@ fn run() -> anyhow::Result<()> {
     if chosen.is_empty() {
         bail!("{}: no sequence {sequence}", config.data.root.display());
     }
-    let data = Dataset::new(chosen, config.preprocess(&model_config))?;
+    let data = Dataset::new(chosen, model_config.preprocess(&config.crop))?;
     let device = Backend::Flex.device()?;
     let model = checkpoint::load(Path::new(weights), &device)?.valid();
 

@@ -8,7 +8,7 @@ use burn::optim::decay::WeightDecayConfig;
 use burn::optim::grad_clipping::GradientClippingConfig;
 use burn::optim::{AdamConfig, AdamWConfig, ModuleOptimizer};
 use ronet_data::ranges::Ranges;
-use ronet_data::{AugmentConfig, CropConfig, DataConfig, PreprocessConfig};
+use ronet_data::{AugmentConfig, CropConfig, DataConfig};
 use ronet_eval::Preset;
 use ronet_model::ModelConfig;
 use ronet_model::loss::TranslationNorm;
@@ -240,11 +240,6 @@ impl TrainConfig {
         let text = toml::to_string(&table).expect("a merged table serialises");
         ModelConfig::from_toml(&text, &format!("{} [model.overrides]", origin.display()))
             .map_err(|e| config_error(e.to_string()))
-    }
-
-    /// The preprocessing: the crop of `[crop]` with the model's point count and features.
-    pub fn preprocess(&self, model: &ModelConfig) -> PreprocessConfig {
-        model.preprocess(&self.crop)
     }
 
     /// The optimiser as configured: Adam with coupled weight decay, or AdamW.

@@ -29,7 +29,7 @@ pub(crate) struct Setup {
 
 pub(crate) fn setup(config: &TrainConfig, config_path: &Path) -> Result<Setup> {
     let mut model_config = config.model_config(config_path)?;
-    let preprocess = config.preprocess(&model_config);
+    let preprocess = model_config.preprocess(&config.crop);
     let set = load_sequences(&config.data.root)?.split_at_empty_frames(&preprocess)?;
     let cuts = set.cuts.iter().map(|c| c.to_string()).collect();
     let train = config.data.training(&set)?;
