@@ -16,6 +16,21 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     std::fs::rename(&tmp, path).map_err(|e| DataError::io(path, e))
 }
 
+/// Writes `text` to stdout. A reader that stopped reading (`ronet-eval … | head`, `… | grep -q`) is
+/// not an error: the command has nothing more to say to it. Every binary prints its results here,
+/// never with `print!`, which panics on a closed pipe.
+pub fn print_stdout(text: &str) -> std::io::Result<()> {
+    use std::io::Write as _;
+    let mut stdout = std::io::stdout().lock();
+    match stdout
+        .write_all(text.as_bytes())
+        .and_then(|()| stdout.flush())
+    {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        other => other,
+    }
+}
+
 /// The file inside every folder ronet writes whole: its first line names the kind of output
 /// (`ronet-eval results`, …). Only a folder marked with the same kind is ever replaced.
 pub const MARKER: &str = ".ronet-output";

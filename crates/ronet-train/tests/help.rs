@@ -86,3 +86,32 @@ fn the_checker_finds_an_option_without_text() {
     let help = "Options:\n      --out <OUT>\n      --seed <SEED>  Seed\n  -h, --help\n          Print help\n";
     assert_eq!(undocumented(help), ["--out <OUT>"]);
 }
+
+/// A reader that stops reading (`… | head`, `… | grep -q`) is not an error: a binary whose stdout is
+/// a closed pipe exits with success and no panic. (CI's `--summary --json | grep -q` failed on this.)
+#[test]
+fn a_binary_writing_into_a_closed_pipe_exits_with_success() {
+    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/synth.toml");
+    let commands: [(&str, &[&str]); 4] = [
+        ("ronet-train", &["--config", config, "--summary", "--json"]),
+        ("ronet-train", &["--config", config, "--summary"]),
+        ("ronet-model", &["config", "--preset", "paper"]),
+        ("ronet-model", &["summary", "--preset", "tiny"]),
+    ];
+    for (name, args) in commands {
+        let Some(bin) = binary(name) else { continue };
+        let (reader, writer) = std::io::pipe().unwrap();
+        drop(reader);
+        let out = Command::new(&bin)
+            .args(args)
+            .stdout(writer)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            out.status.success() && !stderr.contains("panicked"),
+            "{name} {args:?} into a closed pipe: {}\n{stderr}",
+            out.status
+        );
+    }
+}

@@ -6,6 +6,7 @@ use std::process::ExitCode;
 use anyhow::Context as _;
 use clap::{Parser, Subcommand};
 use ronet_data::PreprocessConfig;
+use ronet_data::output::print_stdout;
 use ronet_data::synth::{Profile, ProfileName, SynthOptions, generate};
 
 #[derive(Parser, Debug)]
@@ -112,16 +113,16 @@ fn run() -> anyhow::Result<()> {
                 seed,
             };
             let report = generate(&out, &options, force).context("synth failed")?;
-            println!(
-                "wrote {} frames ({} sequences, profile {}) to {} in {:.1} s ({:.0} frames/s)\n",
+            print_stdout(&format!(
+                "wrote {} frames ({} sequences, profile {}) to {} in {:.1} s ({:.0} frames/s)\n\n",
                 report.frames,
                 sequences,
                 profile.name(),
                 report.out.display(),
                 report.seconds,
                 report.frames_per_second()
-            );
-            print!("{}", report.stats.to_table());
+            ))?;
+            print_stdout(&report.stats.to_table())?;
         }
         Command::Inspect { root, json } if root.is_file() => {
             let summary = ronet_data::bag::inspect(&root)
@@ -129,14 +130,14 @@ fn run() -> anyhow::Result<()> {
             if json {
                 anyhow::bail!("--json is for data roots; a bag prints its topic table");
             }
-            print!("{}", summary.to_text());
+            print_stdout(&summary.to_text())?;
         }
         Command::Convert { bag, select, out } => {
             let options = select.options().map_err(anyhow::Error::msg)?;
             ronet_data::output::check_not_an_input(&out, &[bag.as_path()])?;
             let report = ronet_data::bag::convert(&bag, &options, &out)
                 .with_context(|| format!("cannot convert {}", bag.display()))?;
-            println!("{}", report.to_text());
+            print_stdout(&format!("{}\n", report.to_text()))?;
         }
         Command::Export {
             root,
@@ -176,24 +177,21 @@ fn run() -> anyhow::Result<()> {
                 ..Default::default()
             };
             write::export(sequence, &out, &options)?;
-            println!(
-                "wrote {} scans of {seq} to {} ({}, chunks {compression:?})",
+            print_stdout(&format!(
+                "wrote {} scans of {seq} to {} ({}, chunks {compression:?})\n",
                 sequence.len() * repeat.max(1),
                 out.display(),
                 format.name()
-            );
+            ))?;
         }
         Command::Inspect { root, json } => {
             let report = ronet_data::inspect::inspect(&root, &PreprocessConfig::default())
                 .with_context(|| format!("cannot inspect {}", root.display()))?;
-            print!(
-                "{}",
-                if json {
-                    report.to_json_lines()
-                } else {
-                    report.to_text()
-                }
-            );
+            print_stdout(&if json {
+                report.to_json_lines()
+            } else {
+                report.to_text()
+            })?;
         }
     }
     Ok(())

@@ -10,6 +10,7 @@ use std::process::ExitCode;
 use anyhow::Context;
 use burn::prelude::*;
 use clap::{Parser, Subcommand};
+use ronet_data::output::print_stdout;
 use ronet_model::config::Compat;
 use ronet_model::npy::{self, Array};
 use ronet_model::{Backend, ModelConfig, PairBatch, Summary, checkpoint, import, parity};
@@ -95,9 +96,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 None => ModelConfig::preset(&preset)?,
             };
             let model = config.init(&Device::flex());
-            print!("{}", Summary::of(&model));
+            print_stdout(&Summary::of(&model).to_string())?;
         }
-        Command::Config { preset } => print!("{}", ModelConfig::preset(&preset)?.to_toml()),
+        Command::Config { preset } => print_stdout(&ModelConfig::preset(&preset)?.to_toml())?,
         Command::Import { pytorch, out } => {
             let model = import::import_pytorch(&pytorch, &Device::flex())?;
             let weights = out.join(checkpoint::WEIGHTS_FILE);
@@ -106,12 +107,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
             checkpoint::save(&model, &weights)?;
-            println!(
-                "wrote {} and {} ({} parameters)",
+            print_stdout(&format!(
+                "wrote {} and {} ({} parameters)\n",
                 weights.display(),
                 checkpoint::config_path(&weights).display(),
                 ronet_model::summary::count_trainable(&model)
-            );
+            ))?;
         }
         Command::Forward {
             ckpt,
@@ -128,10 +129,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let fixture = parity::Fixture::open(&fixture)?;
             let model = parity::import_fixture(&fixture, &device)?;
             let comparisons = parity::compare(&model, &fixture, &device)?;
-            print!("{}", parity::table(&comparisons));
+            print_stdout(&parity::table(&comparisons))?;
             let effects = parity::quirk_effects(&model, &fixture, &device)?;
-            println!("\nEach behaviour of the authors' code switched back to ronet's:\n");
-            print!("{}", parity::effects_table(&effects));
+            print_stdout("\nEach behaviour of the authors' code switched back to ronet's:\n\n")?;
+            print_stdout(&parity::effects_table(&effects))?;
             let failed: Vec<&str> = comparisons
                 .iter()
                 .filter(|c| !c.within(tolerance))
@@ -145,10 +146,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     failed.join("; ")
                 );
             }
-            println!(
-                "all {} outputs within {tolerance:e} of their largest value",
+            print_stdout(&format!(
+                "all {} outputs within {tolerance:e} of their largest value\n",
                 comparisons.len()
-            );
+            ))?;
         }
     }
     Ok(())
@@ -200,7 +201,7 @@ fn forward(ckpt: &Path, inputs: &Path, out: &Path, backend: Backend) -> anyhow::
     for (name, tensor) in files {
         let path = out.join(name);
         ronet_data::output::write_atomic(&path, &npy::tensor_bytes(tensor))?;
-        println!("wrote {}", path.display());
+        print_stdout(&format!("wrote {}\n", path.display()))?;
     }
     Ok(())
 }

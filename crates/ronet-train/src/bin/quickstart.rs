@@ -16,6 +16,7 @@ use anyhow::Context as _;
 use burn::prelude::*;
 use clap::Parser;
 use ronet_data::load_sequences;
+use ronet_data::output::print_stdout;
 use ronet_data::synth::{META_FILE, ProfileName, SynthOptions, generate, is_current};
 use ronet_eval::Protocol;
 use ronet_eval::baselines::{BaselineConfig, Method};
@@ -119,14 +120,14 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     let out = outcome.run_dir.join("eval");
     let json = methods_json(&rows);
     let files = write_outputs(&out, &rows, &tracks, &json)?;
-    print!("{}", results_markdown(&rows));
-    println!(
-        "\nquickstart done in {:.1} min: {} files (report, trajectories, plots) in {}; plots: {}",
+    print_stdout(&results_markdown(&rows))?;
+    print_stdout(&format!(
+        "\nquickstart done in {:.1} min: {} files (report, trajectories, plots) in {}; plots: {}\n",
         started.elapsed().as_secs_f64() / 60.0,
         files.len(),
         out.display(),
         Path::new(&out).join("plots").display()
-    );
+    ))?;
     Ok(())
 }
 

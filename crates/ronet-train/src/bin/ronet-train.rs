@@ -7,6 +7,7 @@ use std::process::ExitCode;
 
 use burn::prelude::*;
 use clap::Parser;
+use ronet_data::output::print_stdout;
 use ronet_model::Summary;
 use ronet_train::{Backend, TrainConfig, TrainOptions, train};
 
@@ -68,9 +69,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         let model = config.model_config(&cli.config)?.init(&Device::flex());
         let summary = Summary::of(&model);
         if cli.json {
-            println!("{}", serde_json::to_string_pretty(&summary_json(&summary))?);
+            print_stdout(&format!(
+                "{}\n",
+                serde_json::to_string_pretty(&summary_json(&summary))?
+            ))?;
         } else {
-            print!("{summary}");
+            print_stdout(&summary.to_string())?;
         }
         return Ok(());
     }
@@ -92,13 +96,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     };
     let outcome = train(&config, &cli.config, &options)?;
     if let Some(best) = &outcome.state.best {
-        println!(
-            "best checkpoint: {} (epoch {}, validation t_rel {:.4} m/m, r_rel {:.4} deg/m)",
+        print_stdout(&format!(
+            "best checkpoint: {} (epoch {}, validation t_rel {:.4} m/m, r_rel {:.4} deg/m)\n",
             ronet_train::RunDir::new(&outcome.run_dir).best().display(),
             best.epoch,
             best.t_rel,
             best.r_rel
-        );
+        ))?;
     }
     Ok(())
 }
