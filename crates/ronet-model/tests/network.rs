@@ -12,6 +12,8 @@ use ronet_model::config::{ClipWindowMode, FeatureScaling, NormKind, WindowKind};
 use ronet_model::loss::{PoseTargets, TranslationNorm};
 use ronet_model::{CaoRonet, ModelConfig, PairBatch};
 
+use common::floats;
+
 fn batch(
     config: &ModelConfig,
     pairs: usize,
@@ -32,13 +34,6 @@ fn rng_lock() -> MutexGuard<'static, ()> {
     DEVICE_RNG
         .lock()
         .unwrap_or_else(|poisoned| poisoned.into_inner())
-}
-
-fn floats<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-    t.into_data()
-        .convert::<f32>()
-        .try_into_vec::<f32>()
-        .unwrap()
 }
 
 #[test]

@@ -2,6 +2,8 @@
 //! CPU backend (and on wgpu with `--features wgpu`), gathers backpropagating on autodiff, and the
 //! scan's backward against finite differences and the autodiff of the naive loop.
 
+mod common;
+
 use burn::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -12,6 +14,8 @@ use ronet_model::ops::{
     Grouping, ScanInput, ball_query, causal_conv_silu, farthest_point_sample,
     farthest_point_sample_skipping_origin, gather_points, knn, knn_excluding_self, selective_scan,
 };
+
+use common::floats;
 
 /// The CPU backends, and wgpu's CubeCL kernels with `--features wgpu`.
 fn devices() -> Vec<(&'static str, Device)> {
@@ -45,13 +49,6 @@ fn ints<const D: usize>(t: Tensor<D, Int>) -> Vec<i64> {
     t.into_data()
         .convert::<i64>()
         .try_into_vec::<i64>()
-        .unwrap()
-}
-
-fn floats<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-    t.into_data()
-        .convert::<f32>()
-        .try_into_vec::<f32>()
         .unwrap()
 }
 

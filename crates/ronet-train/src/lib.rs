@@ -4,10 +4,11 @@
 //! * [`trainer`]: the training loop ([`train`]) in its phases;
 //! * [`setup`]: what a run prepares once (data, clips, input scaling, the plan);
 //! * [`run_dir`]: the run directory (best and last checkpoints, resumable state, metrics, log);
-//! * `resume`: where a run starts (fresh, resumed, or refused).
+//! * `resume`: where a run starts (fresh, resumed, or refused); `progress`: the bars and peak memory.
 
 pub mod config;
 pub mod error;
+mod progress;
 mod resume;
 pub mod run_dir;
 pub mod setup;

@@ -12,7 +12,6 @@ use std::time::Instant;
 
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::prelude::Device;
-use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 use ronet_data::samples::{ClipSample, clip_rng, epoch_order, weighted_epoch_order};
 use ronet_eval::learned::evaluate_odometer;
@@ -21,6 +20,7 @@ use ronet_model::{Backend, CaoRonet, Odometer, PairBatch};
 
 use crate::config::TrainConfig;
 use crate::error::{Result, TrainError};
+use crate::progress::{Bars, bars, peak_rss_mib};
 use crate::resume::open_run;
 use crate::run_dir::{Best, EpochRow, RunDir, RunLock, TrainState};
 use crate::setup::{Plan, Setup, setup};
@@ -48,44 +48,6 @@ pub struct Outcome {
     pub state: TrainState,
     /// Peak resident memory of the process, where the OS reports it.
     pub peak_rss_mib: Option<f64>,
-}
-
-/// Peak resident set size (Linux `VmHWM`).
-pub fn peak_rss_mib() -> Option<f64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kib / 1024.0)
-}
-
-/// The progress bars: the epochs' and the steps', drawn together.
-struct Bars {
-    multi: MultiProgress,
-    epoch: ProgressBar,
-    step: ProgressBar,
-}
-
-fn bars(progress: bool, epochs: usize) -> Bars {
-    let multi = MultiProgress::with_draw_target(if progress {
-        ProgressDrawTarget::stderr()
-    } else {
-        ProgressDrawTarget::hidden()
-    });
-    let epoch_bar = multi.add(ProgressBar::new(epochs as u64));
-    epoch_bar.set_style(
-        ProgressStyle::with_template("epoch {pos}/{len} [{elapsed_precise} | eta {eta}] {msg}")
-            .expect("valid template"),
-    );
-    let step_bar = multi.add(ProgressBar::new(0));
-    step_bar.set_style(
-        ProgressStyle::with_template("  step {pos}/{len} {bar:30} [{elapsed} | eta {eta}] {msg}")
-            .expect("valid template"),
-    );
-    Bars {
-        multi,
-        epoch: epoch_bar,
-        step: step_bar,
-    }
 }
 
 /// Trains as configured; see the module docs. With `resume`, continues from `run_dir/last/`.

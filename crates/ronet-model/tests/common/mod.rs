@@ -2,12 +2,21 @@
 
 #![allow(dead_code)]
 
+use burn::prelude::*;
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use ronet_data::geometry::{Pose, pose_from_ypr, transform_point_f32};
 use ronet_data::preprocess::SampledFrame;
 use ronet_model::ModelConfig;
+
+/// A tensor's values as `f32`, in row-major order.
+pub fn floats<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data()
+        .convert::<f32>()
+        .try_into_vec::<f32>()
+        .unwrap()
+}
 
 pub fn frame(positions: Vec<[f32; 3]>, rng: &mut ChaCha8Rng, features: usize) -> SampledFrame {
     let n = positions.len();

@@ -2,7 +2,6 @@
 //! read under provisional names, then put in stamp order, posed from the frame tree and named.
 
 use std::collections::BTreeMap;
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use super::ground_truth::{FrameTree, LookupError};
@@ -16,72 +15,8 @@ use crate::kitti_poses::format_kitti_poses;
 use crate::output::{OutputKind, StagedDir, write_atomic};
 use crate::radar_sequence::{RadarSequenceDir, SequenceMeta};
 
-/// What [`convert`] did.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ConvertReport {
-    pub out: PathBuf,
-    pub topic: String,
-    pub frame_id: String,
-    pub fields: Vec<Field>,
-    /// Scans read from the topic.
-    pub scans: usize,
-    /// Scans in the folder.
-    pub frames: usize,
-    pub dropped_non_finite_points: usize,
-    /// Scans left out because the ground truth does not cover their stamp: before, after.
-    pub outside_ground_truth: (usize, usize),
-    /// Scans left out because an earlier scan has the same stamp.
-    pub duplicate_stamps: usize,
-    pub truncation: Option<Truncation>,
-    /// Whether the folder has poses (a ground-truth topic was given).
-    pub ground_truth: bool,
-}
-
-impl ConvertReport {
-    pub fn to_text(&self) -> String {
-        let mut out = format!(
-            "{}: {} frames from {} scans of {} (frame `{}`, fields [{}])",
-            self.out.display(),
-            self.frames,
-            self.scans,
-            self.topic,
-            self.frame_id,
-            field_list(&self.fields)
-        );
-        let (before, after) = self.outside_ground_truth;
-        if before + after > 0 {
-            let _ = write!(
-                out,
-                "; {before} scans before and {after} after the ground truth's time range left out"
-            );
-        }
-        if self.duplicate_stamps > 0 {
-            let _ = write!(
-                out,
-                "; {} scans with a repeated stamp left out",
-                self.duplicate_stamps
-            );
-        }
-        if self.dropped_non_finite_points > 0 {
-            let _ = write!(
-                out,
-                "; {} points with non-finite coordinates dropped",
-                self.dropped_non_finite_points
-            );
-        }
-        if !self.ground_truth {
-            out.push_str("; no ground truth (no --gt-topic): no poses.txt, nothing to score");
-        }
-        if let Some(t) = &self.truncation {
-            let _ = write!(
-                out,
-                "; the bag is truncated at byte {} ({}): the scans before it are kept",
-                t.offset, t.message
-            );
-        }
-        out
-    }
-}
+mod report;
+pub use report::ConvertReport;
 
 /// The folder `convert` writes (and may replace).
 pub const BAG_SEQUENCE: OutputKind = OutputKind {
