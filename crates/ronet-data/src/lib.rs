@@ -12,7 +12,8 @@
 //! * [`stats`]: the realism statistics of radar data, synthetic or real, against the real targets;
 //! * [`inspect`]: per-frame and per-sequence statistics of a data root;
 //! * [`output`]: atomic files and staged output folders;
-//! * [`bag`]: ROS 1 bags and ROS 2 MCAP files as sources of radar sequences.
+//! * [`bag`]: ROS 1 bags and ROS 2 MCAP files as sources of radar sequences;
+//! * [`toml_merge`]: a config file's keys merged over the shipped defaults.
 
 pub mod bag;
 pub mod clips;
@@ -32,6 +33,7 @@ pub mod samples;
 pub mod sequence;
 pub mod stats;
 pub mod synth;
+pub mod toml_merge;
 
 pub mod vod;
 

@@ -9,11 +9,9 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use ronet_data::geometry::Pose;
 use ronet_data::{PreprocessConfig, load_sequences};
 use ronet_eval::baselines::cloud::Cloud;
-use ronet_eval::baselines::gicp::{GicpConfig, gicp};
-use ronet_eval::baselines::icp::{
-    Po2plConfig, Po2poConfig, icp_point_to_plane, icp_point_to_point,
-};
-use ronet_eval::baselines::ndt::{NdtConfig, ndt};
+use ronet_eval::baselines::gicp::gicp;
+use ronet_eval::baselines::icp::{icp_point_to_plane, icp_point_to_point};
+use ronet_eval::baselines::ndt::ndt;
 use ronet_eval::baselines::run::load_frames;
 use ronet_eval::baselines::{BaselineConfig, Method, odometer};
 
@@ -49,7 +47,7 @@ fn pair() -> (
             features: vec![],
             ..Default::default()
         },
-        &Default::default(),
+        &BaselineConfig::default().input,
     )
     .expect("frames");
     (frames[100].clone(), frames[101].clone())
@@ -61,16 +59,30 @@ fn bench(c: &mut Criterion) {
     let (s, t) = (Cloud::new(a.points.clone()), Cloud::new(b.points.clone()));
     let guess = Pose::identity();
     c.bench_function("icp-po2po pair", |bn| {
-        bn.iter(|| icp_point_to_point(black_box(&s), &t, &guess, &Po2poConfig::default()))
+        bn.iter(|| {
+            icp_point_to_point(
+                black_box(&s),
+                &t,
+                &guess,
+                &BaselineConfig::default().icp_po2po,
+            )
+        })
     });
     c.bench_function("icp-po2pl pair", |bn| {
-        bn.iter(|| icp_point_to_plane(black_box(&s), &t, &guess, &Po2plConfig::default()))
+        bn.iter(|| {
+            icp_point_to_plane(
+                black_box(&s),
+                &t,
+                &guess,
+                &BaselineConfig::default().icp_po2pl,
+            )
+        })
     });
     c.bench_function("gicp pair", |bn| {
-        bn.iter(|| gicp(black_box(&s), &t, &guess, &GicpConfig::default()))
+        bn.iter(|| gicp(black_box(&s), &t, &guess, &BaselineConfig::default().gicp))
     });
     c.bench_function("ndt pair", |bn| {
-        bn.iter(|| ndt(black_box(&s), &t, &guess, &NdtConfig::default()))
+        bn.iter(|| ndt(black_box(&s), &t, &guess, &BaselineConfig::default().ndt))
     });
     // KISS registers against its map: time the second frame after the first built the map.
     let cfg = BaselineConfig::default();

@@ -7,15 +7,11 @@ use rand_chacha::ChaCha8Rng;
 use ronet_data::geometry::transform_point;
 use ronet_data::geometry::{Pose, inverse, pose_from_ypr, rotation_angle, translation};
 use ronet_eval::baselines::cloud::Cloud;
-use ronet_eval::baselines::doppler::{
-    DopplerIcpConfig, VelocityConfig, doppler_icp_step, ego_velocity,
-};
-use ronet_eval::baselines::gicp::{GicpConfig, gicp};
-use ronet_eval::baselines::icp::{
-    Po2plConfig, Po2poConfig, Solution, icp_point_to_plane, icp_point_to_point,
-};
-use ronet_eval::baselines::kiss::{Kiss, KissConfig};
-use ronet_eval::baselines::ndt::{NdtConfig, ndt};
+use ronet_eval::baselines::doppler::{doppler_icp_step, ego_velocity};
+use ronet_eval::baselines::gicp::gicp;
+use ronet_eval::baselines::icp::{Solution, icp_point_to_plane, icp_point_to_point};
+use ronet_eval::baselines::kiss::Kiss;
+use ronet_eval::baselines::ndt::ndt;
 use ronet_eval::baselines::{BaselineConfig, BaselineError, Method, RadarFrame, odometer};
 
 /// A street-like scene: two façades, a kerb line, poles and a car, ~260 points, in radar coordinates.
@@ -102,13 +98,17 @@ type Register = fn(&Cloud, &Cloud, &Pose) -> Result<Solution, BaselineError>;
 fn methods() -> Vec<(&'static str, Register)> {
     vec![
         ("icp-po2po", |s, t, g| {
-            icp_point_to_point(s, t, g, &Po2poConfig::default())
+            icp_point_to_point(s, t, g, &BaselineConfig::default().icp_po2po)
         }),
         ("icp-po2pl", |s, t, g| {
-            icp_point_to_plane(s, t, g, &Po2plConfig::default())
+            icp_point_to_plane(s, t, g, &BaselineConfig::default().icp_po2pl)
         }),
-        ("gicp", |s, t, g| gicp(s, t, g, &GicpConfig::default())),
-        ("ndt", |s, t, g| ndt(s, t, g, &NdtConfig::default())),
+        ("gicp", |s, t, g| {
+            gicp(s, t, g, &BaselineConfig::default().gicp)
+        }),
+        ("ndt", |s, t, g| {
+            ndt(s, t, g, &BaselineConfig::default().ndt)
+        }),
     ]
 }
 
@@ -142,7 +142,7 @@ fn kiss_tracks_a_constant_motion_with_outliers() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let world = scene(&mut rng);
     let motion = pose_from_ypr(Vector3::new(0.4, 0.0, 0.0), 0.5f64.to_radians(), 0.0, 0.0);
-    let mut kiss = Kiss::new(KissConfig::default());
+    let mut kiss = Kiss::new(BaselineConfig::default().kiss);
     let mut pose = Pose::identity();
     for k in 0..15 {
         let radar_from_world = inverse(&pose);
@@ -184,12 +184,18 @@ fn ego_velocity_ignores_moving_points() {
             -u.dot(&v) + moving + rng.random_range(-0.03..0.03)
         })
         .collect();
-    let est = ego_velocity(&points, &v_r, &VelocityConfig::default(), 0).unwrap();
+    let est = ego_velocity(
+        &points,
+        &v_r,
+        &BaselineConfig::default().doppler.velocity,
+        0,
+    )
+    .unwrap();
     assert!((est - v).norm() < 0.05, "{est:?}");
     let still = ego_velocity(
         &points,
         &vec![0.01; points.len()],
-        &VelocityConfig::default(),
+        &BaselineConfig::default().doppler.velocity,
         0,
     )
     .unwrap();
@@ -210,7 +216,7 @@ fn doppler_icp_recovers_the_transform() {
         &v,
         &Pose::identity(),
         1.0 / 13.0,
-        &DopplerIcpConfig::default(),
+        &BaselineConfig::default().doppler_icp,
     )
     .unwrap()
     .pose;
@@ -273,8 +279,8 @@ fn degenerate_input_gives_an_error_or_the_constant_velocity_guess_never_nan() {
         Vector3::new(5.0, 0.0, 0.0),
         Vector3::new(6.0, 1.0, 0.0),
     ]);
-    let err =
-        icp_point_to_point(&two, &two, &Pose::identity(), &Po2poConfig::default()).unwrap_err();
+    let cfg = BaselineConfig::default();
+    let err = icp_point_to_point(&two, &two, &Pose::identity(), &cfg.icp_po2po).unwrap_err();
     assert!(err.to_string().contains("too few"), "{err}");
 }
 
@@ -362,7 +368,8 @@ fn planar_scans_are_registered_within_their_plane() {
     let p = planar_pair(4);
     let (s, t) = (Cloud::new(p.source.clone()), Cloud::new(p.target.clone()));
     assert!(s.scan_plane().is_some());
-    let po2po = icp_point_to_point(&s, &t, &Pose::identity(), &Po2poConfig::default()).unwrap();
+    let cfg = BaselineConfig::default();
+    let po2po = icp_point_to_point(&s, &t, &Pose::identity(), &cfg.icp_po2po).unwrap();
     let (po2po_t, _) = error(&po2po.pose, &p.truth);
     for (name, register) in methods() {
         let est = register(&s, &t, &Pose::identity()).unwrap();
@@ -403,7 +410,7 @@ fn a_corridor_keeps_the_unobservable_motion_from_the_guess() {
         0.0,
         0.0,
     ));
-    let est = icp_point_to_plane(&s, &t, &guess, &Po2plConfig::default()).unwrap();
+    let est = icp_point_to_plane(&s, &t, &guess, &BaselineConfig::default().icp_po2pl).unwrap();
     assert!(est.unobservable.contains("x"), "{}", est.unobservable);
     let forward = -translation(&est.pose).x;
     assert!(
@@ -436,7 +443,8 @@ fn a_collinear_scan_reports_the_rotation_about_its_line() {
     let truth = inverse(&pose_from_ypr(Vector3::new(0.0, 0.2, 0.0), 0.0, 0.0, 0.0));
     let target: Vec<Vector3<f64>> = fence.iter().map(|p| transform_point(&truth, p)).collect();
     let (s, t) = (Cloud::new(fence), Cloud::new(target));
-    let est = icp_point_to_point(&s, &t, &Pose::identity(), &Po2poConfig::default()).unwrap();
+    let cfg = BaselineConfig::default();
+    let est = icp_point_to_point(&s, &t, &Pose::identity(), &cfg.icp_po2po).unwrap();
     assert!(!est.unobservable.is_empty());
     assert!(est.pose.iter().all(|v| v.is_finite()));
     let lateral = translation(&est.pose).y;
@@ -448,7 +456,7 @@ fn a_collinear_scan_reports_the_rotation_about_its_line() {
 /// dropped scan.
 #[test]
 fn kiss_doppler_drops_moving_points_and_tracks_the_motion() {
-    use ronet_eval::baselines::kiss::{KissDopplerConfig, static_points};
+    use ronet_eval::baselines::kiss::static_points;
     use ronet_eval::baselines::run::{FrameData, run_sequence};
     let mut rng = ChaCha8Rng::seed_from_u64(12);
     let world = scene(&mut rng);
@@ -481,7 +489,7 @@ fn kiss_doppler_drops_moving_points_and_tracks_the_motion() {
         }
     };
     let frames: Vec<FrameData> = times.iter().map(|&t| frame(t)).collect();
-    let cfg = KissDopplerConfig::default();
+    let cfg = BaselineConfig::default().kiss_doppler;
     let f = &frames[3];
     let (kept, information) = static_points(
         &f.points,

@@ -8,6 +8,7 @@ use burn::optim::decay::WeightDecayConfig;
 use burn::optim::grad_clipping::GradientClippingConfig;
 use burn::optim::{AdamConfig, AdamWConfig, ModuleOptimizer};
 use ronet_data::ranges::Ranges;
+use ronet_data::toml_merge::merge;
 use ronet_data::{AugmentConfig, CropConfig, DataConfig};
 use ronet_eval::Preset;
 use ronet_model::ModelConfig;
@@ -341,18 +342,6 @@ fn set_key(table: &mut toml::Table, assignment: &str) -> std::result::Result<(),
     Ok(())
 }
 
-/// Recursively merges `over` into `base` (tables merge key by key, anything else replaces).
-fn merge(base: &mut toml::Table, over: &toml::Table) {
-    for (key, value) in over {
-        match (base.get_mut(key), value) {
-            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
-            _ => {
-                base.insert(key.clone(), value.clone());
-            }
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -409,15 +398,5 @@ mod tests {
         // Warm-up (5.5 lr) plus half of the 190 cosine steps (95 lr), give or take one step.
         let sum = config.summed_learning_rate(200, 50);
         assert!((sum / lr - 100.5).abs() < 1.0, "{}", sum / lr);
-    }
-
-    #[test]
-    fn overrides_merge_into_nested_tables() {
-        let mut base: toml::Table = toml::from_str("a = 1\n[t]\nx = 1\ny = 2\n").unwrap();
-        let over: toml::Table = toml::from_str("[t]\ny = 3\n").unwrap();
-        merge(&mut base, &over);
-        assert_eq!(base["a"].as_integer(), Some(1));
-        assert_eq!(base["t"]["x"].as_integer(), Some(1));
-        assert_eq!(base["t"]["y"].as_integer(), Some(3));
     }
 }

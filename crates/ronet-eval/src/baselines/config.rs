@@ -4,6 +4,7 @@
 use nalgebra::Vector3;
 use ronet_data::geometry::Pose;
 use ronet_data::ranges::{Ranges, key};
+use ronet_data::toml_merge::merge;
 use serde::{Deserialize, Serialize};
 
 use super::doppler::{DopplerConfig, DopplerIcpConfig, VelocityConfig};
@@ -15,22 +16,15 @@ use super::ndt::NdtConfig;
 /// What the methods see of each frame: the crop of the network's preprocessing, then at most
 /// `max_points` points by farthest point sampling (no padding: duplicates would double-weight points).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(deny_unknown_fields)]
 pub struct InputConfig {
     pub max_points: usize,
 }
 
-impl Default for InputConfig {
-    fn default() -> Self {
-        Self {
-            max_points: ronet_data::preprocess::DEFAULT_POINTS,
-        }
-    }
-}
-
-/// Every method's parameters: the `[baselines]` TOML section, one table per method.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
-#[serde(deny_unknown_fields, default)]
+/// Every method's parameters, one table per method. The defaults are `configs/baselines.toml`,
+/// embedded: the one place they are written.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct BaselineConfig {
     pub input: InputConfig,
     pub icp_po2po: Po2poConfig,
@@ -45,6 +39,20 @@ pub struct BaselineConfig {
     /// by the runner ([`mean_step`]); not a parameter.
     #[serde(skip)]
     pub mean_step: Option<Pose>,
+}
+
+const DEFAULTS_TOML: &str = include_str!("../../../../configs/baselines.toml");
+
+fn defaults_table() -> toml::Table {
+    toml::from_str(DEFAULTS_TOML).expect("configs/baselines.toml is valid TOML (tested)")
+}
+
+impl Default for BaselineConfig {
+    /// `configs/baselines.toml`.
+    fn default() -> Self {
+        BaselineConfig::deserialize(toml::Value::Table(defaults_table()))
+            .expect("configs/baselines.toml sets every key (tested)")
+    }
 }
 
 /// The mean relative pose over every pair of `sequences`: mean translation, and the rotation whose
@@ -123,6 +131,8 @@ impl BaselineConfig {
         self
     }
 
+    /// A parameter file: its keys merged over the shipped defaults (a file needs only the keys it
+    /// changes), then every value range-checked; errors name the file and the key.
     pub fn read(path: &std::path::Path) -> crate::Result<BaselineConfig> {
         let text = std::fs::read_to_string(path).map_err(|e| crate::EvalError::Io {
             path: path.to_owned(),
@@ -132,7 +142,11 @@ impl BaselineConfig {
             path: path.to_owned(),
             message,
         };
-        let config: BaselineConfig = toml::from_str(&text).map_err(|e| malformed(e.to_string()))?;
+        let over: toml::Table = toml::from_str(&text).map_err(|e| malformed(e.to_string()))?;
+        let mut table = defaults_table();
+        merge(&mut table, &over);
+        let config = BaselineConfig::deserialize(toml::Value::Table(table))
+            .map_err(|e| malformed(e.to_string()))?;
         config.check_ranges().map_err(malformed)?;
         Ok(config)
     }

@@ -16,7 +16,7 @@ use super::solver::skew;
 
 /// Ego-velocity estimation parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(deny_unknown_fields)]
 pub struct VelocityConfig {
     pub ransac_iterations: usize,
     /// |v_r + r̂·v| below this is a static inlier.
@@ -25,18 +25,6 @@ pub struct VelocityConfig {
     /// Median |v_r| below this means standing still.
     pub zero_velocity_mps: f64,
     pub seed: u64,
-}
-
-impl Default for VelocityConfig {
-    fn default() -> Self {
-        Self {
-            ransac_iterations: 60,
-            inlier_threshold_mps: 0.15,
-            min_inliers: 6,
-            zero_velocity_mps: 0.05,
-            seed: 0,
-        }
-    }
 }
 
 fn solve_velocity(dirs: &[Vector3<f64>], v_r: &[f64], idx: &[usize]) -> Option<Vector3<f64>> {
@@ -109,8 +97,8 @@ pub fn ego_velocity(
 }
 
 /// `doppler` parameters.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
-#[serde(deny_unknown_fields, default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct DopplerConfig {
     pub velocity: VelocityConfig,
     /// The rotation comes from point-to-point ICP with these settings.
@@ -160,22 +148,12 @@ pub fn doppler_step(
 
 /// `doppler-icp` parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(deny_unknown_fields)]
 pub struct DopplerIcpConfig {
     pub velocity: VelocityConfig,
     pub icp: Po2poConfig,
     /// Weight of the Doppler translation prior, in units of one point correspondence per m².
     pub prior_weight: f64,
-}
-
-impl Default for DopplerIcpConfig {
-    fn default() -> Self {
-        Self {
-            velocity: VelocityConfig::default(),
-            icp: Po2poConfig::default(),
-            prior_weight: 400.0,
-        }
-    }
 }
 
 /// ICP started from, and pulled towards, the Doppler translation over the `dt` seconds between

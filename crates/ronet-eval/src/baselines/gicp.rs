@@ -14,7 +14,7 @@ use ronet_data::geometry::transform_point;
 
 /// GICP parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(deny_unknown_fields)]
 pub struct GicpConfig {
     pub iteration: IterationConfig,
     pub covariance_neighbors: usize,
@@ -27,23 +27,6 @@ pub struct GicpConfig {
     pub sensor_noise: bool,
     pub range_noise_m: f64,
     pub angle_noise_deg: f64,
-}
-
-impl Default for GicpConfig {
-    fn default() -> Self {
-        Self {
-            iteration: IterationConfig {
-                max_correspondence_m: 2.0,
-                ..IterationConfig::default()
-            },
-            covariance_neighbors: 8,
-            epsilon: 0.05,
-            plane_to_plane: true,
-            sensor_noise: true,
-            range_noise_m: 0.1,
-            angle_noise_deg: 1.0,
-        }
-    }
 }
 
 /// Anisotropic radar noise of a point: `σ_r²` along the ray, `(r·σ_θ)²` across it.

@@ -39,7 +39,7 @@ impl Kernel {
 
 /// Shared iteration settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(deny_unknown_fields)]
 pub struct IterationConfig {
     pub max_iterations: usize,
     /// Pairs farther apart than this (after applying the current estimate) are not used.
@@ -51,20 +51,6 @@ pub struct IterationConfig {
     pub min_correspondences: usize,
     pub kernel: Kernel,
     pub kernel_scale_m: f64,
-}
-
-impl Default for IterationConfig {
-    fn default() -> Self {
-        Self {
-            max_iterations: 20,
-            max_correspondence_m: 1.5,
-            convergence_translation_m: 5e-4,
-            convergence_rotation_deg: 5e-3,
-            min_correspondences: 6,
-            kernel: Kernel::Huber,
-            kernel_scale_m: 0.3,
-        }
-    }
 }
 
 /// A registration's result: the pose, and which directions the scans could not determine (left at
@@ -115,8 +101,8 @@ pub fn gauss_newton(
 }
 
 /// Point-to-point parameters.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
-#[serde(deny_unknown_fields, default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Po2poConfig {
     pub iteration: IterationConfig,
 }
@@ -144,7 +130,7 @@ pub fn icp_point_to_point(
 
 /// Point-to-plane parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(deny_unknown_fields)]
 pub struct Po2plConfig {
     pub iteration: IterationConfig,
     /// Neighbours for a target normal.
@@ -152,16 +138,6 @@ pub struct Po2plConfig {
     /// A neighbourhood is a plane when its smallest eigenvalue is below this fraction of the middle one;
     /// other points (lines, blobs: common in sparse radar) fall back to a point-to-point residual.
     pub planarity_ratio: f64,
-}
-
-impl Default for Po2plConfig {
-    fn default() -> Self {
-        Self {
-            iteration: IterationConfig::default(),
-            normal_neighbors: 8,
-            planarity_ratio: 0.3,
-        }
-    }
 }
 
 /// Unit normals of the points whose neighbourhood is planar (`None` elsewhere). In a planar scan

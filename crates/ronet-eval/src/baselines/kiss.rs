@@ -18,7 +18,7 @@ use ronet_data::geometry::transform_point;
 
 /// KISS parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(deny_unknown_fields)]
 pub struct KissConfig {
     pub voxel_m: f64,
     pub max_points_per_voxel: usize,
@@ -31,23 +31,9 @@ pub struct KissConfig {
     pub convergence_m: f64,
 }
 
-impl Default for KissConfig {
-    fn default() -> Self {
-        Self {
-            voxel_m: 1.0,
-            max_points_per_voxel: 20,
-            max_range_m: 100.0,
-            initial_threshold_m: 2.0,
-            min_motion_m: 0.1,
-            max_iterations: 50,
-            convergence_m: 1e-4,
-        }
-    }
-}
-
 /// `kiss-doppler` parameters: KISS's, the ego-velocity estimate's, and the sensor's noise levels.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(deny_unknown_fields)]
 pub struct KissDopplerConfig {
     pub kiss: KissConfig,
     pub velocity: VelocityConfig,
@@ -63,18 +49,6 @@ pub struct KissDopplerConfig {
     /// A point whose v_r misses the one the ego velocity implies by more than this (m/s) is
     /// moving, and is neither registered nor mapped.
     pub moving_threshold_mps: f64,
-}
-
-impl Default for KissDopplerConfig {
-    fn default() -> Self {
-        Self {
-            kiss: KissConfig::default(),
-            velocity: VelocityConfig::default(),
-            position_noise_m: 0.2,
-            velocity_noise_mps: 1.0,
-            moving_threshold_mps: 0.5,
-        }
-    }
 }
 
 /// What kiss-doppler keeps of a frame's velocity: the ego velocity, its information
@@ -220,7 +194,7 @@ impl AdaptiveThreshold {
 }
 
 /// The KISS-ICP odometer: consumes frames, returns each frame's pose in the first frame.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct Kiss {
     cfg: KissConfig,
     map: VoxelMap,
@@ -234,7 +208,10 @@ impl Kiss {
     pub fn new(cfg: KissConfig) -> Kiss {
         Kiss {
             cfg,
-            ..Kiss::default()
+            map: VoxelMap::default(),
+            threshold: AdaptiveThreshold::default(),
+            poses: Vec::new(),
+            times: Vec::new(),
         }
     }
 

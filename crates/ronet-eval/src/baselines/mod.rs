@@ -184,21 +184,31 @@ mod tests {
         }
     }
 
+    /// The defaults are the shipped file; a file with one key changes that key and nothing else;
+    /// an unknown key in a partial file is still refused, naming the file and the key.
     #[test]
-    fn shipped_baselines_toml_equals_the_defaults() {
-        let path =
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/baselines.toml");
-        let text = std::fs::read_to_string(&path).unwrap();
-        let parsed: BaselineConfig = toml::from_str(&text).unwrap();
+    fn a_parameter_file_changes_only_its_keys_over_the_shipped_defaults() {
+        let defaults = BaselineConfig::default();
         assert_eq!(
-            parsed,
-            BaselineConfig::default(),
-            "{} differs from the defaults",
-            path.display()
+            defaults.input.max_points,
+            ronet_data::preprocess::DEFAULT_POINTS
         );
         assert_eq!(
-            toml::from_str::<BaselineConfig>(&BaselineConfig::default().to_toml()).unwrap(),
-            BaselineConfig::default()
+            toml::from_str::<BaselineConfig>(&defaults.to_toml()).unwrap(),
+            defaults
+        );
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("mine.toml");
+        std::fs::write(&path, "[gicp.iteration]\nmax_iterations = 7\n").unwrap();
+        let mine = BaselineConfig::read(&path).unwrap();
+        let mut want = defaults.clone();
+        want.gicp.iteration.max_iterations = 7;
+        assert_eq!(mine, want);
+        std::fs::write(&path, "[gicp]\nmax_iteration = 7\n").unwrap();
+        let err = BaselineConfig::read(&path).unwrap_err().to_string();
+        assert!(
+            err.contains("mine.toml") && err.contains("max_iteration"),
+            "{err}"
         );
     }
 }

@@ -18,7 +18,7 @@ use ronet_data::geometry::transform_point;
 
 /// NDT parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(deny_unknown_fields)]
 pub struct NdtConfig {
     pub iteration: IterationConfig,
     /// Edge of a voxel (m): large, because radar is sparse.
@@ -28,22 +28,6 @@ pub struct NdtConfig {
     /// Eigenvalue floor relative to the largest, and absolute (m²).
     pub eigenvalue_ratio: f64,
     pub eigenvalue_min_m2: f64,
-}
-
-impl Default for NdtConfig {
-    fn default() -> Self {
-        Self {
-            iteration: IterationConfig {
-                max_correspondence_m: 4.0,
-                min_correspondences: 6,
-                ..IterationConfig::default()
-            },
-            voxel_m: 3.0,
-            min_points_per_voxel: 3,
-            eigenvalue_ratio: 0.05,
-            eigenvalue_min_m2: 0.01,
-        }
-    }
 }
 
 type Key = (i64, i64, i64);
