@@ -58,34 +58,20 @@ fn bench(c: &mut Criterion) {
     println!("points: {} and {}", a.points.len(), b.points.len());
     let (s, t) = (Cloud::new(a.points.clone()), Cloud::new(b.points.clone()));
     let guess = Pose::identity();
+    let cfg = BaselineConfig::default();
     c.bench_function("icp-po2po pair", |bn| {
-        bn.iter(|| {
-            icp_point_to_point(
-                black_box(&s),
-                &t,
-                &guess,
-                &BaselineConfig::default().icp_po2po,
-            )
-        })
+        bn.iter(|| icp_point_to_point(black_box(&s), &t, &guess, &cfg.icp_po2po))
     });
     c.bench_function("icp-po2pl pair", |bn| {
-        bn.iter(|| {
-            icp_point_to_plane(
-                black_box(&s),
-                &t,
-                &guess,
-                &BaselineConfig::default().icp_po2pl,
-            )
-        })
+        bn.iter(|| icp_point_to_plane(black_box(&s), &t, &guess, &cfg.icp_po2pl))
     });
     c.bench_function("gicp pair", |bn| {
-        bn.iter(|| gicp(black_box(&s), &t, &guess, &BaselineConfig::default().gicp))
+        bn.iter(|| gicp(black_box(&s), &t, &guess, &cfg.gicp))
     });
     c.bench_function("ndt pair", |bn| {
-        bn.iter(|| ndt(black_box(&s), &t, &guess, &BaselineConfig::default().ndt))
+        bn.iter(|| ndt(black_box(&s), &t, &guess, &cfg.ndt))
     });
     // KISS registers against its map: time the second frame after the first built the map.
-    let cfg = BaselineConfig::default();
     c.bench_function("kiss frame (k-d trees built inside)", |bn| {
         bn.iter(|| {
             let mut odo = odometer(Method::Kiss, &cfg);
