@@ -21,18 +21,23 @@ pub fn parse_kitti_poses(path: &Path, text: &str) -> Result<Vec<Pose>> {
         .collect())
 }
 
+/// The lines of a trajectory text that hold data, trimmed, with their 1-based numbers: blank lines
+/// and `#` comments are skipped (KITTI and TUM files alike).
+pub fn data_lines(text: &str) -> impl Iterator<Item = (usize, &str)> {
+    text.lines()
+        .enumerate()
+        .map(|(i, line)| (i + 1, line.trim()))
+        .filter(|(_, content)| !content.is_empty() && !content.starts_with('#'))
+}
+
 /// Like [`parse_kitti_poses`], with the 1-based line number of each pose (for later checks that
 /// point at the line). Every pose must be rigid ([`crate::geometry::rigid_violation`]).
 pub fn parse_kitti_lines(path: &Path, text: &str) -> Result<Vec<(usize, Pose)>> {
     let mut poses = Vec::new();
-    for (i, line) in text.lines().enumerate() {
-        let content = line.trim();
-        if content.is_empty() || content.starts_with('#') {
-            continue;
-        }
+    for (line, content) in data_lines(text) {
         let bad = |message: String| DataError::MalformedPoseLine {
             path: path.to_owned(),
-            line: i + 1,
+            line,
             message,
             content: content.chars().take(200).collect(),
         };
@@ -43,8 +48,8 @@ pub fn parse_kitti_lines(path: &Path, text: &str) -> Result<Vec<(usize, Pose)>> 
             n => return Err(bad(format!("{n} numbers"))),
         };
         let array: [f64; 12] = values.try_into().expect("length checked above");
-        let pose = DataError::unless_rigid(pose_from_3x4(&array), path, || format!(":{}", i + 1))?;
-        poses.push((i + 1, pose));
+        let pose = DataError::unless_rigid(pose_from_3x4(&array), path, || format!(":{line}"))?;
+        poses.push((line, pose));
     }
     Ok(poses)
 }

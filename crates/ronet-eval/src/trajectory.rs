@@ -6,7 +6,9 @@ use std::path::Path;
 
 use nalgebra::{Matrix3, Quaternion, Rotation3, UnitQuaternion, Vector3};
 use ronet_data::geometry::{Pose, inverse, rotation, translation};
-use ronet_data::kitti_poses::{format_kitti_poses, parse_finite_numbers, parse_kitti_lines};
+use ronet_data::kitti_poses::{
+    data_lines, format_kitti_poses, parse_finite_numbers, parse_kitti_lines,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{EvalError, Result};
@@ -104,11 +106,10 @@ impl Trajectory {
 }
 
 fn detect_format(text: &str) -> TrajectoryFormat {
-    let first = text
-        .lines()
-        .map(str::trim)
-        .find(|l| !l.is_empty() && !l.starts_with('#'));
-    match first.map(|l| l.split_whitespace().count()) {
+    match data_lines(text)
+        .next()
+        .map(|(_, l)| l.split_whitespace().count())
+    {
         Some(8) => TrajectoryFormat::Tum,
         _ => TrajectoryFormat::Kitti,
     }
@@ -117,14 +118,10 @@ fn detect_format(text: &str) -> TrajectoryFormat {
 fn parse_tum(path: &Path, text: &str) -> Result<Trajectory> {
     let mut poses = Vec::new();
     let mut times = Vec::new();
-    for (i, line) in text.lines().enumerate() {
-        let content = line.trim();
-        if content.is_empty() || content.starts_with('#') {
-            continue;
-        }
+    for (line, content) in data_lines(text) {
         let bad = |message: String| EvalError::MalformedTumLine {
             path: path.to_owned(),
-            line: i + 1,
+            line,
             message,
             content: content.chars().take(200).collect(),
         };
@@ -137,7 +134,7 @@ fn parse_tum(path: &Path, text: &str) -> Result<Trajectory> {
             let message = format!("quaternion norm {:.6}, not 1", q.norm());
             return Err(EvalError::NotARotation {
                 path: path.to_owned(),
-                line: i + 1,
+                line,
                 message,
             });
         }
@@ -151,7 +148,7 @@ fn parse_tum(path: &Path, text: &str) -> Result<Trajectory> {
         {
             return Err(EvalError::TimeNotIncreasing {
                 path: path.to_owned(),
-                line: i + 1,
+                line,
                 time: v[0],
                 previous,
             });
