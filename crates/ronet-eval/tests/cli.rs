@@ -60,6 +60,33 @@ fn curve(n: usize, yaw_per_frame: f64) -> Vec<Pose> {
     poses
 }
 
+/// GICP on the forward-looking RadarScenes radars: with its plane covariances scaled by the
+/// neighbourhood's size a step that started short stayed short (radar2 0.511, radar3 0.438 m/m);
+/// at unit size, as in the original GICP, 0.218 / 0.277 (docs/doppler-real.md).
+#[test]
+fn gicp_on_the_real_forward_radars_stays_below_a_third_of_the_distance() {
+    let Some(root) = shared("doppler-real") else {
+        return;
+    };
+    let v = json(&eval(&[
+        "--method".as_ref(),
+        "gicp".as_ref(),
+        "--data".as_ref(),
+        root.as_os_str(),
+        "--split".as_ref(),
+        "all".as_ref(),
+        "--seqs".as_ref(),
+        "rs105_radar2,rs105_radar3".as_ref(),
+        "--json".as_ref(),
+    ]));
+    let sequences = v["methods"][0]["sequences"].as_array().unwrap();
+    assert_eq!(sequences.len(), 2, "{v}");
+    for s in sequences {
+        let t = s["t_rel"].as_f64().unwrap();
+        assert!(t < 0.35, "{}: gicp t_rel {t}", s["name"]);
+    }
+}
+
 /// The ground truth scored against itself: exactly 0 with the rigid form; with the tool's form
 /// (the default) the rounding of a general inverse and of `acos` near 1, as the tool gives.
 #[test]

@@ -50,9 +50,12 @@ fn covariances(cloud: &Cloud, cfg: &GicpConfig) -> Vec<Matrix3<f64>> {
         .zip(&cloud.points)
         .map(|((_, c), p)| {
             let mut cov = if cfg.plane_to_plane {
-                // The plane shape scaled by the neighbourhood's size, so units stay metres².
+                // The plane shape at unit size, as in the original GICP (Segal et al. 2009:
+                // diag(ε, 1, 1) m²). Scaled by the neighbourhood's size it gave dense clusters (in
+                // sparse radar often vehicles and clutter) most of the weight, and a step that
+                // started short stayed short (docs/doppler-real.md: RadarScenes radar2, from 0.7×
+                // the true step GICP ended at 0.70× where po2po recovered to 0.93×).
                 regularise(&c, cfg.epsilon, 1e-6, true, plane.as_ref())
-                    * (c.trace().max(1e-4) / 2.0)
             } else {
                 regularise(&c, cfg.epsilon, 1e-4, false, plane.as_ref())
             };
