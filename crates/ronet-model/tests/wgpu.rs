@@ -17,17 +17,12 @@ use ronet_model::loss::{PoseTargets, TranslationNorm};
 use ronet_model::ops::{Grouping, ball_query, farthest_point_sample, knn};
 use ronet_model::{CaoRonet, ModelConfig, PairBatch};
 
+use common::floats;
+
 fn wgpu() -> Device {
     ronet_model::Backend::Wgpu
         .device()
         .expect("the wgpu tests need a Vulkan adapter (apt-get install mesa-vulkan-drivers)")
-}
-
-fn floats<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-    t.into_data()
-        .convert::<f32>()
-        .try_into_vec::<f32>()
-        .unwrap()
 }
 
 fn ints<const D: usize>(t: Tensor<D, Int>) -> Vec<i64> {
