@@ -510,3 +510,61 @@ fn kiss_doppler_drops_moving_points_and_tracks_the_motion() {
         );
     }
 }
+
+/// A radar-like sequence through [`scene`]: every scan keeps a random third of its points, with
+/// 5 cm of noise (~90 points), so that one scan fills few of NDT's 3 m voxels with enough points for
+/// a Gaussian; the radar drives 0.4 m and yaws 0.5° per scan. Returns the scans in radar
+/// coordinates and the true `target_from_source` step.
+fn sparse_drive(scans: usize, seed: u64) -> (Vec<Vec<Vector3<f64>>>, Pose) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let world = scene(&mut rng);
+    let motion = pose_from_ypr(Vector3::new(0.4, 0.0, 0.0), 0.5f64.to_radians(), 0.0, 0.0);
+    let mut pose = Pose::identity();
+    let mut out = Vec::new();
+    for _ in 0..scans {
+        let radar_from_world = inverse(&pose);
+        let mut scan = Vec::new();
+        for p in &world {
+            if rng.random_bool(0.35) {
+                let noise = Vector3::from_fn(|_, _| rng.random_range(-0.05..0.05));
+                scan.push(transform_point(&radar_from_world, p) + noise);
+            }
+        }
+        out.push(scan);
+        pose *= motion;
+    }
+    (out, inverse(&motion))
+}
+
+/// NDT registers each scan into a submap of the last `ndt.submap_scans` scans: on sparse scans,
+/// where frame-to-frame NDT has too few points per voxel (issue 18: 1.30 m/m on nuScenes 0061), it
+/// tracks every step once the submap has filled (seeds 1, 2, 3, 11: 0.021–0.029 m of a 0.4 m
+/// step; frame to frame 0.75–2.2 m).
+#[test]
+fn ndt_tracks_sparse_scans_through_its_submap() {
+    let (scans, truth) = sparse_drive(40, 11);
+    let mean_error = |cfg: &BaselineConfig| {
+        let mut odo = odometer(Method::Ndt, cfg);
+        let mut errors = Vec::new();
+        for (k, points) in scans.iter().enumerate() {
+            let step = odo.push(RadarFrame {
+                cloud: Cloud::new(points.clone()),
+                radial_velocity: None,
+                time_s: k as f64 / 13.0,
+            });
+            if let Some(step) = step.filter(|_| k >= 10) {
+                errors.push(error(&step.target_from_source, &truth).0);
+            }
+        }
+        errors.iter().sum::<f64>() / errors.len() as f64
+    };
+    let cfg = BaselineConfig::default();
+    let mut frame_to_frame = cfg.clone();
+    frame_to_frame.ndt.submap_scans = 1;
+    let (submap, single) = (mean_error(&cfg), mean_error(&frame_to_frame));
+    eprintln!("mean step error: submap {submap:.4} m, frame to frame {single:.4} m");
+    assert!(
+        submap < 0.06,
+        "submap {submap:.4} m (frame to frame {single:.4} m)"
+    );
+}

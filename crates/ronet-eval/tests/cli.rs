@@ -87,6 +87,38 @@ fn gicp_on_the_real_forward_radars_stays_below_a_third_of_the_distance() {
     }
 }
 
+/// Issue 18's line for the registration methods: on every forward-looking real sequence (the three
+/// nuScenes front radars and RadarScenes radar2 / radar3) no t_rel above 0.5 m/m. Before the
+/// in-plane normals point-to-plane was at 1.00 on all five (no motion, silently); before its submap
+/// NDT was at 1.30 on nuScenes 0061 and 0.63 on radar2 (docs/doppler-real.md).
+#[test]
+fn registration_on_the_real_forward_radars_stays_below_half_the_distance() {
+    let Some(root) = shared("doppler-real") else {
+        return;
+    };
+    let v = json(&eval(&[
+        "--method".as_ref(),
+        "icp-po2pl,gicp,ndt".as_ref(),
+        "--data".as_ref(),
+        root.as_os_str(),
+        "--split".as_ref(),
+        "all".as_ref(),
+        "--seqs".as_ref(),
+        "nus_0061_front,nus_0103_front,nus_0655_front,rs105_radar2,rs105_radar3".as_ref(),
+        "--json".as_ref(),
+    ]));
+    let methods = v["methods"].as_array().unwrap();
+    assert_eq!(methods.len(), 3, "{v}");
+    for m in methods {
+        let sequences = m["sequences"].as_array().unwrap();
+        assert_eq!(sequences.len(), 5, "{v}");
+        for s in sequences {
+            let t = s["t_rel"].as_f64().unwrap();
+            assert!(t < 0.5, "{} on {}: t_rel {t}", m["method"], s["name"]);
+        }
+    }
+}
+
 /// The ground truth scored against itself: exactly 0 with the rigid form; with the tool's form
 /// (the default) the rounding of a general inverse and of `acos` near 1, as the tool gives.
 #[test]

@@ -187,6 +187,7 @@ impl BaselineConfig {
             true,
         );
         r.positive("ndt.eigenvalue_min_m2", ndt.eigenvalue_min_m2);
+        r.at_least("ndt.submap_scans", ndt.submap_scans, 1);
         self.kiss.check_ranges("kiss", &mut r);
         let kd = &self.kiss_doppler;
         kd.kiss.check_ranges("kiss_doppler.kiss", &mut r);

@@ -28,6 +28,10 @@ pub struct NdtConfig {
     /// Eigenvalue floor relative to the largest, and absolute (m²).
     pub eigenvalue_ratio: f64,
     pub eigenvalue_min_m2: f64,
+    /// The target is the last this many scans, each moved into the latest one's frame by the
+    /// estimated steps (a sliding-window submap, as radar NDT odometry uses it); 1 is frame to
+    /// frame.
+    pub submap_scans: usize,
 }
 
 type Key = (i64, i64, i64);

@@ -1,15 +1,17 @@
 //! Running a method over a sequence: the frame it sees, the step it returns (with the reason for a
 //! fallback), and one [`BaselineOdometer`] per kind of method.
 
+use std::collections::VecDeque;
+
 use nalgebra::Vector3;
-use ronet_data::geometry::Pose;
+use ronet_data::geometry::{Pose, inverse, transform_point};
 
 use super::cloud::Cloud;
 use super::doppler::{self, doppler_icp_step, doppler_step, ego_velocity};
 use super::gicp::gicp;
 use super::icp::{Solution, icp_point_to_plane, icp_point_to_point};
 use super::kiss::{self, FrameVelocity, Kiss, KissDopplerConfig};
-use super::ndt::ndt;
+use super::ndt::{NdtConfig, ndt};
 use super::solver::Unobservable;
 use super::{BaselineConfig, BaselineError, Method, check_step};
 
@@ -173,6 +175,67 @@ impl BaselineOdometer for FrameToFrame<'_> {
     }
 }
 
+/// NDT scan to submap: the target is the last `submap_scans` scans, each moved into the latest
+/// one's frame by the estimated steps, so that the voxel Gaussians are fed several scans' points
+/// (a single radar scan leaves most voxels with too few points for a Gaussian). The current scan
+/// is registered into the submap from the constant-velocity guess.
+struct NdtOdometer<'a> {
+    cfg: &'a NdtConfig,
+    /// Oldest first, all in the frame of the latest scan.
+    submap: VecDeque<Vec<Vector3<f64>>>,
+    last_time_s: Option<f64>,
+    last_step: Pose,
+    last_dt: Option<f64>,
+}
+
+impl BaselineOdometer for NdtOdometer<'_> {
+    fn push(&mut self, frame: RadarFrame) -> Option<Step> {
+        let RadarFrame { cloud, time_s, .. } = frame;
+        let Some(last_time_s) = self.last_time_s.replace(time_s) else {
+            self.submap.push_back(cloud.points);
+            return None;
+        };
+        let dt = time_s - last_time_s;
+        let guess = match self.last_dt {
+            Some(last_dt) => scale_step(&self.last_step, dt / last_dt),
+            None => self.last_step,
+        };
+        let map = Cloud::new(self.submap.iter().flatten().copied().collect());
+        let result = if cloud.len() < 3 || map.len() < 3 {
+            Err(BaselineError::TooFewPoints {
+                source_points: cloud.len(),
+                target_points: map.len(),
+                needed: 3,
+            })
+        } else {
+            // The submap is the target: the current scan is its source, so the solution is the
+            // inverse of the step.
+            ndt(&cloud, &map, &inverse(&guess), self.cfg).map(|s| Solution {
+                pose: inverse(&s.pose),
+                ..s
+            })
+        };
+        let step = match result.and_then(|s| check_step(&s.pose).map(|()| s)) {
+            Ok(s) => {
+                self.last_step = s.pose;
+                self.last_dt = Some(dt);
+                Step::registered(s)
+            }
+            Err(e) => Step::guessed(guess, e),
+        };
+        for scan in &mut self.submap {
+            for p in scan.iter_mut() {
+                *p = transform_point(&step.target_from_source, p);
+            }
+        }
+        self.submap.push_back(cloud.points);
+        while self.submap.len() > self.cfg.submap_scans {
+            self.submap.pop_front();
+        }
+        Some(step)
+    }
+}
+
 struct KissOdometer(Kiss);
 
 impl BaselineOdometer for KissOdometer {
@@ -290,7 +353,13 @@ pub fn odometer<'a>(method: Method, cfg: &'a BaselineConfig) -> Box<dyn Baseline
             icp_point_to_plane(s, t, g, &cfg.icp_po2pl)
         })),
         Method::Gicp => Box::new(geometric(move |s, t, g| gicp(s, t, g, &cfg.gicp))),
-        Method::Ndt => Box::new(geometric(move |s, t, g| ndt(s, t, g, &cfg.ndt))),
+        Method::Ndt => Box::new(NdtOdometer {
+            cfg: &cfg.ndt,
+            submap: VecDeque::new(),
+            last_time_s: None,
+            last_step: Pose::identity(),
+            last_dt: None,
+        }),
         Method::Kiss => Box::new(KissOdometer(Kiss::new(cfg.kiss.clone()))),
         Method::KissDoppler => Box::new(KissDopplerOdometer {
             kiss: Kiss::new(cfg.kiss_doppler.kiss.clone()),
