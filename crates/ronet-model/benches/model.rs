@@ -50,20 +50,37 @@ fn main() {
     );
     println!("| measurement | flex | ndarray |\n|---|---:|---:|");
     let paper_flex = forward_rows(&backends, &reps);
-    training_row(&backends, &reps);
+    let step_flex = training_row(&backends, &reps);
     let ratio_flex = scan_row(&backends, &reps);
     let matmul_flex = matmul_row(&backends, &reps);
     let summary = Summary::of(&ModelConfig::paper().init(&Device::flex()));
     let secs = paper_flex.as_secs_f64();
+    let achieved = summary.executed_flops() / 1e9 / secs;
     println!(
         "\n`paper` forward on flex: {:.3} s per pair; nominal {:.1} GFLOP → {:.0} GFLOP/s effective, \
-         executed {:.1} GFLOP → {:.0} GFLOP/s achieved; 1024³ matmul {:.0} GFLOP/s",
+         executed {:.1} GFLOP → {:.0} GFLOP/s achieved = {:.0} % of the 1024³ matmul ({:.0} GFLOP/s)",
         secs,
         summary.nominal_flops() / 1e9,
         summary.nominal_flops() / 1e9 / secs,
         summary.executed_flops() / 1e9,
-        summary.executed_flops() / 1e9 / secs,
+        achieved,
+        100.0 * achieved / matmul_flex,
         matmul_flex
+    );
+    // Forward + backward of the matrix products: the backward computes two products (the input's
+    // and the weight's gradient) per forward one, so 3× the forward's executed FLOPs.
+    let small = Summary::of(&ModelConfig::small().init(&Device::flex()));
+    let step_secs = step_flex.as_secs_f64();
+    let step_gflop = 3.0 * small.executed_flops() * TRAINING_PAIRS as f64 / 1e9;
+    println!(
+        "`small` training step on flex: {:.3} s per step of {TRAINING_PAIRS} pairs ({:.2} pairs/s); \
+         forward + backward ≈ 3 × {:.2} GFLOP per pair executed → {:.1} GFLOP/s achieved = {:.0} % \
+         of the 1024³ matmul",
+        step_secs,
+        TRAINING_PAIRS as f64 / step_secs,
+        small.executed_flops() / 1e9,
+        step_gflop / step_secs,
+        100.0 * step_gflop / step_secs / matmul_flex,
     );
     println!(
         "targets: paper forward <= 1.0 s ({}), custom scan >= 5x the naive loop on flex ({})",
@@ -101,16 +118,22 @@ fn forward_rows(backends: &Backends, reps: &dyn Fn(usize) -> usize) -> Duration 
     paper_flex
 }
 
-/// Training step of `small`: 4 clips of 5 pairs, forward + backward + Adam.
-fn training_row(backends: &Backends, reps: &dyn Fn(usize) -> usize) {
+/// Pairs in the benchmark's training step: 4 clips of 5.
+const TRAINING_PAIRS: usize = 20;
+
+/// Training step of `small`: 4 clips of 5 pairs, forward + backward + Adam; returns flex's time.
+fn training_row(backends: &Backends, reps: &dyn Fn(usize) -> usize) -> Duration {
     let mut cells = Vec::new();
-    for (_, device) in backends {
+    let mut step_flex = Duration::ZERO;
+    for (name, device) in backends {
         let device = device.clone().autodiff();
         let config = ModelConfig::small();
         let mut model = config.init(&device);
-        let batch = pairs(&config, 20, &device);
-        let targets =
-            PoseTargets::from_poses(&vec![ronet_data::geometry::Pose::identity(); 20], &device);
+        let batch = pairs(&config, TRAINING_PAIRS, &device);
+        let targets = PoseTargets::from_poses(
+            &vec![ronet_data::geometry::Pose::identity(); TRAINING_PAIRS],
+            &device,
+        );
         let mut optim = AdamConfig::new().init();
         let t = time(reps(5), || {
             let out = model.forward_clips(&batch, 5);
@@ -118,12 +141,16 @@ fn training_row(backends: &Backends, reps: &dyn Fn(usize) -> usize) {
             let grads = GradientsParams::from_grads(loss.backward(), &model);
             model = optim.step(1e-4, model.clone(), grads);
         });
+        if *name == "flex" {
+            step_flex = t;
+        }
         cells.push(format!("{:.0} ms", t.as_secs_f64() * 1e3));
     }
     println!(
         "| training step, `small`, 4 clips × 5 pairs | {} | {} |",
         cells[0], cells[1]
     );
+    step_flex
 }
 
 /// Scan: custom op vs the naive per-step loop, forward + backward, CAM-like shape; returns the
