@@ -298,15 +298,22 @@ fn backward_one(
     }
     let mut carry = vec![0.0f32; ne]; // exp(Δ_{t+1} A) ⊙ ∂/∂h_{t+1}, [N, E]
     let (mut gy, mut g_delta, mut g_u) = (vec![0.0f32; e], vec![0.0f32; e], vec![0.0f32; e]);
-    let (mut tmp_c, mut tmp_b) = (vec![0.0f32; e], vec![0.0f32; e]);
+    let (mut tmp_c, mut tmp_b, mut y0) = (vec![0.0f32; e], vec![0.0f32; e], vec![0.0f32; e]);
     for t in (0..l).rev() {
         let i0 = t * e;
         let (dt, u_t) = (&dt[i0..][..e], &u[i0..][..e]);
         let (h_prev, h_t) = (&hs[t * ne..][..ne], &hs[(t + 1) * ne..][..ne]);
-        // out = y1 · SiLU(z), y1 = h_t C_t + D u: SiLU'(z) = σ(z)(1 + z(1 − σ(z))).
+        // out = y1 · SiLU(z), y1 = h_t C_t + D u: SiLU'(z) = σ(z)(1 + z(1 − σ(z))). The sum over
+        // the states runs over rows of h_t (contiguous in the channels), in the order of j.
+        y0.fill(0.0);
+        for j in 0..n {
+            let c_j = c[t * n + j];
+            for (y, &h) in y0.iter_mut().zip(&h_t[j * e..][..e]) {
+                *y += h * c_j;
+            }
+        }
         for ch in 0..e {
-            let y0: f32 = (0..n).map(|j| h_t[j * e + ch] * c[t * n + j]).sum();
-            let y1 = y0 + x.d[ch] * u_t[ch];
+            let y1 = y0[ch] + x.d[ch] * u_t[ch];
             let (zi, go) = (z[i0 + ch], g_out[i0 + ch]);
             let sig = sigmoid(zi);
             g.z[i0 + ch] = go * y1 * sig * (1.0 + zi * (1.0 - sig));
