@@ -69,7 +69,7 @@ fn bench(c: &mut Criterion) {
         bn.iter(|| gicp(black_box(&s), &t, &guess, &cfg.gicp))
     });
     c.bench_function("ndt pair", |bn| {
-        bn.iter(|| ndt(black_box(&s), &t, &guess, &cfg.ndt))
+        bn.iter(|| ndt(black_box(&s), &t.points, &guess, &cfg.ndt))
     });
     // KISS registers against its map: time the second frame after the first built the map.
     c.bench_function("kiss frame (k-d trees built inside)", |bn| {

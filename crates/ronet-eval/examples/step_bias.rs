@@ -55,7 +55,7 @@ fn main() -> anyhow::Result<()> {
         ),
         (
             "ndt",
-            Box::new(|s, t, g| ndt(s, t, g, &cfg.ndt).ok().map(|x| x.pose)),
+            Box::new(|s, t, g| ndt(s, &t.points, g, &cfg.ndt).ok().map(|x| x.pose)),
         ),
     ];
     let every = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(4);

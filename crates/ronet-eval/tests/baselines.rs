@@ -107,7 +107,7 @@ fn methods() -> Vec<(&'static str, Register)> {
             gicp(s, t, g, &BaselineConfig::default().gicp)
         }),
         ("ndt", |s, t, g| {
-            ndt(s, t, g, &BaselineConfig::default().ndt)
+            ndt(s, &t.points, g, &BaselineConfig::default().ndt)
         }),
     ]
 }

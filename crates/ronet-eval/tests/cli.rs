@@ -60,37 +60,13 @@ fn curve(n: usize, yaw_per_frame: f64) -> Vec<Pose> {
     poses
 }
 
-/// GICP on the forward-looking RadarScenes radars: with its plane covariances scaled by the
-/// neighbourhood's size a step that started short stayed short (radar2 0.511, radar3 0.438 m/m);
-/// at unit size, as in the original GICP, 0.218 / 0.277 (docs/doppler-real.md).
-#[test]
-fn gicp_on_the_real_forward_radars_stays_below_a_third_of_the_distance() {
-    let Some(root) = shared("doppler-real") else {
-        return;
-    };
-    let v = json(&eval(&[
-        "--method".as_ref(),
-        "gicp".as_ref(),
-        "--data".as_ref(),
-        root.as_os_str(),
-        "--split".as_ref(),
-        "all".as_ref(),
-        "--seqs".as_ref(),
-        "rs105_radar2,rs105_radar3".as_ref(),
-        "--json".as_ref(),
-    ]));
-    let sequences = v["methods"][0]["sequences"].as_array().unwrap();
-    assert_eq!(sequences.len(), 2, "{v}");
-    for s in sequences {
-        let t = s["t_rel"].as_f64().unwrap();
-        assert!(t < 0.35, "{}: gicp t_rel {t}", s["name"]);
-    }
-}
-
 /// Issue 18's line for the registration methods: on every forward-looking real sequence (the three
 /// nuScenes front radars and RadarScenes radar2 / radar3) no t_rel above 0.5 m/m. Before the
 /// in-plane normals point-to-plane was at 1.00 on all five (no motion, silently); before its submap
-/// NDT was at 1.30 on nuScenes 0061 and 0.63 on radar2 (docs/doppler-real.md).
+/// NDT was at 1.30 on nuScenes 0061 and 0.63 on radar2. GICP on the two RadarScenes radars stays
+/// below 0.35: with its plane covariances scaled by the neighbourhood's size a step that started
+/// short stayed short (radar2 0.511, radar3 0.438 m/m); at unit size, as in the original GICP,
+/// 0.218 / 0.277 (docs/doppler-real.md).
 #[test]
 fn registration_on_the_real_forward_radars_stays_below_half_the_distance() {
     let Some(root) = shared("doppler-real") else {
@@ -115,6 +91,10 @@ fn registration_on_the_real_forward_radars_stays_below_half_the_distance() {
         for s in sequences {
             let t = s["t_rel"].as_f64().unwrap();
             assert!(t < 0.5, "{} on {}: t_rel {t}", m["method"], s["name"]);
+            let radarscenes = s["name"].as_str().unwrap().starts_with("rs105_");
+            if m["method"] == "gicp" && radarscenes {
+                assert!(t < 0.35, "{}: gicp t_rel {t}", s["name"]);
+            }
         }
     }
 }

@@ -46,11 +46,11 @@ fn key(p: &Vector3<f64>, voxel: f64) -> Key {
 
 /// The target's voxel Gaussians: (mean, inverse covariance) per occupied voxel.
 pub fn voxel_gaussians(
-    cloud: &Cloud,
+    points: &[Vector3<f64>],
     cfg: &NdtConfig,
 ) -> HashMap<Key, (Vector3<f64>, Matrix3<f64>)> {
     let mut cells: HashMap<Key, Vec<Vector3<f64>>> = HashMap::new();
-    for p in &cloud.points {
+    for p in points {
         cells.entry(key(p, cfg.voxel_m)).or_default().push(*p);
     }
     cells
@@ -71,9 +71,11 @@ pub fn voxel_gaussians(
 }
 
 /// `target_from_source` maximising the NDT score of the source in the target's voxel Gaussians.
+/// The target is plain points: NDT needs no neighbour search in it, so a submap of many scans is
+/// not put into a k-d tree each frame.
 pub fn ndt(
     source: &Cloud,
-    target: &Cloud,
+    target: &[Vector3<f64>],
     guess: &Pose,
     cfg: &NdtConfig,
 ) -> Result<Solution, BaselineError> {

@@ -97,6 +97,57 @@ type RegisterFn<'a> = dyn Fn(
     ) -> Result<Solution, BaselineError>
     + 'a;
 
+/// The constant-velocity guess of the registering odometers: the last registered step (identity
+/// before the first) scaled to the interval of the next one.
+struct ConstantVelocity {
+    last_step: Pose,
+    /// Seconds the last registered step took (None before the first).
+    last_dt: Option<f64>,
+}
+
+impl Default for ConstantVelocity {
+    fn default() -> Self {
+        ConstantVelocity {
+            last_step: Pose::identity(), // not Matrix4's default, which is zero
+            last_dt: None,
+        }
+    }
+}
+
+impl ConstantVelocity {
+    fn guess(&self, dt: f64) -> Pose {
+        match self.last_dt {
+            Some(last_dt) => scale_step(&self.last_step, dt / last_dt),
+            None => self.last_step,
+        }
+    }
+
+    /// The step of a registration from `guess`: its solution if it is plausible (then the next
+    /// guess), else the guess, with the reason.
+    fn step(&mut self, result: Result<Solution, BaselineError>, guess: Pose, dt: f64) -> Step {
+        match result.and_then(|s| check_step(&s.pose).map(|()| s)) {
+            Ok(s) => {
+                self.last_step = s.pose;
+                self.last_dt = Some(dt);
+                Step::registered(s)
+            }
+            Err(e) => Step::guessed(guess, e),
+        }
+    }
+}
+
+/// The registrations need three points on each side.
+fn enough_points(source: usize, target: usize) -> Result<(), BaselineError> {
+    if source < 3 || target < 3 {
+        return Err(BaselineError::TooFewPoints {
+            source_points: source,
+            target_points: target,
+            needed: 3,
+        });
+    }
+    Ok(())
+}
+
 /// Frame-to-frame registration with a constant-velocity initial guess (and, for the Doppler
 /// methods, each frame's ego velocity).
 struct FrameToFrame<'a> {
@@ -104,9 +155,7 @@ struct FrameToFrame<'a> {
     velocity_config: Option<doppler::VelocityConfig>,
     previous: Option<RadarFrame>,
     previous_velocity: Option<Vector3<f64>>,
-    /// The last registered step and the seconds it took (None before the first).
-    last_step: Pose,
-    last_dt: Option<f64>,
+    prior: ConstantVelocity,
     frames: u64,
 }
 
@@ -120,8 +169,7 @@ impl<'a> FrameToFrame<'a> {
             velocity_config,
             previous: None,
             previous_velocity: None,
-            last_step: Pose::identity(),
-            last_dt: None,
+            prior: ConstantVelocity::default(),
             frames: 0,
         }
     }
@@ -141,37 +189,20 @@ impl BaselineOdometer for FrameToFrame<'_> {
         let previous = self.previous.replace(frame)?;
         let current = self.previous.as_ref().expect("just stored");
         let dt = current.time_s - previous.time_s;
-        let guess = match self.last_dt {
-            Some(last_dt) => scale_step(&self.last_step, dt / last_dt),
-            None => self.last_step,
-        };
+        let guess = self.prior.guess(dt);
         let (source, target) = (&previous.cloud, &current.cloud);
-        let result = if source.len() < 3 || target.len() < 3 {
-            Err(BaselineError::TooFewPoints {
-                source_points: source.len(),
-                target_points: target.len(),
-                needed: 3,
-            })
-        } else if let Some(Err(e)) = velocity {
-            Err(e)
-        } else {
-            (self.register)(
+        let result = enough_points(source.len(), target.len()).and_then(|()| match velocity {
+            Some(Err(e)) => Err(e),
+            _ => (self.register)(
                 source,
                 previous_velocity.as_ref(),
                 target,
                 velocity_ok.as_ref(),
                 &guess,
                 dt,
-            )
-        };
-        Some(match result.and_then(|s| check_step(&s.pose).map(|()| s)) {
-            Ok(s) => {
-                self.last_step = s.pose;
-                self.last_dt = Some(dt);
-                Step::registered(s)
-            }
-            Err(e) => Step::guessed(guess, e),
-        })
+            ),
+        });
+        Some(self.prior.step(result, guess, dt))
     }
 }
 
@@ -184,8 +215,7 @@ struct NdtOdometer<'a> {
     /// Oldest first, all in the frame of the latest scan.
     submap: VecDeque<Vec<Vector3<f64>>>,
     last_time_s: Option<f64>,
-    last_step: Pose,
-    last_dt: Option<f64>,
+    prior: ConstantVelocity,
 }
 
 impl BaselineOdometer for NdtOdometer<'_> {
@@ -196,33 +226,17 @@ impl BaselineOdometer for NdtOdometer<'_> {
             return None;
         };
         let dt = time_s - last_time_s;
-        let guess = match self.last_dt {
-            Some(last_dt) => scale_step(&self.last_step, dt / last_dt),
-            None => self.last_step,
-        };
-        let map = Cloud::new(self.submap.iter().flatten().copied().collect());
-        let result = if cloud.len() < 3 || map.len() < 3 {
-            Err(BaselineError::TooFewPoints {
-                source_points: cloud.len(),
-                target_points: map.len(),
-                needed: 3,
-            })
-        } else {
-            // The submap is the target: the current scan is its source, so the solution is the
-            // inverse of the step.
+        let guess = self.prior.guess(dt);
+        let map: Vec<Vector3<f64>> = self.submap.iter().flatten().copied().collect();
+        // The submap is the target: the current scan is its source, so the solution is the
+        // inverse of the step.
+        let result = enough_points(cloud.len(), map.len()).and_then(|()| {
             ndt(&cloud, &map, &inverse(&guess), self.cfg).map(|s| Solution {
                 pose: inverse(&s.pose),
                 ..s
             })
-        };
-        let step = match result.and_then(|s| check_step(&s.pose).map(|()| s)) {
-            Ok(s) => {
-                self.last_step = s.pose;
-                self.last_dt = Some(dt);
-                Step::registered(s)
-            }
-            Err(e) => Step::guessed(guess, e),
-        };
+        });
+        let step = self.prior.step(result, guess, dt);
         for scan in &mut self.submap {
             for p in scan.iter_mut() {
                 *p = transform_point(&step.target_from_source, p);
@@ -253,15 +267,7 @@ fn kiss_step(
     doppler: Option<&kiss::DopplerStep>,
 ) -> Option<Step> {
     let n = cloud.len();
-    let result = if n < 3 {
-        Err(BaselineError::TooFewPoints {
-            source_points: n,
-            target_points: n,
-            needed: 3,
-        })
-    } else {
-        kiss.push_guided(cloud, time_s, doppler)
-    };
+    let result = enough_points(n, n).and_then(|()| kiss.push_guided(cloud, time_s, doppler));
     match result {
         Ok(step) => step.map(Step::registered),
         Err(e) => kiss
@@ -357,8 +363,7 @@ pub fn odometer<'a>(method: Method, cfg: &'a BaselineConfig) -> Box<dyn Baseline
             cfg: &cfg.ndt,
             submap: VecDeque::new(),
             last_time_s: None,
-            last_step: Pose::identity(),
-            last_dt: None,
+            prior: ConstantVelocity::default(),
         }),
         Method::Kiss => Box::new(KissOdometer(Kiss::new(cfg.kiss.clone()))),
         Method::KissDoppler => Box::new(KissDopplerOdometer {
