@@ -7,7 +7,7 @@ use std::hint::black_box;
 use std::path::{Path, PathBuf};
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use ronet_data::synth::{ProfileName, SynthOptions, generate};
+use ronet_data::synth::{SynthOptions, generate};
 use ronet_data::{Calib, Field, PointCloud, PreprocessConfig, VodRoot};
 
 /// A radar file and its calib: the real one, or a synthetic frame written to a temp dir.
@@ -23,13 +23,7 @@ fn frame() -> (PathBuf, Calib, Option<tempfile::TempDir>) {
     }
     eprintln!("vod-example not found; benchmarking a synthetic frame instead");
     let dir = tempfile::tempdir().expect("temp dir");
-    let options = SynthOptions {
-        profile: ProfileName::VodLike,
-        custom: None,
-        sequences: 1,
-        frames: 2,
-        seed: 0,
-    };
+    let options = SynthOptions::vod_like(1, 2, 0);
     generate(&dir.path().join("s"), &options, false).expect("synth");
     let vod = VodRoot::open(&dir.path().join("s")).expect("synthetic tree opens");
     (vod.radar_path(1), Calib::vod(), Some(dir))

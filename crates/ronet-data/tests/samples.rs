@@ -250,16 +250,10 @@ fn empty_frame_after_crop_is_reported_with_its_name() {
 #[test]
 fn flipped_clip_negates_radial_velocities() {
     use ronet_data::Field;
-    use ronet_data::synth::{ProfileName, SynthOptions, generate};
+    use ronet_data::synth::{SynthOptions, generate};
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path().join("synth");
-    let options = SynthOptions {
-        profile: ProfileName::VodLike,
-        custom: None,
-        sequences: 2,
-        frames: 30,
-        seed: 1,
-    };
+    let options = SynthOptions::vod_like(2, 30, 1);
     generate(&root, &options, false).unwrap();
     let preprocess = PreprocessConfig {
         features: vec![Field::Vr, Field::Rcs, Field::VrCompensated],

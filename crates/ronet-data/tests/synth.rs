@@ -14,6 +14,7 @@ fn options(profile: ProfileName, sequences: usize, frames: usize, seed: u64) -> 
         profile,
         custom: None,
         sequences,
+        extra_train: 0,
         frames,
         seed,
     }
@@ -60,6 +61,47 @@ fn same_seed_gives_byte_identical_trees() {
         ta.get("radar/training/velodyne/00000.bin"),
         tc.get("radar/training/velodyne/00000.bin")
     );
+}
+
+#[test]
+fn extra_training_drives_leave_the_first_drives_and_their_split_as_they_were() {
+    let dir = tempfile::tempdir().unwrap();
+    let (plain, extended) = (dir.path().join("plain"), dir.path().join("extended"));
+    generate(&plain, &options(ProfileName::VodLike, 5, 20, 2), false).unwrap();
+    let more = SynthOptions {
+        extra_train: 2,
+        ..options(ProfileName::VodLike, 5, 20, 2)
+    };
+    generate(&extended, &more, false).unwrap();
+    let (a, b) = (tree_bytes(&plain), tree_bytes(&extended));
+    assert_eq!(
+        b.len(),
+        a.len() + 2 * 20 * 3,
+        "two more drives of twenty frames"
+    );
+    for (name, bytes) in a.iter().filter(|(n, _)| n.starts_with("radar/")) {
+        assert!(b.get(name) == Some(bytes), "{name} differs");
+    }
+    let splits = |root: &Path| -> Vec<(String, Split)> {
+        load_sequences(root)
+            .unwrap()
+            .sequences
+            .iter()
+            .map(|s| (s.name.clone(), s.split))
+            .collect()
+    };
+    let (sa, sb) = (splits(&plain), splits(&extended));
+    assert_eq!(sb[..5], sa[..]);
+    assert_eq!(sa[4], ("synth_04".to_string(), Split::Test));
+    assert_eq!(
+        sb[5..],
+        [
+            ("synth_05".to_string(), Split::Train),
+            ("synth_06".to_string(), Split::Train)
+        ]
+    );
+    let meta = std::fs::read_to_string(extended.join("synth.toml")).unwrap();
+    assert!(meta.contains("extra_train = 2"), "{meta}");
 }
 
 #[test]

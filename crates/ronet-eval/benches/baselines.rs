@@ -27,13 +27,7 @@ fn pair() -> (
     } else {
         eprintln!("vod-real-xyz not found; benchmarking a synthetic pair instead");
         dir = tempfile::tempdir().expect("temp dir");
-        let options = ronet_data::synth::SynthOptions {
-            profile: ronet_data::synth::ProfileName::VodLike,
-            custom: None,
-            sequences: 1,
-            frames: 120,
-            seed: 0,
-        };
+        let options = ronet_data::synth::SynthOptions::vod_like(1, 120, 0);
         ronet_data::synth::generate(&dir.path().join("s"), &options, false).expect("synth");
         dir.path().join("s")
     };

@@ -584,13 +584,7 @@ fn a_tum_estimate_with_every_other_pose_pairs_by_time() {
 #[test]
 fn ckpt_finds_a_relative_data_root_from_another_working_directory() {
     let dir = tempfile::tempdir().unwrap();
-    let synth = ronet_data::synth::SynthOptions {
-        profile: ronet_data::synth::ProfileName::VodLike,
-        custom: None,
-        sequences: 2,
-        frames: 60,
-        seed: 5,
-    };
+    let synth = ronet_data::synth::SynthOptions::vod_like(2, 60, 5);
     ronet_data::synth::generate(&dir.path().join("data/synth"), &synth, false).unwrap();
     let run = dir.path().join("runs/tiny");
     std::fs::create_dir_all(&run).unwrap();

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use ronet_data::synth::{ProfileName, SynthOptions, generate};
+use ronet_data::synth::{SynthOptions, generate};
 
 /// The sequence the README's test row is for (the straight drive of the synthetic test split).
 const SEQUENCE: &str = "synth_12";
@@ -70,13 +70,7 @@ fn committed_model_scores_what_its_readme_says() {
     // The 15-sequence tree of `ronet-data synth --out DIR --sequences 15` (the defaults otherwise).
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path().join("synth-vod-15");
-    let options = SynthOptions {
-        profile: ProfileName::VodLike,
-        custom: None,
-        sequences: 15,
-        frames: 300,
-        seed: 0,
-    };
+    let options = SynthOptions::vod_like(15, 300, 0);
     generate(&root, &options, false).unwrap();
     let report = eval(&root, &["--seqs", SEQUENCE]);
     let (t_rel, r_rel) = ronet_mean(&report);

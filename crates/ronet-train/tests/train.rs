@@ -7,7 +7,7 @@ use std::sync::OnceLock;
 
 use burn::module::{Module, ModuleVisitor, Param};
 use burn::prelude::*;
-use ronet_data::synth::{ProfileName, SynthOptions, generate};
+use ronet_data::synth::{SynthOptions, generate};
 use ronet_train::{Backend, RunDir, TrainConfig, TrainError, TrainOptions, train};
 
 /// 5 synthetic sequences × 120 frames (synth_03 is the validation sequence, synth_04 test), made
@@ -26,13 +26,7 @@ fn data() -> &'static Path {
 /// Writes the 5 × 120-frame synthetic tree into `dir/synth`.
 fn synth_tree(dir: &Path) -> PathBuf {
     let root = dir.join("synth");
-    let options = SynthOptions {
-        profile: ProfileName::VodLike,
-        custom: None,
-        sequences: 5,
-        frames: 120,
-        seed: 3,
-    };
+    let options = SynthOptions::vod_like(5, 120, 3);
     generate(&root, &options, false).unwrap();
     root
 }

@@ -34,6 +34,10 @@ enum Command {
         /// Number of drives (clips); the split assigns train, validation and test among them.
         #[arg(long, default_value_t = 5)]
         sequences: usize,
+        /// Further training drives after the --sequences ones: those and their split stay
+        /// byte-identical to a tree without them (train on more drives, score on the same test).
+        #[arg(long, default_value_t = 0)]
+        extra_train: usize,
         /// Frames per drive, at 13 Hz.
         #[arg(long, default_value_t = 300)]
         frames: usize,
@@ -96,6 +100,7 @@ fn run() -> anyhow::Result<()> {
             out,
             profile,
             sequences,
+            extra_train,
             frames,
             seed,
             profile_file,
@@ -109,6 +114,7 @@ fn run() -> anyhow::Result<()> {
                 profile,
                 custom,
                 sequences,
+                extra_train,
                 frames,
                 seed,
             };
@@ -116,7 +122,7 @@ fn run() -> anyhow::Result<()> {
             print_stdout(&format!(
                 "wrote {} frames ({} sequences, profile {}) to {} in {:.1} s ({:.0} frames/s)\n\n",
                 report.frames,
-                sequences,
+                options.drives(),
                 profile.name(),
                 report.out.display(),
                 report.seconds,

@@ -45,7 +45,13 @@ pub struct SynthOptions {
     /// Replaces the preset's parameters when set (`--profile-file`); written as `[profile]` anyway.
     #[serde(skip)]
     pub custom: Option<Profile>,
+    /// Drives laid out as `sequences` says: the last fifth of them is test.
     pub sequences: usize,
+    /// Further training drives after those (`synth_{sequences}`, ...; `--extra-train`): the first
+    /// `sequences` drives and their split are byte-identical to a tree without them, so a model can
+    /// train on more drives and be scored on the same test split.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub extra_train: usize,
     pub frames: usize,
     pub seed: u64,
 }
@@ -57,9 +63,15 @@ impl SynthOptions {
             profile: ProfileName::VodLike,
             custom: None,
             sequences,
+            extra_train: 0,
             frames,
             seed,
         }
+    }
+
+    /// Every drive of the tree: `sequences` plus `extra_train`.
+    pub fn drives(&self) -> usize {
+        self.sequences + self.extra_train
     }
 
     /// The parameters in use: the custom profile if given, the named preset otherwise.
@@ -68,6 +80,10 @@ impl SynthOptions {
             .clone()
             .unwrap_or_else(|| Profile::preset(self.profile))
     }
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 /// One simulated frame.
@@ -126,7 +142,8 @@ fn degraded_frames(fraction: f64, frames: usize, rng: &mut ChaCha8Rng) -> Vec<bo
     mask
 }
 
-/// Sequence names `synth_00`, ...; the last fifth (at least one, when there are two or more) is test.
+/// Sequence names `synth_00`, ...; the last fifth of the first `sequences` (at least one, when there
+/// are two or more) is test, and the `extra_train` drives after them are training drives.
 pub fn clip_table(options: &SynthOptions) -> ClipTable {
     let s = options.sequences;
     let tests = if s >= 2 {
@@ -134,12 +151,12 @@ pub fn clip_table(options: &SynthOptions) -> ClipTable {
     } else {
         0
     };
-    let clips = (0..s)
+    let clips = (0..options.drives())
         .map(|i| ClipSpec {
             name: format!("synth_{i:02}"),
             first_frame: (i * options.frames) as u32,
             last_frame: ((i + 1) * options.frames - 1) as u32,
-            split: if i >= s - tests {
+            split: if (s - tests..s).contains(&i) {
                 Split::Test
             } else {
                 Split::Train
@@ -148,7 +165,7 @@ pub fn clip_table(options: &SynthOptions) -> ClipTable {
         .collect();
     ClipTable {
         source: format!(
-            "ronet-data synth --profile {}{} --sequences {} --frames {} --seed {}",
+            "ronet-data synth --profile {}{} --sequences {}{} --frames {} --seed {}",
             options.profile.name(),
             if options.custom.is_some() {
                 " (custom --profile-file)"
@@ -156,6 +173,11 @@ pub fn clip_table(options: &SynthOptions) -> ClipTable {
                 ""
             },
             options.sequences,
+            if options.extra_train > 0 {
+                format!(" --extra-train {}", options.extra_train)
+            } else {
+                String::new()
+            },
             options.frames,
             options.seed
         ),
@@ -196,9 +218,9 @@ pub fn generate(out: &Path, options: &SynthOptions, replace: bool) -> Result<Syn
             "need at least 1 sequence of at least 2 frames".into(),
         ));
     }
-    if options.sequences * options.frames > 100_000 {
+    if options.drives() * options.frames > 100_000 {
         return Err(invalid(
-            "VoD frame ids have 5 digits: sequences × frames must be at most 100000".into(),
+            "VoD frame ids have 5 digits: (sequences + extra-train) × frames must be at most 100000".into(),
         ));
     }
     let occupied = out.exists()
@@ -214,7 +236,7 @@ pub fn generate(out: &Path, options: &SynthOptions, replace: bool) -> Result<Syn
     let started = Instant::now();
     let profile = options.profile();
     let table = clip_table(options);
-    let sequences: Vec<Vec<SimFrame>> = (0..options.sequences as u64)
+    let sequences: Vec<Vec<SimFrame>> = (0..options.drives() as u64)
         .into_par_iter()
         .map(|i| simulate_sequence(&profile, options.frames, options.seed, i))
         .collect();
@@ -226,7 +248,7 @@ pub fn generate(out: &Path, options: &SynthOptions, replace: bool) -> Result<Syn
     staged.publish()?;
     Ok(SynthReport {
         out: out.to_owned(),
-        frames: options.sequences * options.frames,
+        frames: options.drives() * options.frames,
         seconds: started.elapsed().as_secs_f64(),
         stats,
     })

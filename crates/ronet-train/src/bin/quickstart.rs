@@ -17,7 +17,7 @@ use burn::prelude::*;
 use clap::Parser;
 use ronet_data::load_sequences;
 use ronet_data::output::print_stdout;
-use ronet_data::synth::{META_FILE, ProfileName, SynthOptions, generate, is_current};
+use ronet_data::synth::{META_FILE, SynthOptions, generate, is_current};
 use ronet_eval::Protocol;
 use ronet_eval::baselines::{BaselineConfig, Method};
 use ronet_eval::learned::evaluate_checkpoint;
@@ -45,13 +45,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     let started = Instant::now();
     let config = TrainConfig::read(&cli.config)?;
     let root = &config.data.root;
-    let options = SynthOptions {
-        profile: ProfileName::VodLike,
-        custom: None,
-        sequences: 5,
-        frames: 300,
-        seed: 0,
-    };
+    let options = SynthOptions::vod_like(5, 300, 0);
     if is_current(root, &options) {
         eprintln!("[1/3] synthetic data: using {}", root.display());
     } else {
