@@ -12,11 +12,7 @@ use ronet_data::{Field, Sequence, Split, load_sequences};
 fn options(profile: ProfileName, sequences: usize, frames: usize, seed: u64) -> SynthOptions {
     SynthOptions {
         profile,
-        custom: None,
-        sequences,
-        extra_train: 0,
-        frames,
-        seed,
+        ..SynthOptions::vod_like(sequences, frames, seed)
     }
 }
 

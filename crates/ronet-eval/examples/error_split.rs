@@ -80,19 +80,18 @@ fn main() -> anyhow::Result<()> {
                 *b = (b.0 + 1, b.1 + err.norm(), b.2 + along);
             }
         }
-        let mixed = |f: &dyn Fn(&Pose, &Pose) -> Pose| -> Vec<Pose> {
-            chain(
-                &gt_steps
-                    .iter()
-                    .zip(&est_steps)
-                    .map(|(g, e)| f(g, e))
-                    .collect::<Vec<_>>(),
-            )
+        let mixed = |f: fn(&Pose, &Pose) -> Pose| -> Vec<Pose> {
+            let steps: Vec<Pose> = gt_steps
+                .iter()
+                .zip(&est_steps)
+                .map(|(g, e)| f(g, e))
+                .collect();
+            chain(&steps)
         };
         let hybrids = [
-            chain(&est_steps),
-            mixed(&|g, e| combine(e, g)),
-            mixed(&|g, e| combine(g, e)),
+            mixed(|_, e| *e),
+            mixed(|g, e| combine(e, g)),
+            mixed(|g, e| combine(g, e)),
         ];
         rows.push((seq.name.clone(), seq.poses.clone(), hybrids));
     }
