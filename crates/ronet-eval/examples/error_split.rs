@@ -91,7 +91,7 @@ fn main() -> anyhow::Result<()> {
         let hybrids = [
             mixed(|_, e| *e),
             mixed(|g, e| combine(e, g)),
-            mixed(|g, e| combine(g, e)),
+            mixed(combine),
         ];
         rows.push((seq.name.clone(), seq.poses.clone(), hybrids));
     }
