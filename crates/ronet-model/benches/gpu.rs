@@ -21,6 +21,9 @@ use ronet_model::ops::{
     Grouping, ScanInput, ball_query, causal_conv_silu, farthest_point_sample, knn, selective_scan,
 };
 
+#[global_allocator]
+static ALLOCATOR: ronet_model::alloc::Allocator = ronet_model::alloc::Allocator;
+
 /// Median time of `f(input)` over `reps` fresh inputs (Fusion may cache a repeated graph), after one
 /// warm-up that also compiles the kernels.
 fn time<I, T>(reps: usize, mut make: impl FnMut() -> I, mut f: impl FnMut(I) -> T) -> Duration {

@@ -18,6 +18,9 @@ use ronet_model::ops::naive::selective_scan_naive;
 use ronet_model::ops::{ScanInput, selective_scan};
 use ronet_model::{ModelConfig, Summary};
 
+#[global_allocator]
+static ALLOCATOR: ronet_model::alloc::Allocator = ronet_model::alloc::Allocator;
+
 fn time<T>(reps: usize, mut f: impl FnMut() -> T) -> Duration {
     f(); // warm-up
     median(

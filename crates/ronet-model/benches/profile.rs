@@ -1,10 +1,14 @@
-//! `cargo bench --workspace --bench profile [-- step|paper N]`: N training steps of the issue-22
-//! profile (`small`, 10 single-pair clips, BatchNorm: `configs/synth.toml`'s batch) and their
-//! median, or N `paper` forwards. Under `perf record` it is the profile's driver
+//! `cargo bench --workspace --bench profile [-- step|paper|allocators N | against EXE N]`: N
+//! training steps of the issue-22 profile (`small`, 10 single-pair clips, BatchNorm:
+//! `configs/synth.toml`'s batch) and their median, or N `paper` forwards; `allocators` runs `step N`
+//! as child processes on the system allocator and on ronet's ([`ronet_model::alloc`]), `against`
+//! runs another build of this bench (`EXE`, e.g. from an older commit) and this one, alternating,
+//! three rounds, with the ratio of the medians. Under `perf record` it is the profile's driver
 //! (docs/performance.md).
 
 mod common;
 
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 use burn::optim::{AdamConfig, GradientsParams};
@@ -13,6 +17,9 @@ use common::{median, pairs};
 use ronet_model::ModelConfig;
 use ronet_model::loss::{PoseTargets, TranslationNorm};
 
+#[global_allocator]
+static ALLOCATOR: ronet_model::alloc::Allocator = ronet_model::alloc::Allocator;
+
 fn main() {
     let args: Vec<String> = std::env::args()
         .skip(1)
@@ -20,6 +27,16 @@ fn main() {
         .collect();
     let what = args.first().map_or("step", String::as_str);
     let n: usize = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(8);
+    if what == "allocators" {
+        compare_allocators(n);
+        return;
+    }
+    if what == "against" {
+        let baseline = args.get(1).expect("profile against BASELINE_EXE [N]");
+        let n = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(8);
+        compare_against(baseline, n);
+        return;
+    }
     if what == "paper" {
         let device = Device::flex();
         let config = ModelConfig::paper();
@@ -54,9 +71,81 @@ fn main() {
     }
     let t: Duration = median(times);
     println!(
-        "training step, `small`, 10 single-pair clips, {} threads: median of {n} {:.0} ms, {:.2} pairs/s",
+        "training step, `small`, 10 single-pair clips, {} threads, {} allocator: median of {n} {:.0} ms, {:.2} pairs/s",
         rayon::current_num_threads(),
+        ronet_model::alloc::name(),
         t.as_secs_f64() * 1e3,
         10.0 / t.as_secs_f64()
+    );
+}
+
+/// `step n` in child processes, system allocator and ronet's alternating, three rounds each: the
+/// medians of their step medians and the ratio.
+fn compare_allocators(n: usize) {
+    let exe = std::env::current_exe().expect("the bench binary's path");
+    let env = ronet_model::alloc::ENV.to_str().expect("an ASCII name");
+    let mut system = Command::new(&exe);
+    system.env(env, "system");
+    let mut ronet = Command::new(&exe);
+    ronet.env_remove(env);
+    alternate(
+        ["system allocator", "ronet's allocator"],
+        [system, ronet],
+        n,
+    );
+}
+
+/// `step n` of another build of this bench (`baseline`, e.g. built from an older commit) and of
+/// this one, alternating, three rounds each: a before/after measurement in one sitting.
+fn compare_against(baseline: &str, n: usize) {
+    let exe = std::env::current_exe().expect("the bench binary's path");
+    alternate(
+        ["baseline", "this build"],
+        [Command::new(baseline), Command::new(exe)],
+        n,
+    );
+}
+
+/// Runs each command with `step n`, alternating, three rounds; prints every run, the medians of
+/// the runs' step medians and the second's pairs/s as a multiple of the first's.
+fn alternate(labels: [&str; 2], mut commands: [Command; 2], n: usize) {
+    for command in &mut commands {
+        command.args(["step", &n.to_string()]);
+    }
+    let mut ms: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
+    for round in 0..3 {
+        for (which, command) in commands.iter_mut().enumerate() {
+            let out = command
+                .output()
+                .unwrap_or_else(|e| panic!("running {command:?}: {e}"));
+            let text = String::from_utf8_lossy(&out.stdout);
+            let line = text
+                .lines()
+                .find(|l| l.starts_with("training step"))
+                .unwrap_or_else(|| {
+                    panic!(
+                        "no step line from {command:?}: {text}{}",
+                        String::from_utf8_lossy(&out.stderr)
+                    )
+                });
+            println!("round {round}, {}: {line}", labels[which]);
+            let step_ms = line
+                .split("median of ")
+                .nth(1)
+                .and_then(|rest| rest.split_whitespace().nth(1))
+                .and_then(|v| v.parse().ok())
+                .expect("a median in ms");
+            ms[which].push(step_ms);
+        }
+    }
+    let [first, second] = ms.map(|mut v| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    });
+    println!(
+        "median step: {} {first:.0} ms, {} {second:.0} ms: {:.2}x the pairs/s",
+        labels[0],
+        labels[1],
+        first / second
     );
 }

@@ -1,5 +1,6 @@
 //! ronet-model: CAO-RONet (Li et al., ICRA 2025) on Burn 0.22.
 //!
+//! * [`alloc`]: the binaries' memory allocator (mimalloc, keeping freed memory);
 //! * [`backend`]: the `--backend` choice and its device;
 //! * [`ops`]: FPS, ball query, kNN, and Mamba's selective scan and causal convolution as a backend
 //!   extension (Flex, NdArray, Autodiff; the last two with hand-written backwards), with the plain-Rust
@@ -18,6 +19,7 @@
 //! Model code has no backend type parameter: the backend is the runtime [`Device`](burn::prelude::Device)
 //! (`Device::flex()`, `Device::ndarray()`, `.autodiff()` for training).
 
+pub mod alloc;
 pub mod backend;
 pub mod batch;
 pub mod checkpoint;

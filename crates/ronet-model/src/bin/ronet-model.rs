@@ -15,6 +15,9 @@ use ronet_model::config::Compat;
 use ronet_model::npy::{self, Array};
 use ronet_model::{Backend, ModelConfig, PairBatch, Summary, checkpoint, import, parity};
 
+#[global_allocator]
+static ALLOCATOR: ronet_model::alloc::Allocator = ronet_model::alloc::Allocator;
+
 #[derive(Parser)]
 #[command(version, about = "CAO-RONet model tools")]
 struct Cli {

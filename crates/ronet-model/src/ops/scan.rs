@@ -97,17 +97,23 @@ fn softplus(x: f32) -> f32 {
 }
 
 /// Per-step, per-channel values of one sequence: `Δ` and `SiLU(z)`, `[L, E]`.
+#[inline(always)]
 fn step_values(x: &ScanSlices<'_>, seq: usize, dims: ScanDims) -> (Vec<f32>, Vec<f32>) {
     let (l, e) = (dims.l, dims.e);
     let delta = &x.delta[seq * l * e..][..l * e];
     let z = &x.z[seq * l * e..][..l * e];
-    let bias = x.delta_bias.iter().cycle();
-    let dt = delta
-        .iter()
-        .zip(bias)
-        .map(|(&v, &b)| softplus(v + b))
-        .collect();
-    let gate = z.iter().map(|&v| v * sigmoid(v)).collect();
+    // Row by row, so the bias is a plain slice beside each row and both loops vectorise (a cycled
+    // bias iterator does not).
+    let mut dt = vec![0.0f32; l * e];
+    for (out, row) in dt.chunks_exact_mut(e).zip(delta.chunks_exact(e)) {
+        for ((o, &v), &b) in out.iter_mut().zip(row).zip(x.delta_bias) {
+            *o = softplus(v + b);
+        }
+    }
+    let mut gate = vec![0.0f32; l * e];
+    for (o, &v) in gate.iter_mut().zip(z) {
+        *o = v * sigmoid(v);
+    }
     (dt, gate)
 }
 
@@ -124,6 +130,7 @@ pub(crate) fn transpose(v: &[f32], rows: usize, cols: usize) -> Vec<f32> {
 }
 
 /// Sum with eight independent accumulators (vectorises; a plain `sum` of f32 does not).
+#[inline(always)]
 fn lane_sum(v: &[f32]) -> f32 {
     let mut acc = [0.0f32; 8];
     let chunks = v.chunks_exact(8);
@@ -138,44 +145,106 @@ fn lane_sum(v: &[f32]) -> f32 {
 
 /// The forward: `out [S, L, E]`.
 pub fn scan_forward(x: &ScanSlices<'_>, dims: ScanDims) -> Vec<f32> {
-    let ScanDims { l, e, n, .. } = dims;
-    let a_t = transpose(x.a, e, n); // [N, E]
-    let mut out = vec![0.0f32; dims.s * l * e];
-    out.par_chunks_mut(l * e)
+    let scan = Scan::new(x, dims);
+    let mut out = vec![0.0f32; dims.s * dims.l * dims.e];
+    out.par_chunks_mut(dims.l * dims.e)
         .enumerate()
-        .for_each(|(seq, out)| {
-            let (dt, gate) = step_values(x, seq, dims);
-            let u = &x.u[seq * l * e..][..l * e];
-            let (b, c) = (&x.b[seq * l * n..][..l * n], &x.c[seq * l * n..][..l * n]);
-            let mut h = vec![0.0f32; n * e]; // [N, E]
-            let mut drive = vec![0.0f32; e];
-            for t in 0..l {
-                let (dt, u) = (&dt[t * e..][..e], &u[t * e..][..e]);
-                let y = &mut out[t * e..][..e];
-                for (((y, &u), &d), (drive, &dt)) in
-                    y.iter_mut().zip(u).zip(x.d).zip(drive.iter_mut().zip(dt))
-                {
-                    *y = d * u;
-                    *drive = dt * u;
-                }
-                for j in 0..n {
-                    let (b_j, c_j) = (b[t * n + j], c[t * n + j]);
-                    let (h, a) = (&mut h[j * e..][..e], &a_t[j * e..][..e]);
-                    for ((h, y), ((&a, &dt), &drive)) in h
-                        .iter_mut()
-                        .zip(y.iter_mut())
-                        .zip(a.iter().zip(dt).zip(&drive))
-                    {
-                        *h = fast_exp(dt * a) * *h + drive * b_j;
-                        *y += *h * c_j;
-                    }
-                }
-                for (y, &g) in y.iter_mut().zip(&gate[t * e..][..e]) {
-                    *y *= g;
-                }
-            }
-        });
+        .for_each(|(seq, out)| forward_seq(&scan, seq, out));
     out
+}
+
+/// One scan's inputs, with `A` as `[N, E]` so that every inner loop runs over the channels
+/// (contiguous, vectorised).
+struct Scan<'a> {
+    x: &'a ScanSlices<'a>,
+    a_t: Vec<f32>,
+    dims: ScanDims,
+}
+
+impl<'a> Scan<'a> {
+    fn new(x: &'a ScanSlices<'a>, dims: ScanDims) -> Scan<'a> {
+        let a_t = transpose(x.a, dims.e, dims.n);
+        Scan { x, a_t, dims }
+    }
+}
+
+/// `true` where the kernels run their AVX2 build (8 lanes instead of the baseline's 4). They use
+/// no fused multiply-add and no reordered sums, so both builds give the same bits (tested).
+#[inline]
+fn wide_vectors() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    return std::arch::is_x86_feature_detected!("avx2");
+    #[cfg(not(target_arch = "x86_64"))]
+    false
+}
+
+/// [`forward_one`], built for AVX2 where the CPU has it. (A `#[target_feature]` function around
+/// a closure would not do: the closure's body is compiled apart, without the feature.)
+fn forward_seq(scan: &Scan<'_>, seq: usize, out: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if wide_vectors() {
+        #[target_feature(enable = "avx2")]
+        fn wide(scan: &Scan<'_>, seq: usize, out: &mut [f32]) {
+            forward_one(scan, seq, out)
+        }
+        // SAFETY: the CPU has AVX2.
+        #[allow(unsafe_code)]
+        return unsafe { wide(scan, seq, out) };
+    }
+    forward_one(scan, seq, out)
+}
+
+/// [`backward_one`], built for AVX2 where the CPU has it.
+fn backward_seq(scan: &Scan<'_>, seq: usize, g_out: &[f32], g: SeqGrads<'_>) {
+    #[cfg(target_arch = "x86_64")]
+    if wide_vectors() {
+        #[target_feature(enable = "avx2")]
+        fn wide(scan: &Scan<'_>, seq: usize, g_out: &[f32], g: SeqGrads<'_>) {
+            backward_one(scan, seq, g_out, g)
+        }
+        // SAFETY: the CPU has AVX2.
+        #[allow(unsafe_code)]
+        return unsafe { wide(scan, seq, g_out, g) };
+    }
+    backward_one(scan, seq, g_out, g)
+}
+
+/// One sequence of the forward into its `out [L, E]`.
+#[inline(always)]
+fn forward_one(scan: &Scan<'_>, seq: usize, out: &mut [f32]) {
+    let Scan { x, a_t, dims } = scan;
+    let (x, dims) = (*x, *dims);
+    let ScanDims { l, e, n, .. } = dims;
+    let (dt, gate) = step_values(x, seq, dims);
+    let u = &x.u[seq * l * e..][..l * e];
+    let (b, c) = (&x.b[seq * l * n..][..l * n], &x.c[seq * l * n..][..l * n]);
+    let mut h = vec![0.0f32; n * e]; // [N, E]
+    let mut drive = vec![0.0f32; e];
+    for t in 0..l {
+        let (dt, u) = (&dt[t * e..][..e], &u[t * e..][..e]);
+        let y = &mut out[t * e..][..e];
+        for (((y, &u), &d), (drive, &dt)) in
+            y.iter_mut().zip(u).zip(x.d).zip(drive.iter_mut().zip(dt))
+        {
+            *y = d * u;
+            *drive = dt * u;
+        }
+        for j in 0..n {
+            let (b_j, c_j) = (b[t * n + j], c[t * n + j]);
+            let (h, a) = (&mut h[j * e..][..e], &a_t[j * e..][..e]);
+            for ((h, y), ((&a, &dt), &drive)) in h
+                .iter_mut()
+                .zip(y.iter_mut())
+                .zip(a.iter().zip(dt).zip(&drive))
+            {
+                *h = fast_exp(dt * a) * *h + drive * b_j;
+                *y += *h * c_j;
+            }
+        }
+        for (y, &g) in y.iter_mut().zip(&gate[t * e..][..e]) {
+            *y *= g;
+        }
+    }
 }
 
 /// Sequences per partial sum of the shared (per-channel) gradients. The partial sums are added in
@@ -194,16 +263,9 @@ pub(crate) fn sum_in_order(parts: Vec<Vec<f32>>, len: usize) -> Vec<f32> {
 
 /// The backward for `grad_out [S, L, E]`.
 pub fn scan_backward(x: &ScanSlices<'_>, grad_out: &[f32], dims: ScanDims) -> ScanGrads {
-    let ScanDims { s, l, e, n } = dims;
-    let a_t = transpose(x.a, e, n);
-    let mut g = ScanGrads {
-        u: vec![0.0; s * l * e],
-        delta: vec![0.0; s * l * e],
-        b: vec![0.0; s * l * n],
-        c: vec![0.0; s * l * n],
-        z: vec![0.0; s * l * e],
-        ..ScanGrads::default()
-    };
+    let ScanDims { l, e, n, .. } = dims;
+    let scan = Scan::new(x, dims);
+    let mut g = ScanGrads::zeroed(dims);
     // Per-channel gradients summed over sequences: [dA as [N, E] | dD (E) | d delta_bias (E)].
     let shared_len = e * n + 2 * e;
     let (ble, bln) = (SUM_BLOCK * l * e, SUM_BLOCK * l * n);
@@ -230,16 +292,38 @@ pub fn scan_backward(x: &ScanSlices<'_>, grad_out: &[f32], dims: ScanDims) -> Sc
                         c: gc,
                         shared: &mut shared,
                     };
-                    backward_one(x, &a_t, &grad_out[seq * l * e..][..l * e], dims, seq, out);
+                    let g_out = &grad_out[seq * l * e..][..l * e];
+                    backward_seq(&scan, seq, g_out, out);
                 }
                 shared
             })
             .collect();
-    let shared = sum_in_order(parts, shared_len);
-    g.a = transpose(&shared[..e * n], n, e);
-    g.d = shared[e * n..e * n + e].to_vec();
-    g.delta_bias = shared[e * n + e..].to_vec();
+    g.set_shared(&sum_in_order(parts, shared_len), dims);
     g
+}
+
+impl ScanGrads {
+    /// The per-sequence gradients zeroed, the per-channel ones empty.
+    fn zeroed(dims: ScanDims) -> ScanGrads {
+        let ScanDims { s, l, e, n } = dims;
+        ScanGrads {
+            u: vec![0.0; s * l * e],
+            delta: vec![0.0; s * l * e],
+            b: vec![0.0; s * l * n],
+            c: vec![0.0; s * l * n],
+            z: vec![0.0; s * l * e],
+            ..ScanGrads::default()
+        }
+    }
+
+    /// The per-channel gradients from their sum over the sequences,
+    /// `[dA as [N, E] | dD (E) | d delta_bias (E)]`.
+    fn set_shared(&mut self, shared: &[f32], dims: ScanDims) {
+        let ScanDims { e, n, .. } = dims;
+        self.a = transpose(&shared[..e * n], n, e);
+        self.d = shared[e * n..e * n + e].to_vec();
+        self.delta_bias = shared[e * n + e..].to_vec();
+    }
 }
 
 struct SeqGrads<'a> {
@@ -252,14 +336,12 @@ struct SeqGrads<'a> {
     shared: &'a mut [f32],
 }
 
-fn backward_one(
-    x: &ScanSlices<'_>,
-    a_t: &[f32],
-    g_out: &[f32],
-    dims: ScanDims,
-    seq: usize,
-    g: SeqGrads<'_>,
-) {
+/// One sequence of the backward for its `g_out [L, E]`: its gradients into `g`, the per-channel
+/// ones added to `g.shared`.
+#[inline(always)]
+fn backward_one(scan: &Scan<'_>, seq: usize, g_out: &[f32], g: SeqGrads<'_>) {
+    let Scan { x, a_t, dims } = scan;
+    let (x, dims) = (*x, *dims);
     let ScanDims { l, e, n, .. } = dims;
     let (dt, gate) = step_values(x, seq, dims);
     let u = &x.u[seq * l * e..][..l * e];
@@ -359,6 +441,86 @@ fn backward_one(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Deterministic values in (−1, 1).
+    fn values(len: usize, seed: u32) -> Vec<f32> {
+        let mut state = seed.wrapping_mul(2_654_435_761).max(1);
+        (0..len)
+            .map(|_| {
+                state ^= state << 13;
+                state ^= state >> 17;
+                state ^= state << 5;
+                (state as f32 / u32::MAX as f32) * 2.0 - 1.0
+            })
+            .collect()
+    }
+
+    /// The dispatched kernels (AVX2 where the CPU has it) against the same bodies inlined here,
+    /// built for the baseline target: every output and gradient bit for bit. E = 37 leaves tails
+    /// of every vector width.
+    #[test]
+    fn wide_vector_kernels_give_the_same_bits_as_the_baseline_build() {
+        let dims = ScanDims {
+            s: 3,
+            l: 7,
+            e: 37,
+            n: 5,
+        };
+        let ScanDims { s, l, e, n } = dims;
+        let seqs = |w: usize, seed: u32| values(s * l * w, seed);
+        let a: Vec<f32> = values(e * n, 4)
+            .iter()
+            .map(|v| -1.5 * v.abs() - 0.1)
+            .collect();
+        let (u, delta, b, c, z) = (seqs(e, 1), seqs(e, 2), seqs(n, 5), seqs(n, 6), seqs(e, 8));
+        let (delta_bias, d, g_out) = (values(e, 3), values(e, 7), seqs(e, 9));
+        let x = ScanSlices {
+            u: &u,
+            delta: &delta,
+            delta_bias: &delta_bias,
+            a: &a,
+            b: &b,
+            c: &c,
+            d: &d,
+            z: &z,
+        };
+        let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+        let scan = Scan::new(&x, dims);
+
+        let mut out = vec![0.0f32; s * l * e];
+        for (seq, out) in out.chunks_mut(l * e).enumerate() {
+            forward_one(&scan, seq, out);
+        }
+        assert_eq!(bits(&scan_forward(&x, dims)), bits(&out));
+
+        assert!(
+            s <= SUM_BLOCK,
+            "one block: its shared sums run in sequence order"
+        );
+        let mut g = ScanGrads::zeroed(dims);
+        let mut shared = vec![0.0f32; e * n + 2 * e];
+        for seq in 0..s {
+            let (le, ln) = (
+                seq * l * e..(seq + 1) * l * e,
+                seq * l * n..(seq + 1) * l * n,
+            );
+            let out = SeqGrads {
+                u: &mut g.u[le.clone()],
+                delta: &mut g.delta[le.clone()],
+                z: &mut g.z[le.clone()],
+                b: &mut g.b[ln.clone()],
+                c: &mut g.c[ln],
+                shared: &mut shared,
+            };
+            backward_one(&scan, seq, &g_out[le], out);
+        }
+        g.set_shared(&sum_in_order(vec![shared], e * n + 2 * e), dims);
+        let wide = scan_backward(&x, &g_out, dims);
+        let all = |g: &ScanGrads| {
+            [&g.u, &g.delta, &g.delta_bias, &g.a, &g.b, &g.c, &g.d, &g.z].map(|v| bits(v))
+        };
+        assert_eq!(all(&wide), all(&g));
+    }
 
     #[test]
     fn fast_exp_is_accurate_over_the_useful_range() {

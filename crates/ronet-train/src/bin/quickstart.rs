@@ -25,6 +25,9 @@ use ronet_eval::output::{results_markdown, write_outputs};
 use ronet_eval::report::methods_json;
 use ronet_train::{Backend, TrainConfig, TrainOptions, train};
 
+#[global_allocator]
+static ALLOCATOR: ronet_model::alloc::Allocator = ronet_model::alloc::Allocator;
+
 #[derive(Parser, Debug)]
 #[command(
     name = "quickstart",

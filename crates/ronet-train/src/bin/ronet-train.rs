@@ -11,6 +11,9 @@ use ronet_data::output::print_stdout;
 use ronet_model::Summary;
 use ronet_train::{Backend, TrainConfig, TrainOptions, train};
 
+#[global_allocator]
+static ALLOCATOR: ronet_model::alloc::Allocator = ronet_model::alloc::Allocator;
+
 #[derive(Parser, Debug)]
 #[command(
     name = "ronet-train",

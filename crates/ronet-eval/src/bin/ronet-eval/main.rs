@@ -21,6 +21,9 @@ use ronet_eval::{EvalError, EvalOptions, MethodReport, Protocol, SequenceInput, 
 mod cli;
 use cli::{Cli, SplitArg, mode_conflict};
 
+#[global_allocator]
+static ALLOCATOR: ronet_model::alloc::Allocator = ronet_model::alloc::Allocator;
+
 /// The run config beside a checkpoint ([`RunExperiment::beside`]), after checking that the
 /// checkpoint is there.
 fn run_data(ckpt: &Path) -> anyhow::Result<Option<(PathBuf, RunExperiment)>> {
