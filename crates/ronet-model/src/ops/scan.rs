@@ -212,8 +212,9 @@ fn backward_seq(scan: &Scan<'_>, seq: usize, g_out: &[f32], g: SeqGrads<'_>) {
 /// One sequence of the forward into its `out [L, E]`.
 #[inline(always)]
 fn forward_one(scan: &Scan<'_>, seq: usize, out: &mut [f32]) {
-    let Scan { x, a_t, dims } = scan;
-    let (x, dims) = (*x, *dims);
+    // The slices by value: read through `scan`, LLVM would have to assume that the writes below
+    // could change them, and re-reads them in the inner loops (~20 % slower backward).
+    let (x, a_t, dims) = (&{ *scan.x }, scan.a_t.as_slice(), scan.dims);
     let ScanDims { l, e, n, .. } = dims;
     let (dt, gate) = step_values(x, seq, dims);
     let u = &x.u[seq * l * e..][..l * e];
@@ -340,8 +341,9 @@ struct SeqGrads<'a> {
 /// ones added to `g.shared`.
 #[inline(always)]
 fn backward_one(scan: &Scan<'_>, seq: usize, g_out: &[f32], g: SeqGrads<'_>) {
-    let Scan { x, a_t, dims } = scan;
-    let (x, dims) = (*x, *dims);
+    // The slices by value: read through `scan`, LLVM would have to assume that the writes below
+    // could change them, and re-reads them in the inner loops (~20 % slower backward).
+    let (x, a_t, dims) = (&{ *scan.x }, scan.a_t.as_slice(), scan.dims);
     let ScanDims { l, e, n, .. } = dims;
     let (dt, gate) = step_values(x, seq, dims);
     let u = &x.u[seq * l * e..][..l * e];
