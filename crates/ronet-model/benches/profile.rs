@@ -3,7 +3,7 @@
 //! `configs/synth.toml`'s batch) and their median, or N `paper` forwards; `allocators` runs `step N`
 //! as child processes on the system allocator and on ronet's ([`ronet_model::alloc`]), `against`
 //! runs another build of this bench (`EXE`, e.g. from an older commit) and this one, alternating,
-//! three rounds, with the ratio of the medians. Under `perf record` it is the profile's driver
+//! seven rounds, with the median of the paired ratios. Under `perf record` it is the profile's driver
 //! (docs/performance.md).
 
 mod common;
@@ -79,8 +79,7 @@ fn main() {
     );
 }
 
-/// `step n` in child processes, system allocator and ronet's alternating, three rounds each: the
-/// medians of their step medians and the ratio.
+/// `step n` in child processes, system allocator and ronet's alternating, in [`ROUNDS`] rounds.
 fn compare_allocators(n: usize) {
     let exe = std::env::current_exe().expect("the bench binary's path");
     let env = ronet_model::alloc::ENV.to_str().expect("an ASCII name");
@@ -96,7 +95,7 @@ fn compare_allocators(n: usize) {
 }
 
 /// `step n` of another build of this bench (`baseline`, e.g. built from an older commit) and of
-/// this one, alternating, three rounds each: a before/after measurement in one sitting.
+/// this one, alternating, in [`ROUNDS`] rounds: a before/after measurement in one sitting.
 fn compare_against(baseline: &str, n: usize) {
     let exe = std::env::current_exe().expect("the bench binary's path");
     alternate(
@@ -106,14 +105,19 @@ fn compare_against(baseline: &str, n: usize) {
     );
 }
 
-/// Runs each command with `step n`, alternating, three rounds; prints every run, the medians of
-/// the runs' step medians and the second's pairs/s as a multiple of the first's.
+/// Rounds of [`alternate`]: the machine's speed drifts over minutes (a VM on a shared host), so
+/// many short paired rounds say more than a few long ones.
+const ROUNDS: usize = 7;
+
+/// Runs each command with `step n`, alternating, [`ROUNDS`] rounds; prints every run, the medians
+/// of the runs' step medians, and the median over rounds of the first's step time over the
+/// second's (each round's two runs sit side by side, so a drift of the machine's speed cancels).
 fn alternate(labels: [&str; 2], mut commands: [Command; 2], n: usize) {
     for command in &mut commands {
         command.args(["step", &n.to_string()]);
     }
     let mut ms: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
-    for round in 0..3 {
+    for round in 0..ROUNDS {
         for (which, command) in commands.iter_mut().enumerate() {
             let out = command
                 .output()
@@ -138,14 +142,16 @@ fn alternate(labels: [&str; 2], mut commands: [Command; 2], n: usize) {
             ms[which].push(step_ms);
         }
     }
-    let [first, second] = ms.map(|mut v| {
+    let middle = |mut v: Vec<f64>| {
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
-    });
+    };
+    let ratios = ms[0].iter().zip(&ms[1]).map(|(a, b)| a / b).collect();
+    let [first, second] = ms.map(middle);
     println!(
-        "median step: {} {first:.0} ms, {} {second:.0} ms: {:.2}x the pairs/s",
+        "median step: {} {first:.0} ms, {} {second:.0} ms; median of the {ROUNDS} paired ratios: {:.2}x the pairs/s",
         labels[0],
         labels[1],
-        first / second
+        middle(ratios)
     );
 }
