@@ -1,11 +1,12 @@
 //! The memory allocator of ronet's binaries: mimalloc, keeping the memory it has freed for the next
-//! allocation instead of handing it back to the system (docs/performance.md, "The allocator").
+//! allocation instead of handing it back to the system (docs/performance.md, "Where it stands").
 //!
 //! A training step allocates and frees the same large tensors (up to ~40 MB) every step. glibc
 //! serves blocks over 32 MiB with `mmap` whatever its tuning, and mimalloc's default purges freed
 //! memory after a second; either way every step maps fresh pages and the kernel zeroes them (1.2–1.8
-//! million page faults in six `small` steps). Kept, the pages are reused: the step is about 1.5×
-//! faster, for a resident size that stays at its peak (1.66 against 1.34 GB for the profile bench).
+//! million page faults in five `small` steps of the profile bench, against ~1,200 when kept). Kept,
+//! the pages are reused, for a resident size that stays at its peak (1.66 against 1.34 GB for the
+//! profile bench).
 //!
 //! Each binary declares it:
 //!

@@ -10,7 +10,8 @@
 //! Fusing the discretisation, the `D` skip and the gate keeps the `[S, L, E, N]` tensors out of
 //! memory. The backward recomputes each channel's states and runs the adjoint recurrence
 //! `g_t = ∂out/∂h_t + exp(Δ_{t+1} A) ⊙ g_{t+1}` in reverse (Mamba's `selective_scan_bwd`).
-//! Sequences run in parallel; `exp` is a vectorisable polynomial (relative error about 1e-7).
+//! Sequences run in parallel; `exp` is a vectorisable polynomial (relative error about 1e-7); on
+//! x86-64 CPUs with AVX2 the per-sequence kernels run an AVX2 build of themselves (same bits).
 
 use rayon::prelude::*;
 
@@ -170,12 +171,10 @@ impl<'a> Scan<'a> {
 
 /// `true` where the kernels run their AVX2 build (8 lanes instead of the baseline's 4). They use
 /// no fused multiply-add and no reordered sums, so both builds give the same bits (tested).
+#[cfg(target_arch = "x86_64")]
 #[inline]
 fn wide_vectors() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    return std::arch::is_x86_feature_detected!("avx2");
-    #[cfg(not(target_arch = "x86_64"))]
-    false
+    std::arch::is_x86_feature_detected!("avx2")
 }
 
 /// [`forward_one`], built for AVX2 where the CPU has it. (A `#[target_feature]` function around
