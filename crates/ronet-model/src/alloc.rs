@@ -10,7 +10,7 @@
 //!
 //! Each binary declares it:
 //!
-//! ```ignore
+//! ```text
 //! #[global_allocator]
 //! static ALLOCATOR: ronet_model::alloc::Allocator = ronet_model::alloc::Allocator;
 //! ```
