@@ -194,36 +194,18 @@ fn forward_seq(scan: &Scan<'_>, seq: usize, out: &mut [f32]) {
 }
 
 /// [`backward_one`], built for AVX2 where the CPU has it.
-fn backward_seq(scan: &Scan<'_>, seq: usize, g_out: &[f32], states: &mut States, g: SeqGrads<'_>) {
+fn backward_seq(scan: &Scan<'_>, seq: usize, g_out: &[f32], g: SeqGrads<'_>) {
     #[cfg(target_arch = "x86_64")]
     if wide_vectors() {
         #[target_feature(enable = "avx2")]
-        fn wide(scan: &Scan<'_>, seq: usize, g_out: &[f32], states: &mut States, g: SeqGrads<'_>) {
-            backward_one(scan, seq, g_out, states, g)
+        fn wide(scan: &Scan<'_>, seq: usize, g_out: &[f32], g: SeqGrads<'_>) {
+            backward_one(scan, seq, g_out, g)
         }
         // SAFETY: the CPU has AVX2.
         #[allow(unsafe_code)]
-        return unsafe { wide(scan, seq, g_out, states, g) };
+        return unsafe { wide(scan, seq, g_out, g) };
     }
-    backward_one(scan, seq, g_out, states, g)
-}
-
-/// The backward's recomputed states of one sequence, kept for the next one: `hs[t]` = `h_{t−1}`
-/// (`[N, E]`, `hs[0]` = 0), `hs[t + 1]` = `h_t`; `decay[t]` = `exp(Δ_t A)`. About 400 KB at the
-/// aggregation's sizes, zeroed and freed per sequence before (1.3 GB of `memset` per step).
-struct States {
-    hs: Vec<f32>,
-    decay: Vec<f32>,
-}
-
-impl States {
-    fn new(dims: ScanDims) -> States {
-        let ne = dims.n * dims.e;
-        States {
-            hs: vec![0.0; (dims.l + 1) * ne],
-            decay: vec![0.0; dims.l * ne],
-        }
-    }
+    backward_one(scan, seq, g_out, g)
 }
 
 /// One sequence of the forward into its `out [L, E]`.
@@ -295,7 +277,6 @@ pub fn scan_backward(x: &ScanSlices<'_>, grad_out: &[f32], dims: ScanDims) -> Sc
             .enumerate()
             .map(|(block, (((gu, gd), gz), (gb, gc)))| {
                 let mut shared = vec![0.0f32; shared_len];
-                let mut states = States::new(dims); // reused by the block's sequences
                 let seqs = gu
                     .chunks_mut(l * e)
                     .zip(gd.chunks_mut(l * e))
@@ -312,7 +293,7 @@ pub fn scan_backward(x: &ScanSlices<'_>, grad_out: &[f32], dims: ScanDims) -> Sc
                         shared: &mut shared,
                     };
                     let g_out = &grad_out[seq * l * e..][..l * e];
-                    backward_seq(&scan, seq, g_out, &mut states, out);
+                    backward_seq(&scan, seq, g_out, out);
                 }
                 shared
             })
@@ -358,7 +339,7 @@ struct SeqGrads<'a> {
 /// One sequence of the backward for its `g_out [L, E]`: its gradients into `g`, the per-channel
 /// ones added to `g.shared`.
 #[inline(always)]
-fn backward_one(scan: &Scan<'_>, seq: usize, g_out: &[f32], states: &mut States, g: SeqGrads<'_>) {
+fn backward_one(scan: &Scan<'_>, seq: usize, g_out: &[f32], g: SeqGrads<'_>) {
     // The slices by value: read through `scan`, LLVM would have to assume that the writes below
     // could change them, and re-reads them in the inner loops (~20 % slower backward).
     let (x, a_t, dims) = (&{ *scan.x }, scan.a_t.as_slice(), scan.dims);
@@ -373,9 +354,8 @@ fn backward_one(scan: &Scan<'_>, seq: usize, g_out: &[f32], states: &mut States,
     let (shared_a, rest) = g.shared.split_at_mut(e * n);
     let (shared_d, shared_bias) = rest.split_at_mut(e);
     let ne = n * e;
-    // Every entry is written below before it is read, except h_{−1} = 0.
-    let (hs, decay) = (states.hs.as_mut_slice(), states.decay.as_mut_slice());
-    hs[..ne].fill(0.0);
+    // hs[t] = h_{t−1} ([N, E], hs[0] = 0), hs[t + 1] = h_t; decay[t] = exp(Δ_t A).
+    let (mut hs, mut decay) = (vec![0.0f32; (l + 1) * ne], vec![0.0f32; l * ne]);
     for t in 0..l {
         let (before, after) = hs.split_at_mut((t + 1) * ne);
         let (h_prev, h_t) = (&before[t * ne..], &mut after[..ne]);
@@ -533,8 +513,7 @@ mod tests {
                 c: &mut g.c[ln],
                 shared: &mut shared,
             };
-            // A fresh `States` per sequence here; scan_backward reuses one per block.
-            backward_one(&scan, seq, &g_out[le], &mut States::new(dims), out);
+            backward_one(&scan, seq, &g_out[le], out);
         }
         g.set_shared(&sum_in_order(vec![shared], e * n + 2 * e), dims);
         let wide = scan_backward(&x, &g_out, dims);
