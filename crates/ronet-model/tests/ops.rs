@@ -1,6 +1,7 @@
 //! The custom ops against the plain-Rust reference (`ronet_data::neighbors`, `ops::host`) on every
 //! CPU backend (and on wgpu with `--features wgpu`), gathers backpropagating on autodiff, and the
-//! scan's backward against finite differences and the autodiff of the naive loop.
+//! scan's backward against finite differences and the autodiff of the naive loop, the fused batch
+//! norm against the tensor ops it replaces.
 
 mod common;
 
@@ -11,7 +12,7 @@ use ronet_data::neighbors;
 use ronet_model::ops::naive::{causal_conv_silu_naive, selective_scan_naive};
 use ronet_model::ops::scan::{ScanDims, ScanSlices, scan_backward, scan_forward};
 use ronet_model::ops::{
-    Grouping, ScanInput, ball_query, causal_conv_silu, farthest_point_sample,
+    Grouping, ScanInput, ball_query, batch_norm_rows, causal_conv_silu, farthest_point_sample,
     farthest_point_sample_skipping_origin, gather_points, knn, knn_excluding_self, selective_scan,
 };
 
@@ -461,6 +462,72 @@ fn causal_conv_equals_the_naive_version_forward_and_backward() {
                     (p - q).abs() < 1e-5 * (1.0 + q.abs()),
                     "{name} {part}: {p} vs {q}"
                 );
+            }
+        }
+    }
+}
+
+#[test]
+fn batch_norm_rows_equals_the_tensor_ops_forward_and_backward() {
+    let mut rng = ChaCha8Rng::seed_from_u64(13);
+    // 700 rows: more than two of the kernel's row blocks; C = 6 leaves vector tails.
+    let (rows, c) = (700, 6);
+    let mut v = |len: usize, lo: f32, hi: f32| -> Vec<f32> {
+        (0..len).map(|_| rng.random_range(lo..hi)).collect()
+    };
+    let (x, gamma, beta, go) = (
+        v(rows * c, -1.0, 3.0),
+        v(c, 0.5, 1.5),
+        v(c, -0.5, 0.5),
+        v(rows * c, -1.0, 1.0),
+    );
+    for (name, device) in devices() {
+        let device = device.autodiff();
+        for relu in [false, true] {
+            let run = |fused: bool| {
+                let xt = Tensor::<2>::from_data(TensorData::new(x.clone(), [rows, c]), &device)
+                    .require_grad();
+                let gt = Tensor::<1>::from_data(TensorData::new(gamma.clone(), [c]), &device)
+                    .require_grad();
+                let bt = Tensor::<1>::from_data(TensorData::new(beta.clone(), [c]), &device)
+                    .require_grad();
+                let g = Tensor::<2>::from_data(TensorData::new(go.clone(), [rows, c]), &device);
+                let (out, mean, var) = if fused {
+                    batch_norm_rows(xt.clone(), gt.clone(), bt.clone(), relu)
+                } else {
+                    let mean = xt.clone().mean_dim(0);
+                    let var = (xt.clone() - mean.clone()).powi_scalar(2).mean_dim(0);
+                    let scale = gt.clone().unsqueeze_dim(0) / (var.clone() + 1e-5).sqrt();
+                    let y = (xt.clone() - mean.clone()) * scale + bt.clone().unsqueeze_dim(0);
+                    let y = if relu {
+                        burn::tensor::activation::relu(y)
+                    } else {
+                        y
+                    };
+                    (y, mean.squeeze_dim(0), var.squeeze_dim(0))
+                };
+                let grads = (out.clone() * g).sum().backward();
+                vec![
+                    floats(out),
+                    floats(mean),
+                    floats(var),
+                    floats(xt.grad(&grads).unwrap()),
+                    floats(gt.grad(&grads).unwrap()),
+                    floats(bt.grad(&grads).unwrap()),
+                ]
+            };
+            let (op, plain) = (run(true), run(false));
+            for (part, (x, y)) in ["out", "mean", "var", "dx", "dgamma", "dbeta"]
+                .iter()
+                .zip(op.iter().zip(&plain))
+            {
+                assert_eq!(x.len(), y.len(), "{name} {part}");
+                for (p, q) in x.iter().zip(y) {
+                    assert!(
+                        (p - q).abs() < 2e-5 * (1.0 + q.abs()),
+                        "{name} relu {relu} {part}: {p} vs {q}"
+                    );
+                }
             }
         }
     }

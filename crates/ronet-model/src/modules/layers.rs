@@ -9,6 +9,7 @@ use burn::prelude::*;
 use burn::tensor::activation::{leaky_relu, relu};
 
 use crate::config::NormKind;
+use crate::ops;
 
 /// `linear` on the last axis of any-rank `x`, run as one 2-D matmul (Burn's `Linear` on a rank-4
 /// input runs a batched matmul per leading index, ~2.5× slower on Flex).
@@ -86,32 +87,68 @@ impl ChannelNorm {
         out.reshape(dims)
     }
 
+    /// `relu(self.forward(x))`; in training, a BatchNorm on a host device runs as one op
+    /// ([`ops::batch_norm_rows`]: two passes each way instead of a dozen).
+    pub fn forward_relu<const D: usize>(&self, x: Tensor<D>) -> Tensor<D> {
+        let device = x.device();
+        let fused =
+            self.kind == NormKind::Batch && device.is_autodiff() && ops::computes_on_host(&device);
+        if !fused {
+            return relu(self.forward(x));
+        }
+        let dims = x.dims();
+        let channels = dims[D - 1];
+        let rows = x.shape().num_elements() / channels;
+        let (out, mean, var) = ops::batch_norm_rows(
+            x.reshape([rows, channels]),
+            self.gamma.val(),
+            self.beta.val(),
+            true,
+        );
+        self.update_running(mean, var, rows);
+        out.reshape(dims)
+    }
+
     /// Mean and variance `[1, C]`: of the batch (updating the running ones) in training, the
     /// running ones otherwise.
     fn batch_statistics(&self, flat: &Tensor<2>, rows: usize) -> (Tensor<2>, Tensor<2>) {
-        let (running_mean, running_var) = self
-            .running_mean
-            .as_ref()
-            .zip(self.running_var.as_ref())
-            .expect("a BatchNorm is built with running statistics");
         let device = flat.device();
         if device.is_autodiff() {
             let mean = flat.clone().mean_dim(0); // [1, C]
             let var = (flat.clone() - mean.clone()).powi_scalar(2).mean_dim(0);
-            let unbiased = rows as f64 / (rows.max(2) - 1) as f64;
-            let update = |state: &RunningState<Tensor<1>>, batch: &Tensor<2>, factor: f64| {
-                let batch = batch.clone().detach().squeeze_dim::<1>(0) * factor;
-                let old = state.value_sync().to_device(&device);
-                state.update((old * (1.0 - NORM_MOMENTUM) + batch * NORM_MOMENTUM).detach());
-            };
-            update(running_mean, &mean, 1.0);
-            update(running_var, &var, unbiased);
+            self.update_running(
+                mean.clone().squeeze_dim(0),
+                var.clone().squeeze_dim(0),
+                rows,
+            );
             (mean, var)
         } else {
+            let (running_mean, running_var) = self.running();
             let mean = running_mean.value().to_device(&device).unsqueeze_dim(0);
             let var = running_var.value().to_device(&device).unsqueeze_dim(0);
             (mean, var)
         }
+    }
+
+    fn running(&self) -> (&RunningState<Tensor<1>>, &RunningState<Tensor<1>>) {
+        self.running_mean
+            .as_ref()
+            .zip(self.running_var.as_ref())
+            .expect("a BatchNorm is built with running statistics")
+    }
+
+    /// Moves the running statistics towards the batch mean and (biased) variance `[C]` of `rows`
+    /// rows, PyTorch's way: momentum 0.1, the variance made unbiased.
+    fn update_running(&self, mean: Tensor<1>, var: Tensor<1>, rows: usize) {
+        let (running_mean, running_var) = self.running();
+        let unbiased = rows as f64 / (rows.max(2) - 1) as f64;
+        let update = |state: &RunningState<Tensor<1>>, batch: Tensor<1>, factor: f64| {
+            let batch = batch.detach() * factor;
+            let old = state.value_sync().to_device(&batch.device());
+            state.update((old * (1.0 - NORM_MOMENTUM) + batch * NORM_MOMENTUM).detach());
+        };
+        update(running_mean, mean, 1.0);
+        update(running_var, var, unbiased);
     }
 
     /// The rows `[R, C]` cut into `units` equal runs of rows (frames, or single points), each run
@@ -161,7 +198,7 @@ impl PointMlp {
     /// Layers from `first` on; layer `first - 1`'s linear output is `x` (see [`Self::finish_first`]).
     pub fn forward_from<const D: usize>(&self, first: usize, mut x: Tensor<D>) -> Tensor<D> {
         for (linear, norm) in self.linears.iter().zip(&self.norms).skip(first) {
-            x = relu(norm.forward(linear_rows(linear, x)));
+            x = norm.forward_relu(linear_rows(linear, x));
         }
         x
     }
@@ -169,7 +206,7 @@ impl PointMlp {
     /// Norm + ReLU of the first layer applied to an already computed first linear output, then
     /// the remaining layers (for factorised first layers).
     pub fn finish_first<const D: usize>(&self, first_linear_out: Tensor<D>) -> Tensor<D> {
-        let x = relu(self.norms[0].forward(first_linear_out));
+        let x = self.norms[0].forward_relu(first_linear_out);
         self.forward_from(1, x)
     }
 }

@@ -1,7 +1,8 @@
 //! [`PointOps`] on autodiff devices: the index ops run on the inner backend (indices carry no
 //! gradient; gathers with them backpropagate through Burn's own `select` backward); the selective
-//! scan and the causal convolution record a node whose backward is their `*_backward` method — for
-//! the scan one reverse scan, so the cost stays linear in the sequence length.
+//! scan, the causal convolution and the batch norm record a node whose backward is their
+//! `*_backward` method — for the scan one reverse scan, so the cost stays linear in the sequence
+//! length.
 
 use burn::backend::autodiff::NodeId;
 use burn::backend::autodiff::checkpoint::{base::Checkpointer, strategy::CheckpointStrategy};
@@ -146,6 +147,43 @@ impl<B: PointOps, C: CheckpointStrategy> PointOps for Autodiff<B, C> {
             wrap(g.7),
         )
     }
+
+    fn batch_norm_rows(
+        x: FloatTensor<Self>,
+        gamma: FloatTensor<Self>,
+        beta: FloatTensor<Self>,
+        relu: bool,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>) {
+        let nodes = [&x, &gamma, &beta].map(|t| t.node());
+        let [x, gamma, beta] = [x, gamma, beta].map(|t| t.into_parts().0);
+        let (out, stats) = B::batch_norm_rows(x.clone(), gamma.clone(), beta, relu);
+        // The statistics feed the running ones only: no gradient.
+        let untracked_stats = <Self as AutodiffBackend>::from_inner(stats.clone());
+        let out = match (BatchNormBackward { relu })
+            .prepare::<C>(nodes)
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => prep.finish([x, out.clone(), gamma, stats], out),
+            OpsKind::UnTracked(prep) => prep.finish(out),
+        };
+        (out, untracked_stats)
+    }
+
+    fn batch_norm_rows_backward(
+        x: FloatTensor<Self>,
+        out: FloatTensor<Self>,
+        gamma: FloatTensor<Self>,
+        stats: FloatTensor<Self>,
+        grad_out: FloatTensor<Self>,
+        relu: bool,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
+        let [x, out, gamma, stats, grad_out] =
+            [x, out, gamma, stats, grad_out].map(|t| t.into_parts().0);
+        let (gx, gg, gb) = B::batch_norm_rows_backward(x, out, gamma, stats, grad_out, relu);
+        let wrap = <Self as AutodiffBackend>::from_inner;
+        (wrap(gx), wrap(gg), wrap(gb))
+    }
 }
 
 #[derive(Debug)]
@@ -198,5 +236,26 @@ fn register_parents<B: PointOps, const N: usize>(
         if let Some(id) = parent {
             grads.register::<B>(id, grad);
         }
+    }
+}
+
+#[derive(Debug)]
+struct BatchNormBackward {
+    relu: bool,
+}
+
+impl<B: PointOps> Backward<B, 3> for BatchNormBackward {
+    /// The input, the output, `gamma` and the batch statistics.
+    type State = [FloatTensor<B>; 4];
+
+    fn backward(self, ops: Ops<Self::State, 3>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let grad_out = grads.consume::<B>(&ops.node);
+        let [x, out, gamma, stats] = ops.state;
+        let (gx, gg, gb) = B::batch_norm_rows_backward(x, out, gamma, stats, grad_out, self.relu);
+        register_parents::<B, 3>(
+            ops.parents.map(|p| p.map(|node| node.id)),
+            [gx, gg, gb],
+            grads,
+        );
     }
 }

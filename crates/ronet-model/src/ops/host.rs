@@ -1,8 +1,8 @@
 //! Host bodies of [`PointOps`](super::PointOps) for any backend: read the inputs, run the plain-Rust
 //! reference, write the result back with the device's default dtypes.
 //!
-//! The index ops call `ronet_data::neighbors` (the specification); the selective scan calls the
-//! kernels of [`super::scan`].
+//! The index ops call `ronet_data::neighbors` (the specification); the selective scan, the
+//! convolution and the norm call the kernels of [`super::scan`], [`super::conv`], [`super::norm`].
 
 use burn::backend::tensor::{FloatTensor, IntTensor};
 use burn::backend::{Backend, TensorMetadata, get_or_init_device_settings};
@@ -10,7 +10,10 @@ use burn::tensor::{DType, TensorData, read_sync};
 use rayon::prelude::*;
 use ronet_data::neighbors;
 
+use std::borrow::Cow;
+
 use super::conv::{ConvDims, conv_backward, conv_forward};
+use super::norm::{NormStats, norm_backward, norm_forward};
 use super::scan::{ScanDims, ScanSlices, scan_backward, scan_forward};
 
 pub(crate) fn farthest_point_sample<B: Backend>(points: FloatTensor<B>, m: usize) -> IntTensor<B> {
@@ -179,6 +182,66 @@ pub(crate) fn causal_conv_silu_backward<B: Backend>(
         float_tensor::<B, _>(g.x, [dims.s, dims.l, dims.e], &device),
         float_tensor::<B, _>(g.weight, [dims.k, dims.e], &device),
         float_tensor::<B, _>(g.bias, [dims.e], &device),
+    ]
+}
+
+/// How a body reads a float tensor on the host: [`copied`] for any backend, [`flex_floats`] in place.
+pub(crate) type ReadFloats<B> = for<'t> fn(&'t FloatTensor<B>) -> Cow<'t, [f32]>;
+
+/// The tensor's values, copied to the host.
+pub(crate) fn copied<B: Backend>(t: &FloatTensor<B>) -> Cow<'_, [f32]> {
+    Cow::Owned(read_floats::<B>(t.clone()))
+}
+
+/// A Flex tensor's values in place when they are contiguous `f32`s, else copied.
+#[cfg(feature = "flex")]
+pub(crate) fn flex_floats(t: &FloatTensor<burn::backend::Flex>) -> Cow<'_, [f32]> {
+    match t.as_slice::<f32>() {
+        Some(values) => Cow::Borrowed(values),
+        None => copied::<burn::backend::Flex>(t),
+    }
+}
+
+pub(crate) fn batch_norm_rows<B: Backend>(
+    [x, gamma, beta]: [FloatTensor<B>; 3],
+    relu: bool,
+    read: ReadFloats<B>,
+) -> [FloatTensor<B>; 2] {
+    let device = x.device();
+    let [rows, c] = x.shape().dims::<2>();
+    let (out, stats) = norm_forward(&read(&x), &read(&gamma), &read(&beta), c, relu);
+    let stats = [stats.mean, stats.var].concat();
+    [
+        float_tensor::<B, _>(out, [rows, c], &device),
+        float_tensor::<B, _>(stats, [2, c], &device),
+    ]
+}
+
+pub(crate) fn batch_norm_rows_backward<B: Backend>(
+    [x, out, gamma, stats, grad_out]: [FloatTensor<B>; 5],
+    relu: bool,
+    read: ReadFloats<B>,
+) -> [FloatTensor<B>; 3] {
+    let device = x.device();
+    let [rows, c] = x.shape().dims::<2>();
+    let stats = read(&stats);
+    let stats = NormStats {
+        mean: stats[..c].to_vec(),
+        var: stats[c..].to_vec(),
+    };
+    let g = norm_backward(
+        &read(&x),
+        &read(&out),
+        &read(&gamma),
+        &stats,
+        &read(&grad_out),
+        c,
+        relu,
+    );
+    [
+        float_tensor::<B, _>(g.x, [rows, c], &device),
+        float_tensor::<B, _>(g.gamma, [c], &device),
+        float_tensor::<B, _>(g.beta, [c], &device),
     ]
 }
 

@@ -1,7 +1,8 @@
-//! Custom ops: farthest point sampling, ball query, kNN, and Mamba's selective scan and causal
-//! convolution.
+//! Custom ops: farthest point sampling, ball query, kNN, Mamba's selective scan and causal
+//! convolution, and the PointNet layers' training-mode BatchNorm + ReLU.
 //!
-//! Three parts (STYLE §3): the plain-Rust reference — `ronet_data::neighbors`, [`scan`], [`conv`] —
+//! Three parts (STYLE §3): the plain-Rust reference — `ronet_data::neighbors`, [`scan`], [`conv`],
+//! [`norm`] —
 //! (the specification and the test oracle), the backend-extension trait [`PointOps`] whose default
 //! bodies run that reference on the host for any backend (Flex, NdArray, via [`host`]), and an
 //! `Autodiff` implementation (indices carry no gradient; the scan and the convolution have
@@ -18,6 +19,7 @@ pub mod conv;
 mod cube;
 pub mod host;
 pub mod naive;
+pub mod norm;
 pub mod scan;
 
 use burn::backend::tensor::{FloatTensor, IntTensor};
@@ -137,10 +139,72 @@ pub trait PointOps: Backend {
             host::selective_scan_backward::<Self>([u, delta, delta_bias, a, b, c, d, z], grad_out);
         (gu, gdelta, gbias, ga, gb, gc, gd, gz)
     }
+
+    /// Training-mode BatchNorm over the rows of `x [R, C]`, ReLU after it when `relu` (see
+    /// [`batch_norm_rows`](fn@batch_norm_rows) and [`norm`]): the output and the batch statistics `[2, C]` (mean, then
+    /// the biased variance).
+    #[fusion(meta = crate::ops::cube::norm_meta)]
+    fn batch_norm_rows(
+        x: FloatTensor<Self>,
+        gamma: FloatTensor<Self>,
+        beta: FloatTensor<Self>,
+        relu: bool,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>) {
+        let [out, stats] =
+            host::batch_norm_rows::<Self>([x, gamma, beta], relu, host::copied::<Self>);
+        (out, stats)
+    }
+
+    /// Gradients of [`batch_norm_rows`] for `grad_out`, from its input, output and statistics:
+    /// `(dx, dgamma, dbeta)`.
+    #[fusion(meta = crate::ops::cube::norm_backward_meta)]
+    fn batch_norm_rows_backward(
+        x: FloatTensor<Self>,
+        out: FloatTensor<Self>,
+        gamma: FloatTensor<Self>,
+        stats: FloatTensor<Self>,
+        grad_out: FloatTensor<Self>,
+        relu: bool,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
+        let [gx, gg, gb] = host::batch_norm_rows_backward::<Self>(
+            [x, out, gamma, stats, grad_out],
+            relu,
+            host::copied::<Self>,
+        );
+        (gx, gg, gb)
+    }
 }
 
+/// Flex lends its tensors' memory, so the norm reads its inputs in place (other backends copy
+/// them to the host; autodiff keeps them alive, so a read cannot take them over).
 #[cfg(feature = "flex")]
-impl PointOps for burn::backend::Flex {}
+impl PointOps for burn::backend::Flex {
+    fn batch_norm_rows(
+        x: FloatTensor<Self>,
+        gamma: FloatTensor<Self>,
+        beta: FloatTensor<Self>,
+        relu: bool,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>) {
+        let [out, stats] = host::batch_norm_rows::<Self>([x, gamma, beta], relu, host::flex_floats);
+        (out, stats)
+    }
+
+    fn batch_norm_rows_backward(
+        x: FloatTensor<Self>,
+        out: FloatTensor<Self>,
+        gamma: FloatTensor<Self>,
+        stats: FloatTensor<Self>,
+        grad_out: FloatTensor<Self>,
+        relu: bool,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
+        let [gx, gg, gb] = host::batch_norm_rows_backward::<Self>(
+            [x, out, gamma, stats, grad_out],
+            relu,
+            host::flex_floats,
+        );
+        (gx, gg, gb)
+    }
+}
 
 #[cfg(feature = "ndarray")]
 #[allow(deprecated)]
@@ -302,6 +366,50 @@ pub fn causal_conv_silu(x: Tensor<3>, weight: Tensor<2>, bias: Tensor<1>) -> Ten
         weight.into_dispatch(),
         bias.into_dispatch(),
     ))
+}
+
+/// Whether `device` computes on the host (Flex, NdArray), where [`batch_norm_rows`] is one
+/// fused pass; on a GPU Burn's fusion of the plain tensor ops serves better than a host round trip.
+pub fn computes_on_host(device: &Device) -> bool {
+    #[cfg(feature = "wgpu")]
+    {
+        !matches!(
+            device.clone().inner().as_dispatch(),
+            burn::backend::DispatchDevice::Cube(_)
+        )
+    }
+    #[cfg(not(feature = "wgpu"))]
+    {
+        let _ = device;
+        true
+    }
+}
+
+/// Training-mode BatchNorm of the channel-last `x [R, C]` (batch statistics, ε 1e-5), `gamma`,
+/// `beta` `[C]`, with a ReLU after it when `relu`: the output `[R, C]` and the batch mean and biased
+/// variance `[C]` (for the running statistics). One op with a hand-written backward on autodiff
+/// devices; the statistics carry no gradient.
+pub fn batch_norm_rows(
+    x: Tensor<2>,
+    gamma: Tensor<1>,
+    beta: Tensor<1>,
+    relu: bool,
+) -> (Tensor<2>, Tensor<1>, Tensor<1>) {
+    let [_, c] = x.dims();
+    assert_eq!(
+        (gamma.dims(), beta.dims()),
+        ([c], [c]),
+        "batch_norm_rows: gamma, beta are [C] with C = {c}"
+    );
+    let (out, stats) = <Dispatch as PointOps>::batch_norm_rows(
+        x.into_dispatch(),
+        gamma.into_dispatch(),
+        beta.into_dispatch(),
+        relu,
+    );
+    let stats: Tensor<2> = Tensor::from_dispatch(stats);
+    let [mean, var] = [0, 1].map(|row| stats.clone().narrow(0, row, 1).reshape([c]));
+    (Tensor::from_dispatch(out), mean, var)
 }
 
 /// Rows of `values [B, N, C]` picked by `indices [B, M]` → `[B, M, C]` (differentiable in `values`).

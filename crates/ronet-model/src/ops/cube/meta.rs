@@ -75,3 +75,24 @@ pub(crate) fn scan_backward_meta(
         z.clone(),
     )
 }
+
+pub(crate) fn norm_meta(
+    x: &TensorSpec,
+    gamma: &TensorSpec,
+    _beta: &TensorSpec,
+    _relu: &bool,
+) -> (TensorSpec, TensorSpec) {
+    let stats = Shape::new([2, gamma.shape[0]]);
+    (x.clone(), TensorSpec::new(stats, x.dtype))
+}
+
+pub(crate) fn norm_backward_meta(
+    x: &TensorSpec,
+    _out: &TensorSpec,
+    gamma: &TensorSpec,
+    _stats: &TensorSpec,
+    _grad_out: &TensorSpec,
+    _relu: &bool,
+) -> (TensorSpec, TensorSpec, TensorSpec) {
+    (x.clone(), gamma.clone(), gamma.clone())
+}
