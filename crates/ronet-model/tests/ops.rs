@@ -13,7 +13,8 @@ use ronet_model::ops::naive::{causal_conv_silu_naive, selective_scan_naive};
 use ronet_model::ops::scan::{ScanDims, ScanSlices, scan_backward, scan_forward};
 use ronet_model::ops::{
     Grouping, ScanInput, ball_query, batch_norm_rows, causal_conv_silu, farthest_point_sample,
-    farthest_point_sample_skipping_origin, gather_points, knn, knn_excluding_self, selective_scan,
+    farthest_point_sample_skipping_origin, gather_points, knn, knn_excluding_self, leaky_relu,
+    selective_scan,
 };
 
 use common::floats;
@@ -530,5 +531,32 @@ fn batch_norm_rows_equals_the_tensor_ops_forward_and_backward() {
                 }
             }
         }
+    }
+}
+
+#[test]
+fn leaky_relu_equals_burns_forward_and_backward() {
+    let mut rng = ChaCha8Rng::seed_from_u64(14);
+    let (rows, c) = (300, 7);
+    let mut v =
+        |len: usize| -> Vec<f32> { (0..len).map(|_| rng.random_range(-2.0..2.0)).collect() };
+    let (mut x, go) = (v(rows * c), v(rows * c));
+    x[0] = 0.0;
+    for (name, device) in devices() {
+        let device = device.autodiff();
+        let run = |fused: bool| {
+            let xt = Tensor::<2>::from_data(TensorData::new(x.clone(), [rows, c]), &device)
+                .require_grad();
+            let g = Tensor::<2>::from_data(TensorData::new(go.clone(), [rows, c]), &device);
+            let out = if fused {
+                leaky_relu(xt.clone() * 1.0, 0.1)
+            } else {
+                burn::tensor::activation::leaky_relu(xt.clone() * 1.0, 0.1)
+            };
+            let grads = (out.clone() * g).sum().backward();
+            vec![floats(out), floats(xt.grad(&grads).unwrap())]
+        };
+        let (op, plain) = (run(true), run(false));
+        assert_eq!(op, plain, "{name}");
     }
 }

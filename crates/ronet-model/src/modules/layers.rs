@@ -6,7 +6,7 @@
 use burn::module::{Param, RunningState};
 use burn::nn::{Linear, LinearConfig};
 use burn::prelude::*;
-use burn::tensor::activation::{leaky_relu, relu};
+use burn::tensor::activation::relu;
 
 use crate::config::NormKind;
 use crate::ops;
@@ -274,7 +274,7 @@ impl Mlp {
 
     fn activate<const D: usize>(&self, x: Tensor<D>) -> Tensor<D> {
         if self.leaky {
-            leaky_relu(x, 0.1)
+            ops::leaky_relu(x, 0.1)
         } else {
             relu(x)
         }

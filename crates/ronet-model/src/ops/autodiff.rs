@@ -1,6 +1,6 @@
 //! [`PointOps`] on autodiff devices: the index ops run on the inner backend (indices carry no
 //! gradient; gathers with them backpropagate through Burn's own `select` backward); the selective
-//! scan, the causal convolution and the batch norm record a node whose backward is their
+//! scan, the causal convolution, the batch norm and the LeakyReLU record a node whose backward is their
 //! `*_backward` method — for the scan one reverse scan, so the cost stays linear in the sequence
 //! length.
 
@@ -148,6 +148,29 @@ impl<B: PointOps, C: CheckpointStrategy> PointOps for Autodiff<B, C> {
         )
     }
 
+    fn fused_leaky_relu(x: FloatTensor<Self>, slope: f32) -> FloatTensor<Self> {
+        let nodes = [x.node()];
+        let x = x.into_parts().0;
+        let out = B::fused_leaky_relu(x, slope);
+        match (LeakyReluBackward { slope })
+            .prepare::<C>(nodes)
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => prep.finish(out.clone(), out),
+            OpsKind::UnTracked(prep) => prep.finish(out),
+        }
+    }
+
+    fn fused_leaky_relu_backward(
+        out: FloatTensor<Self>,
+        grad_out: FloatTensor<Self>,
+        slope: f32,
+    ) -> FloatTensor<Self> {
+        let [out, grad_out] = [out, grad_out].map(|t| t.into_parts().0);
+        <Self as AutodiffBackend>::from_inner(B::fused_leaky_relu_backward(out, grad_out, slope))
+    }
+
     fn batch_norm_rows(
         x: FloatTensor<Self>,
         gamma: FloatTensor<Self>,
@@ -257,5 +280,21 @@ impl<B: PointOps> Backward<B, 3> for BatchNormBackward {
             [gx, gg, gb],
             grads,
         );
+    }
+}
+
+#[derive(Debug)]
+struct LeakyReluBackward {
+    slope: f32,
+}
+
+impl<B: PointOps> Backward<B, 1> for LeakyReluBackward {
+    /// The output (its sign is the input's).
+    type State = FloatTensor<B>;
+
+    fn backward(self, ops: Ops<Self::State, 1>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let grad_out = grads.consume::<B>(&ops.node);
+        let gx = B::fused_leaky_relu_backward(ops.state, grad_out, self.slope);
+        register_parents::<B, 1>(ops.parents.map(|p| p.map(|node| node.id)), [gx], grads);
     }
 }

@@ -6,13 +6,14 @@
 
 use burn::backend::tensor::{FloatTensor, IntTensor};
 use burn::backend::{Backend, TensorMetadata, get_or_init_device_settings};
-use burn::tensor::{DType, TensorData, read_sync};
+use burn::tensor::{DType, Shape, TensorData, read_sync};
 use rayon::prelude::*;
 use ronet_data::neighbors;
 
 use std::borrow::Cow;
 
 use super::conv::{ConvDims, conv_backward, conv_forward};
+use super::leaky::{leaky_backward, leaky_forward};
 use super::norm::{NormStats, norm_backward, norm_forward};
 use super::scan::{ScanDims, ScanSlices, scan_backward, scan_forward};
 
@@ -103,32 +104,36 @@ fn per_query(
 /// The eight scan inputs as backend tensors, in [`ScanSlices`] order.
 pub(crate) type ScanTensors<B> = [FloatTensor<B>; 8];
 
-pub(crate) fn selective_scan<B: Backend>(inputs: ScanTensors<B>) -> FloatTensor<B> {
+pub(crate) fn selective_scan<B: Backend>(
+    inputs: ScanTensors<B>,
+    read: ReadFloats<B>,
+) -> FloatTensor<B> {
     let device = inputs[0].device();
     let dims = scan_dims::<B>(&inputs);
-    let host = inputs.map(read_floats::<B>);
+    let host = inputs.each_ref().map(read);
     let out = scan_forward(&slices(&host), dims);
-    float_tensor::<B, _>(out, [dims.s, dims.l, dims.e], &device)
+    float_tensor::<B>(out, [dims.s, dims.l, dims.e], &device)
 }
 
 pub(crate) fn selective_scan_backward<B: Backend>(
     inputs: ScanTensors<B>,
     grad_out: FloatTensor<B>,
+    read: ReadFloats<B>,
 ) -> ScanTensors<B> {
     let device = inputs[0].device();
     let dims = scan_dims::<B>(&inputs);
-    let host = inputs.map(read_floats::<B>);
-    let g = scan_backward(&slices(&host), &read_floats::<B>(grad_out), dims);
+    let host = inputs.each_ref().map(read);
+    let g = scan_backward(&slices(&host), &read(&grad_out), dims);
     let ScanDims { s, l, e, n } = dims;
-    let seq = |v: Vec<f32>, w: usize| float_tensor::<B, _>(v, [s, l, w], &device);
+    let seq = |v: Vec<f32>, w: usize| float_tensor::<B>(v, [s, l, w], &device);
     [
         seq(g.u, e),
         seq(g.delta, e),
-        float_tensor::<B, _>(g.delta_bias, [e], &device),
-        float_tensor::<B, _>(g.a, [e, n], &device),
+        float_tensor::<B>(g.delta_bias, [e], &device),
+        float_tensor::<B>(g.a, [e, n], &device),
         seq(g.b, n),
         seq(g.c, n),
-        float_tensor::<B, _>(g.d, [e], &device),
+        float_tensor::<B>(g.d, [e], &device),
         seq(g.z, e),
     ]
 }
@@ -139,7 +144,7 @@ fn scan_dims<B: Backend>(inputs: &ScanTensors<B>) -> ScanDims {
     ScanDims { s, l, e, n }
 }
 
-fn slices(host: &[Vec<f32>; 8]) -> ScanSlices<'_> {
+fn slices<'a>(host: &'a [Cow<'_, [f32]>; 8]) -> ScanSlices<'a> {
     let [u, delta, delta_bias, a, b, c, d, z] = host;
     ScanSlices {
         u,
@@ -154,14 +159,13 @@ fn slices(host: &[Vec<f32>; 8]) -> ScanSlices<'_> {
 }
 
 pub(crate) fn causal_conv_silu<B: Backend>(
-    x: FloatTensor<B>,
-    weight: FloatTensor<B>,
-    bias: FloatTensor<B>,
+    [x, weight, bias]: [FloatTensor<B>; 3],
+    read: ReadFloats<B>,
 ) -> FloatTensor<B> {
     let device = x.device();
     let dims = conv_dims::<B>(&x, &weight);
-    let [x, weight, bias] = [x, weight, bias].map(read_floats::<B>);
-    float_tensor::<B, _>(
+    let [x, weight, bias] = [&x, &weight, &bias].map(read);
+    float_tensor::<B>(
         conv_forward(&x, &weight, &bias, dims),
         [dims.s, dims.l, dims.e],
         &device,
@@ -169,19 +173,17 @@ pub(crate) fn causal_conv_silu<B: Backend>(
 }
 
 pub(crate) fn causal_conv_silu_backward<B: Backend>(
-    x: FloatTensor<B>,
-    weight: FloatTensor<B>,
-    bias: FloatTensor<B>,
-    grad_out: FloatTensor<B>,
+    [x, weight, bias, grad_out]: [FloatTensor<B>; 4],
+    read: ReadFloats<B>,
 ) -> [FloatTensor<B>; 3] {
     let device = x.device();
     let dims = conv_dims::<B>(&x, &weight);
-    let [x, weight, bias, grad_out] = [x, weight, bias, grad_out].map(read_floats::<B>);
+    let [x, weight, bias, grad_out] = [&x, &weight, &bias, &grad_out].map(read);
     let g = conv_backward(&x, &weight, &bias, &grad_out, dims);
     [
-        float_tensor::<B, _>(g.x, [dims.s, dims.l, dims.e], &device),
-        float_tensor::<B, _>(g.weight, [dims.k, dims.e], &device),
-        float_tensor::<B, _>(g.bias, [dims.e], &device),
+        float_tensor::<B>(g.x, [dims.s, dims.l, dims.e], &device),
+        float_tensor::<B>(g.weight, [dims.k, dims.e], &device),
+        float_tensor::<B>(g.bias, [dims.e], &device),
     ]
 }
 
@@ -212,8 +214,8 @@ pub(crate) fn batch_norm_rows<B: Backend>(
     let (out, stats) = norm_forward(&read(&x), &read(&gamma), &read(&beta), c, relu);
     let stats = [stats.mean, stats.var].concat();
     [
-        float_tensor::<B, _>(out, [rows, c], &device),
-        float_tensor::<B, _>(stats, [2, c], &device),
+        float_tensor::<B>(out, [rows, c], &device),
+        float_tensor::<B>(stats, [2, c], &device),
     ]
 }
 
@@ -239,10 +241,29 @@ pub(crate) fn batch_norm_rows_backward<B: Backend>(
         relu,
     );
     [
-        float_tensor::<B, _>(g.x, [rows, c], &device),
-        float_tensor::<B, _>(g.gamma, [c], &device),
-        float_tensor::<B, _>(g.beta, [c], &device),
+        float_tensor::<B>(g.x, [rows, c], &device),
+        float_tensor::<B>(g.gamma, [c], &device),
+        float_tensor::<B>(g.beta, [c], &device),
     ]
+}
+
+pub(crate) fn leaky_relu<B: Backend>(
+    x: FloatTensor<B>,
+    slope: f32,
+    read: ReadFloats<B>,
+) -> FloatTensor<B> {
+    let (device, shape) = (x.device(), x.shape());
+    float_tensor::<B>(leaky_forward(&read(&x), slope), shape, &device)
+}
+
+pub(crate) fn leaky_relu_backward<B: Backend>(
+    [out, grad_out]: [FloatTensor<B>; 2],
+    slope: f32,
+    read: ReadFloats<B>,
+) -> FloatTensor<B> {
+    let (device, shape) = (out.device(), out.shape());
+    let gx = leaky_backward(&read(&out), &read(&grad_out), slope);
+    float_tensor::<B>(gx, shape, &device)
 }
 
 fn conv_dims<B: Backend>(x: &FloatTensor<B>, weight: &FloatTensor<B>) -> ConvDims {
@@ -278,9 +299,9 @@ fn int_tensor<B: Backend, const D: usize>(
     )
 }
 
-fn float_tensor<B: Backend, const D: usize>(
+fn float_tensor<B: Backend>(
     values: Vec<f32>,
-    shape: [usize; D],
+    shape: impl Into<Shape>,
     device: &B::Device,
 ) -> FloatTensor<B> {
     let dtype = get_or_init_device_settings::<B>(device).float_dtype;

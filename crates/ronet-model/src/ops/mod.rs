@@ -1,8 +1,8 @@
 //! Custom ops: farthest point sampling, ball query, kNN, Mamba's selective scan and causal
-//! convolution, and the PointNet layers' training-mode BatchNorm + ReLU.
+//! convolution, the PointNet layers' training-mode BatchNorm + ReLU, and LeakyReLU.
 //!
 //! Three parts (STYLE §3): the plain-Rust reference — `ronet_data::neighbors`, [`scan`], [`conv`],
-//! [`norm`] —
+//! [`norm`], [`leaky`] —
 //! (the specification and the test oracle), the backend-extension trait [`PointOps`] whose default
 //! bodies run that reference on the host for any backend (Flex, NdArray, via [`host`]), and an
 //! `Autodiff` implementation (indices carry no gradient; the scan and the convolution have
@@ -18,6 +18,7 @@ pub mod conv;
 #[cfg(feature = "wgpu")]
 mod cube;
 pub mod host;
+pub mod leaky;
 pub mod naive;
 pub mod norm;
 pub mod scan;
@@ -40,6 +41,9 @@ pub use crate::config::Grouping;
     Autodiff
 )]
 pub trait PointOps: Backend {
+    /// How the host bodies read a float tensor: a copy by default.
+    const READ_FLOATS: host::ReadFloats<Self> = host::copied::<Self>;
+
     /// `points [B, N, 3]` → `[B, m]` FPS indices starting at point 0 (cycled when `m > N`).
     #[fusion(meta = crate::ops::cube::fps_meta)]
     fn farthest_point_sample(points: FloatTensor<Self>, m: usize) -> IntTensor<Self> {
@@ -80,7 +84,7 @@ pub trait PointOps: Backend {
         weight: FloatTensor<Self>,
         bias: FloatTensor<Self>,
     ) -> FloatTensor<Self> {
-        host::causal_conv_silu::<Self>(x, weight, bias)
+        host::causal_conv_silu::<Self>([x, weight, bias], Self::READ_FLOATS)
     }
 
     /// Gradients of [`causal_conv_silu`] for `grad_out`: `(dx, dweight, dbias)`.
@@ -91,7 +95,8 @@ pub trait PointOps: Backend {
         bias: FloatTensor<Self>,
         grad_out: FloatTensor<Self>,
     ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
-        let [gx, gw, gb] = host::causal_conv_silu_backward::<Self>(x, weight, bias, grad_out);
+        let [gx, gw, gb] =
+            host::causal_conv_silu_backward::<Self>([x, weight, bias, grad_out], Self::READ_FLOATS);
         (gx, gw, gb)
     }
 
@@ -108,7 +113,7 @@ pub trait PointOps: Backend {
         d: FloatTensor<Self>,
         z: FloatTensor<Self>,
     ) -> FloatTensor<Self> {
-        host::selective_scan::<Self>([u, delta, delta_bias, a, b, c, d, z])
+        host::selective_scan::<Self>([u, delta, delta_bias, a, b, c, d, z], Self::READ_FLOATS)
     }
 
     /// Gradients of [`selective_scan`] for `grad_out`, in input order. The hidden states are
@@ -135,9 +140,28 @@ pub trait PointOps: Backend {
         FloatTensor<Self>,
         FloatTensor<Self>,
     ) {
-        let [gu, gdelta, gbias, ga, gb, gc, gd, gz] =
-            host::selective_scan_backward::<Self>([u, delta, delta_bias, a, b, c, d, z], grad_out);
+        let [gu, gdelta, gbias, ga, gb, gc, gd, gz] = host::selective_scan_backward::<Self>(
+            [u, delta, delta_bias, a, b, c, d, z],
+            grad_out,
+            Self::READ_FLOATS,
+        );
         (gu, gdelta, gbias, ga, gb, gc, gd, gz)
+    }
+
+    /// LeakyReLU with `slope` below zero (see [`leaky_relu`](fn@leaky_relu)).
+    #[fusion(dtype = x, shape = x)]
+    fn fused_leaky_relu(x: FloatTensor<Self>, slope: f32) -> FloatTensor<Self> {
+        host::leaky_relu::<Self>(x, slope, Self::READ_FLOATS)
+    }
+
+    /// Gradient of [`fused_leaky_relu`] for `grad_out`, from its output.
+    #[fusion(dtype = out, shape = out)]
+    fn fused_leaky_relu_backward(
+        out: FloatTensor<Self>,
+        grad_out: FloatTensor<Self>,
+        slope: f32,
+    ) -> FloatTensor<Self> {
+        host::leaky_relu_backward::<Self>([out, grad_out], slope, Self::READ_FLOATS)
     }
 
     /// Training-mode BatchNorm over the rows of `x [R, C]`, ReLU after it when `relu` (see
@@ -150,8 +174,7 @@ pub trait PointOps: Backend {
         beta: FloatTensor<Self>,
         relu: bool,
     ) -> (FloatTensor<Self>, FloatTensor<Self>) {
-        let [out, stats] =
-            host::batch_norm_rows::<Self>([x, gamma, beta], relu, host::copied::<Self>);
+        let [out, stats] = host::batch_norm_rows::<Self>([x, gamma, beta], relu, Self::READ_FLOATS);
         (out, stats)
     }
 
@@ -169,41 +192,17 @@ pub trait PointOps: Backend {
         let [gx, gg, gb] = host::batch_norm_rows_backward::<Self>(
             [x, out, gamma, stats, grad_out],
             relu,
-            host::copied::<Self>,
+            Self::READ_FLOATS,
         );
         (gx, gg, gb)
     }
 }
 
-/// Flex lends its tensors' memory, so the norm reads its inputs in place (other backends copy
-/// them to the host; autodiff keeps them alive, so a read cannot take them over).
+/// Flex lends its tensors' memory: the host bodies read their inputs in place (other backends copy
+/// them to the host, since autodiff keeps them alive and a read cannot take them over).
 #[cfg(feature = "flex")]
 impl PointOps for burn::backend::Flex {
-    fn batch_norm_rows(
-        x: FloatTensor<Self>,
-        gamma: FloatTensor<Self>,
-        beta: FloatTensor<Self>,
-        relu: bool,
-    ) -> (FloatTensor<Self>, FloatTensor<Self>) {
-        let [out, stats] = host::batch_norm_rows::<Self>([x, gamma, beta], relu, host::flex_floats);
-        (out, stats)
-    }
-
-    fn batch_norm_rows_backward(
-        x: FloatTensor<Self>,
-        out: FloatTensor<Self>,
-        gamma: FloatTensor<Self>,
-        stats: FloatTensor<Self>,
-        grad_out: FloatTensor<Self>,
-        relu: bool,
-    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
-        let [gx, gg, gb] = host::batch_norm_rows_backward::<Self>(
-            [x, out, gamma, stats, grad_out],
-            relu,
-            host::flex_floats,
-        );
-        (gx, gg, gb)
-    }
+    const READ_FLOATS: host::ReadFloats<Self> = host::flex_floats;
 }
 
 #[cfg(feature = "ndarray")]
@@ -368,8 +367,24 @@ pub fn causal_conv_silu(x: Tensor<3>, weight: Tensor<2>, bias: Tensor<1>) -> Ten
     ))
 }
 
-/// Whether `device` computes on the host (Flex, NdArray), where [`batch_norm_rows`] is one
-/// fused pass; on a GPU Burn's fusion of the plain tensor ops serves better than a host round trip.
+/// LeakyReLU, `x` where `x ≥ 0`, else `slope · x`, with `0 < slope < 1`: one pass each way on the
+/// host devices (Burn's `leaky_relu` on the others).
+pub fn leaky_relu<const D: usize>(x: Tensor<D>, slope: f32) -> Tensor<D> {
+    assert!(
+        slope > 0.0 && slope < 1.0,
+        "leaky_relu: slope {slope} is not in (0, 1)"
+    );
+    if !computes_on_host(&x.device()) {
+        return burn::tensor::activation::leaky_relu(x, slope as f64);
+    }
+    Tensor::from_dispatch(<Dispatch as PointOps>::fused_leaky_relu(
+        x.into_dispatch(),
+        slope,
+    ))
+}
+
+/// Whether `device` computes on the host (Flex, NdArray), where [`batch_norm_rows`] and
+/// [`leaky_relu`](fn@leaky_relu) are one fused pass; on a GPU Burn's fusion of the plain tensor ops serves better than a host round trip.
 pub fn computes_on_host(device: &Device) -> bool {
     #[cfg(feature = "wgpu")]
     {
