@@ -560,3 +560,44 @@ fn leaky_relu_equals_burns_forward_and_backward() {
         assert_eq!(op, plain, "{name}");
     }
 }
+
+#[test]
+fn gather_points_equals_select_forward_and_backward() {
+    let mut rng = ChaCha8Rng::seed_from_u64(15);
+    let (batch, n, m, c) = (3, 50, 400, 9);
+    let values: Vec<f32> = (0..batch * n * c)
+        .map(|_| rng.random_range(-1.0..1.0))
+        .collect();
+    // Many repeats, so the backward adds several rows into most sources.
+    let index: Vec<i64> = (0..batch * m)
+        .map(|_| rng.random_range(0..n as i64))
+        .collect();
+    let go: Vec<f32> = (0..batch * m * c)
+        .map(|_| rng.random_range(-1.0..1.0))
+        .collect();
+    for (name, device) in devices() {
+        let device = device.autodiff();
+        let run = |op: bool| {
+            let v = Tensor::<3>::from_data(TensorData::new(values.clone(), [batch, n, c]), &device)
+                .require_grad();
+            let idx =
+                Tensor::<2, Int>::from_data(TensorData::new(index.clone(), [batch, m]), &device);
+            let g = Tensor::<3>::from_data(TensorData::new(go.clone(), [batch, m, c]), &device);
+            let out = if op {
+                gather_points(v.clone() * 1.0, idx)
+            } else {
+                let offsets =
+                    Tensor::<1, Int>::arange(0..batch as i64, &device).mul_scalar(n as i64);
+                let flat = (idx + offsets.unsqueeze_dim::<2>(1)).reshape([batch * m]);
+                (v.clone() * 1.0)
+                    .reshape([batch * n, c])
+                    .select(0, flat)
+                    .reshape([batch, m, c])
+            };
+            let grads = (out.clone() * g).sum().backward();
+            vec![floats(out), floats(v.grad(&grads).unwrap())]
+        };
+        let (op, select) = (run(true), run(false));
+        assert_eq!(op, select, "{name}");
+    }
+}

@@ -1,15 +1,14 @@
 //! [`PointOps`] on autodiff devices: the index ops run on the inner backend (indices carry no
-//! gradient; gathers with them backpropagate through Burn's own `select` backward); the selective
-//! scan, the causal convolution, the batch norm and the LeakyReLU record a node whose backward is their
-//! `*_backward` method — for the scan one reverse scan, so the cost stays linear in the sequence
-//! length.
+//! gradient); the selective scan, the causal convolution, the batch norm, the LeakyReLU and the row
+//! gather record a node whose backward is their `*_backward` method — for the scan one reverse
+//! scan, so the cost stays linear in the sequence length.
 
 use burn::backend::autodiff::NodeId;
 use burn::backend::autodiff::checkpoint::{base::Checkpointer, strategy::CheckpointStrategy};
 use burn::backend::autodiff::grads::Gradients;
 use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
 use burn::backend::tensor::{FloatTensor, IntTensor};
-use burn::backend::{Autodiff, AutodiffBackend};
+use burn::backend::{Autodiff, AutodiffBackend, TensorMetadata};
 
 use super::PointOps;
 
@@ -146,6 +145,30 @@ impl<B: PointOps, C: CheckpointStrategy> PointOps for Autodiff<B, C> {
             wrap(g.6),
             wrap(g.7),
         )
+    }
+
+    fn gather_rows(values: FloatTensor<Self>, index: IntTensor<Self>) -> FloatTensor<Self> {
+        let nodes = [values.node()];
+        let values = values.into_parts().0;
+        let rows = values.shape().dims::<2>()[0];
+        let out = B::gather_rows(values, index.clone());
+        match GatherRowsBackward
+            .prepare::<C>(nodes)
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => prep.finish((index, rows), out),
+            OpsKind::UnTracked(prep) => prep.finish(out),
+        }
+    }
+
+    fn gather_rows_backward(
+        index: IntTensor<Self>,
+        grad_out: FloatTensor<Self>,
+        rows: usize,
+    ) -> FloatTensor<Self> {
+        let grad = B::gather_rows_backward(index, grad_out.into_parts().0, rows);
+        <Self as AutodiffBackend>::from_inner(grad)
     }
 
     fn fused_leaky_relu(x: FloatTensor<Self>, slope: f32) -> FloatTensor<Self> {
@@ -296,5 +319,20 @@ impl<B: PointOps> Backward<B, 1> for LeakyReluBackward {
         let grad_out = grads.consume::<B>(&ops.node);
         let gx = B::fused_leaky_relu_backward(ops.state, grad_out, self.slope);
         register_parents::<B, 1>(ops.parents.map(|p| p.map(|node| node.id)), [gx], grads);
+    }
+}
+
+#[derive(Debug)]
+struct GatherRowsBackward;
+
+impl<B: PointOps> Backward<B, 1> for GatherRowsBackward {
+    /// The index and the number of rows gathered from.
+    type State = (IntTensor<B>, usize);
+
+    fn backward(self, ops: Ops<Self::State, 1>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let grad_out = grads.consume::<B>(&ops.node);
+        let (index, rows) = ops.state;
+        let grad = B::gather_rows_backward(index, grad_out, rows);
+        register_parents::<B, 1>(ops.parents.map(|p| p.map(|node| node.id)), [grad], grads);
     }
 }

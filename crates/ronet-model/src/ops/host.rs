@@ -13,6 +13,7 @@ use ronet_data::neighbors;
 use std::borrow::Cow;
 
 use super::conv::{ConvDims, conv_backward, conv_forward};
+use super::gather::{gather_backward, gather_forward};
 use super::leaky::{leaky_backward, leaky_forward};
 use super::norm::{NormStats, norm_backward, norm_forward};
 use super::scan::{ScanDims, ScanSlices, scan_backward, scan_forward};
@@ -264,6 +265,41 @@ pub(crate) fn leaky_relu_backward<B: Backend>(
     let (device, shape) = (out.device(), out.shape());
     let gx = leaky_backward(&read(&out), &read(&grad_out), slope);
     float_tensor::<B>(gx, shape, &device)
+}
+
+pub(crate) fn gather_rows<B: Backend>(
+    values: FloatTensor<B>,
+    index: IntTensor<B>,
+    read: ReadFloats<B>,
+) -> FloatTensor<B> {
+    let device = values.device();
+    let [_, c] = values.shape().dims::<2>();
+    let index = read_index::<B>(index);
+    let out = gather_forward(&read(&values), c, &index);
+    float_tensor::<B>(out, [index.len(), c], &device)
+}
+
+pub(crate) fn gather_rows_backward<B: Backend>(
+    index: IntTensor<B>,
+    grad_out: FloatTensor<B>,
+    rows: usize,
+    read: ReadFloats<B>,
+) -> FloatTensor<B> {
+    let device = grad_out.device();
+    let [_, c] = grad_out.shape().dims::<2>();
+    let grad = gather_backward(&read(&grad_out), c, &read_index::<B>(index), rows);
+    float_tensor::<B>(grad, [rows, c], &device)
+}
+
+fn read_index<B: Backend>(t: IntTensor<B>) -> Vec<usize> {
+    read_sync(B::int_into_data(t))
+        .expect("reading an index tensor back to the host")
+        .convert::<i64>()
+        .into_vec::<i64>()
+        .expect("i64 data")
+        .into_iter()
+        .map(|i| usize::try_from(i).expect("gather: a negative row index"))
+        .collect()
 }
 
 fn conv_dims<B: Backend>(x: &FloatTensor<B>, weight: &FloatTensor<B>) -> ConvDims {

@@ -1,8 +1,9 @@
 //! Custom ops: farthest point sampling, ball query, kNN, Mamba's selective scan and causal
-//! convolution, the PointNet layers' training-mode BatchNorm + ReLU, and LeakyReLU.
+//! convolution, the PointNet layers' training-mode BatchNorm + ReLU, LeakyReLU, and the row gather
+//! of the neighbourhoods.
 //!
 //! Three parts (STYLE §3): the plain-Rust reference — `ronet_data::neighbors`, [`scan`], [`conv`],
-//! [`norm`], [`leaky`] —
+//! [`norm`], [`leaky`], [`gather`] —
 //! (the specification and the test oracle), the backend-extension trait [`PointOps`] whose default
 //! bodies run that reference on the host for any backend (Flex, NdArray, via [`host`]), and an
 //! `Autodiff` implementation (indices carry no gradient; the scan and the convolution have
@@ -17,6 +18,7 @@ mod autodiff;
 pub mod conv;
 #[cfg(feature = "wgpu")]
 mod cube;
+pub mod gather;
 pub mod host;
 pub mod leaky;
 pub mod naive;
@@ -146,6 +148,22 @@ pub trait PointOps: Backend {
             Self::READ_FLOATS,
         );
         (gu, gdelta, gbias, ga, gb, gc, gd, gz)
+    }
+
+    /// Rows of `values [R, C]` picked by `index [M]` → `[M, C]` (see [`gather_points`]).
+    #[fusion(meta = crate::ops::cube::gather_rows_meta)]
+    fn gather_rows(values: FloatTensor<Self>, index: IntTensor<Self>) -> FloatTensor<Self> {
+        host::gather_rows::<Self>(values, index, Self::READ_FLOATS)
+    }
+
+    /// Gradient of [`gather_rows`] for `grad_out [M, C]`: `[rows, C]`.
+    #[fusion(meta = crate::ops::cube::gather_rows_backward_meta)]
+    fn gather_rows_backward(
+        index: IntTensor<Self>,
+        grad_out: FloatTensor<Self>,
+        rows: usize,
+    ) -> FloatTensor<Self> {
+        host::gather_rows_backward::<Self>(index, grad_out, rows, Self::READ_FLOATS)
     }
 
     /// LeakyReLU with `slope` below zero (see [`leaky_relu`](fn@leaky_relu)).
@@ -430,17 +448,25 @@ pub fn batch_norm_rows(
 /// Rows of `values [B, N, C]` picked by `indices [B, M]` → `[B, M, C]` (differentiable in `values`).
 ///
 /// A row `select` on the flattened batch (whole rows copied; ~10× faster on Flex than an
-/// element-wise `gather` for wide features).
+/// element-wise `gather` for wide features); on the host devices one op whose backward sums each
+/// row's sources in parallel ([`gather`]), where `select`'s adds them one by one on one thread.
 pub fn gather_points(values: Tensor<3>, indices: Tensor<2, Int>) -> Tensor<3> {
     let [batch, n, channels] = values.dims();
     let [batch_i, m] = indices.dims();
     assert_eq!(batch, batch_i, "gather_points: batch sizes differ");
-    let offsets = Tensor::<1, Int>::arange(0..batch as i64, &indices.device()).mul_scalar(n as i64);
+    let device = indices.device();
+    let offsets = Tensor::<1, Int>::arange(0..batch as i64, &device).mul_scalar(n as i64);
     let flat = (indices + offsets.unsqueeze_dim::<2>(1)).reshape([batch * m]);
-    values
-        .reshape([batch * n, channels])
-        .select(0, flat)
-        .reshape([batch, m, channels])
+    let rows = values.reshape([batch * n, channels]);
+    let picked: Tensor<2> = if computes_on_host(&device) {
+        Tensor::from_dispatch(<Dispatch as PointOps>::gather_rows(
+            rows.into_dispatch(),
+            flat.into_dispatch(),
+        ))
+    } else {
+        rows.select(0, flat)
+    };
+    picked.reshape([batch, m, channels])
 }
 
 /// Neighbourhoods of `values [B, N, C]` picked by `indices [B, Q, K]` → `[B, Q, K, C]`.

@@ -96,3 +96,15 @@ pub(crate) fn norm_backward_meta(
 ) -> (TensorSpec, TensorSpec, TensorSpec) {
     (x.clone(), gamma.clone(), gamma.clone())
 }
+
+pub(crate) fn gather_rows_meta(values: &TensorSpec, index: &TensorSpec) -> TensorSpec {
+    TensorSpec::new(Shape::new([index.shape[0], values.shape[1]]), values.dtype)
+}
+
+pub(crate) fn gather_rows_backward_meta(
+    _index: &TensorSpec,
+    grad_out: &TensorSpec,
+    rows: &usize,
+) -> TensorSpec {
+    TensorSpec::new(Shape::new([*rows, grad_out.shape[1]]), grad_out.dtype)
+}
