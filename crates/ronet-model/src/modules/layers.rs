@@ -87,12 +87,12 @@ impl ChannelNorm {
         out.reshape(dims)
     }
 
-    /// `relu(self.forward(x))`; in training, a BatchNorm on a host device runs as one op
+    /// `relu(self.forward(x))`; in training, a BatchNorm on Flex runs as one op
     /// ([`ops::batch_norm_rows`]: two passes each way instead of a dozen).
     pub fn forward_relu<const D: usize>(&self, x: Tensor<D>) -> Tensor<D> {
         let device = x.device();
         let fused =
-            self.kind == NormKind::Batch && device.is_autodiff() && ops::computes_on_host(&device);
+            self.kind == NormKind::Batch && device.is_autodiff() && ops::fuses_layer_ops(&device);
         if !fused {
             return relu(self.forward(x));
         }

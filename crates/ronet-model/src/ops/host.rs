@@ -10,8 +10,6 @@ use burn::tensor::{DType, Shape, TensorData, read_sync};
 use rayon::prelude::*;
 use ronet_data::neighbors;
 
-use std::borrow::Cow;
-
 use super::conv::{ConvDims, conv_backward, conv_forward};
 use super::gather::{gather_backward, gather_forward};
 use super::leaky::{leaky_backward, leaky_forward};
@@ -111,7 +109,7 @@ pub(crate) fn selective_scan<B: Backend>(
 ) -> FloatTensor<B> {
     let device = inputs[0].device();
     let dims = scan_dims::<B>(&inputs);
-    let host = inputs.each_ref().map(read);
+    let host = inputs.map(read);
     let out = scan_forward(&slices(&host), dims);
     float_tensor::<B>(out, [dims.s, dims.l, dims.e], &device)
 }
@@ -123,8 +121,8 @@ pub(crate) fn selective_scan_backward<B: Backend>(
 ) -> ScanTensors<B> {
     let device = inputs[0].device();
     let dims = scan_dims::<B>(&inputs);
-    let host = inputs.each_ref().map(read);
-    let g = scan_backward(&slices(&host), &read(&grad_out), dims);
+    let host = inputs.map(read);
+    let g = scan_backward(&slices(&host), &read(grad_out), dims);
     let ScanDims { s, l, e, n } = dims;
     let seq = |v: Vec<f32>, w: usize| float_tensor::<B>(v, [s, l, w], &device);
     [
@@ -145,7 +143,7 @@ fn scan_dims<B: Backend>(inputs: &ScanTensors<B>) -> ScanDims {
     ScanDims { s, l, e, n }
 }
 
-fn slices<'a>(host: &'a [Cow<'_, [f32]>; 8]) -> ScanSlices<'a> {
+fn slices<B: Backend>(host: &[HostFloats<B>; 8]) -> ScanSlices<'_> {
     let [u, delta, delta_bias, a, b, c, d, z] = host;
     ScanSlices {
         u,
@@ -165,7 +163,7 @@ pub(crate) fn causal_conv_silu<B: Backend>(
 ) -> FloatTensor<B> {
     let device = x.device();
     let dims = conv_dims::<B>(&x, &weight);
-    let [x, weight, bias] = [&x, &weight, &bias].map(read);
+    let [x, weight, bias] = [x, weight, bias].map(read);
     float_tensor::<B>(
         conv_forward(&x, &weight, &bias, dims),
         [dims.s, dims.l, dims.e],
@@ -179,7 +177,7 @@ pub(crate) fn causal_conv_silu_backward<B: Backend>(
 ) -> [FloatTensor<B>; 3] {
     let device = x.device();
     let dims = conv_dims::<B>(&x, &weight);
-    let [x, weight, bias, grad_out] = [&x, &weight, &bias, &grad_out].map(read);
+    let [x, weight, bias, grad_out] = [x, weight, bias, grad_out].map(read);
     let g = conv_backward(&x, &weight, &bias, &grad_out, dims);
     [
         float_tensor::<B>(g.x, [dims.s, dims.l, dims.e], &device),
@@ -189,20 +187,52 @@ pub(crate) fn causal_conv_silu_backward<B: Backend>(
 }
 
 /// How a body reads a float tensor on the host: [`copied`] for any backend, [`flex_floats`] in place.
-pub(crate) type ReadFloats<B> = for<'t> fn(&'t FloatTensor<B>) -> Cow<'t, [f32]>;
+pub type ReadFloats<B> = fn(FloatTensor<B>) -> HostFloats<B>;
 
-/// The tensor's values, copied to the host.
-pub(crate) fn copied<B: Backend>(t: &FloatTensor<B>) -> Cow<'_, [f32]> {
-    Cow::Owned(read_floats::<B>(t.clone()))
+/// A float tensor's values on the host: read out, or the tensor itself kept with a view of its
+/// memory.
+pub enum HostFloats<B: Backend> {
+    Read(Vec<f32>),
+    InPlace(FloatTensor<B>, fn(&FloatTensor<B>) -> &[f32]),
 }
 
-/// A Flex tensor's values in place when they are contiguous `f32`s, else copied.
-#[cfg(feature = "flex")]
-pub(crate) fn flex_floats(t: &FloatTensor<burn::backend::Flex>) -> Cow<'_, [f32]> {
-    match t.as_slice::<f32>() {
-        Some(values) => Cow::Borrowed(values),
-        None => copied::<burn::backend::Flex>(t),
+impl<B: Backend> std::fmt::Debug for HostFloats<B> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let kind = match self {
+            HostFloats::Read(_) => "Read",
+            HostFloats::InPlace(..) => "InPlace",
+        };
+        write!(f, "HostFloats::{kind}({} values)", self.len())
     }
+}
+
+impl<B: Backend> std::ops::Deref for HostFloats<B> {
+    type Target = [f32];
+
+    fn deref(&self) -> &[f32] {
+        match self {
+            HostFloats::Read(values) => values,
+            HostFloats::InPlace(tensor, view) => view(tensor),
+        }
+    }
+}
+
+/// The tensor's values read to the host (without a copy where the backend can hand over a
+/// tensor nothing else holds).
+pub(crate) fn copied<B: Backend>(t: FloatTensor<B>) -> HostFloats<B> {
+    HostFloats::Read(read_floats::<B>(t))
+}
+
+/// A Flex tensor's values in place when they are contiguous `f32`s, else read out.
+#[cfg(feature = "flex")]
+pub(crate) fn flex_floats(t: FloatTensor<burn::backend::Flex>) -> HostFloats<burn::backend::Flex> {
+    if t.as_slice::<f32>().is_none() {
+        return copied::<burn::backend::Flex>(t);
+    }
+    fn view(t: &FloatTensor<burn::backend::Flex>) -> &[f32] {
+        t.as_slice::<f32>().expect("checked: contiguous f32")
+    }
+    HostFloats::InPlace(t, view)
 }
 
 pub(crate) fn batch_norm_rows<B: Backend>(
@@ -212,7 +242,7 @@ pub(crate) fn batch_norm_rows<B: Backend>(
 ) -> [FloatTensor<B>; 2] {
     let device = x.device();
     let [rows, c] = x.shape().dims::<2>();
-    let (out, stats) = norm_forward(&read(&x), &read(&gamma), &read(&beta), c, relu);
+    let (out, stats) = norm_forward(&read(x), &read(gamma), &read(beta), c, relu);
     let stats = [stats.mean, stats.var].concat();
     [
         float_tensor::<B>(out, [rows, c], &device),
@@ -227,17 +257,17 @@ pub(crate) fn batch_norm_rows_backward<B: Backend>(
 ) -> [FloatTensor<B>; 3] {
     let device = x.device();
     let [rows, c] = x.shape().dims::<2>();
-    let stats = read(&stats);
+    let stats = read(stats);
     let stats = NormStats {
         mean: stats[..c].to_vec(),
         var: stats[c..].to_vec(),
     };
     let g = norm_backward(
-        &read(&x),
-        &read(&out),
-        &read(&gamma),
+        &read(x),
+        &read(out),
+        &read(gamma),
         &stats,
-        &read(&grad_out),
+        &read(grad_out),
         c,
         relu,
     );
@@ -254,7 +284,7 @@ pub(crate) fn leaky_relu<B: Backend>(
     read: ReadFloats<B>,
 ) -> FloatTensor<B> {
     let (device, shape) = (x.device(), x.shape());
-    float_tensor::<B>(leaky_forward(&read(&x), slope), shape, &device)
+    float_tensor::<B>(leaky_forward(&read(x), slope), shape, &device)
 }
 
 pub(crate) fn leaky_relu_backward<B: Backend>(
@@ -263,7 +293,7 @@ pub(crate) fn leaky_relu_backward<B: Backend>(
     read: ReadFloats<B>,
 ) -> FloatTensor<B> {
     let (device, shape) = (out.device(), out.shape());
-    let gx = leaky_backward(&read(&out), &read(&grad_out), slope);
+    let gx = leaky_backward(&read(out), &read(grad_out), slope);
     float_tensor::<B>(gx, shape, &device)
 }
 
@@ -275,7 +305,7 @@ pub(crate) fn gather_rows<B: Backend>(
     let device = values.device();
     let [_, c] = values.shape().dims::<2>();
     let index = read_index::<B>(index);
-    let out = gather_forward(&read(&values), c, &index);
+    let out = gather_forward(&read(values), c, &index);
     float_tensor::<B>(out, [index.len(), c], &device)
 }
 
@@ -287,7 +317,7 @@ pub(crate) fn gather_rows_backward<B: Backend>(
 ) -> FloatTensor<B> {
     let device = grad_out.device();
     let [_, c] = grad_out.shape().dims::<2>();
-    let grad = gather_backward(&read(&grad_out), c, &read_index::<B>(index), rows);
+    let grad = gather_backward(&read(grad_out), c, &read_index::<B>(index), rows);
     float_tensor::<B>(grad, [rows, c], &device)
 }
 

@@ -385,14 +385,14 @@ pub fn causal_conv_silu(x: Tensor<3>, weight: Tensor<2>, bias: Tensor<1>) -> Ten
     ))
 }
 
-/// LeakyReLU, `x` where `x ≥ 0`, else `slope · x`, with `0 < slope < 1`: one pass each way on the
-/// host devices (Burn's `leaky_relu` on the others).
+/// LeakyReLU, `x` where `x ≥ 0`, else `slope · x`, with `0 < slope < 1`: one pass each way on
+/// Flex (Burn's `leaky_relu` elsewhere, see [`fuses_layer_ops`]).
 pub fn leaky_relu<const D: usize>(x: Tensor<D>, slope: f32) -> Tensor<D> {
     assert!(
         slope > 0.0 && slope < 1.0,
         "leaky_relu: slope {slope} is not in (0, 1)"
     );
-    if !computes_on_host(&x.device()) {
+    if !fuses_layer_ops(&x.device()) {
         return burn::tensor::activation::leaky_relu(x, slope as f64);
     }
     Tensor::from_dispatch(<Dispatch as PointOps>::fused_leaky_relu(
@@ -401,20 +401,23 @@ pub fn leaky_relu<const D: usize>(x: Tensor<D>, slope: f32) -> Tensor<D> {
     ))
 }
 
-/// Whether `device` computes on the host (Flex, NdArray), where [`batch_norm_rows`] and
-/// [`leaky_relu`](fn@leaky_relu) are one fused pass; on a GPU Burn's fusion of the plain tensor ops serves better than a host round trip.
-pub fn computes_on_host(device: &Device) -> bool {
-    #[cfg(feature = "wgpu")]
+/// Whether `device` is Flex's, where the fused layer ops ([`batch_norm_rows`],
+/// [`leaky_relu`](fn@leaky_relu), [`gather_points`]) read their inputs in place and beat Burn's
+/// tensor ops. Elsewhere Burn's ops serve better: on a GPU its fusion of them, on NdArray its
+/// own kernels (the host round trip copies every input and output there: the `small` training
+/// step ran at half the speed).
+pub fn fuses_layer_ops(device: &Device) -> bool {
+    #[cfg(feature = "flex")]
     {
-        !matches!(
+        matches!(
             device.clone().inner().as_dispatch(),
-            burn::backend::DispatchDevice::Cube(_)
+            burn::backend::DispatchDevice::Flex(_)
         )
     }
-    #[cfg(not(feature = "wgpu"))]
+    #[cfg(not(feature = "flex"))]
     {
         let _ = device;
-        true
+        false
     }
 }
 
@@ -448,8 +451,8 @@ pub fn batch_norm_rows(
 /// Rows of `values [B, N, C]` picked by `indices [B, M]` → `[B, M, C]` (differentiable in `values`).
 ///
 /// A row `select` on the flattened batch (whole rows copied; ~10× faster on Flex than an
-/// element-wise `gather` for wide features); on the host devices one op whose backward sums each
-/// row's sources in parallel ([`gather`]), where `select`'s adds them one by one on one thread.
+/// element-wise `gather` for wide features); on Flex one op whose backward sums each row's sources
+/// in parallel ([`gather`]), where `select`'s adds them one by one on one thread.
 pub fn gather_points(values: Tensor<3>, indices: Tensor<2, Int>) -> Tensor<3> {
     let [batch, n, channels] = values.dims();
     let [batch_i, m] = indices.dims();
@@ -458,7 +461,7 @@ pub fn gather_points(values: Tensor<3>, indices: Tensor<2, Int>) -> Tensor<3> {
     let offsets = Tensor::<1, Int>::arange(0..batch as i64, &device).mul_scalar(n as i64);
     let flat = (indices + offsets.unsqueeze_dim::<2>(1)).reshape([batch * m]);
     let rows = values.reshape([batch * n, channels]);
-    let picked: Tensor<2> = if computes_on_host(&device) {
+    let picked: Tensor<2> = if fuses_layer_ops(&device) {
         Tensor::from_dispatch(<Dispatch as PointOps>::gather_rows(
             rows.into_dispatch(),
             flat.into_dispatch(),
