@@ -61,14 +61,10 @@ fn main() {
     let mut times = Vec::new();
     for i in 0..=n {
         let start = Instant::now();
-        let mut run = || {
-            let out = model.forward_clips(&batch, 1);
-            let loss = model.loss(&out, &targets, TranslationNorm::L2).total;
-            let grads = GradientsParams::from_grads(loss.backward(), &model);
-            model = optim.step(1e-4, model.clone(), grads);
-        };
-        // On a worker of rayon's pool, as ronet-train runs its steps.
-        rayon::scope(|_| run());
+        let out = model.forward_clips(&batch, 1);
+        let loss = model.loss(&out, &targets, TranslationNorm::L2).total;
+        let grads = GradientsParams::from_grads(loss.backward(), &model);
+        model = optim.step(1e-4, model.clone(), grads);
         if i > 0 {
             times.push(start.elapsed()); // step 0 warms up
         }

@@ -212,10 +212,7 @@ impl Training<'_> {
         let epoch_started = Instant::now();
         let budget_s = t.max_minutes * 60.0;
         while self.state.step_in_epoch < steps_per_epoch {
-            // On a worker of rayon's pool: the ops' parallel loops then split from this thread, which
-            // works in them, instead of being injected from outside while it waits (×1.1 a step
-            // on 2 cores, docs/performance.md). The results do not depend on the thread.
-            let step = rayon::scope(|_| self.train_step(&order))?;
+            let step = self.train_step(&order)?;
             lr = step.lr;
             self.record(&step);
             if budget_s > 0.0 && self.state.train_seconds >= budget_s {
