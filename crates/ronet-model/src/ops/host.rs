@@ -1,8 +1,9 @@
 //! Host bodies of [`PointOps`](super::PointOps) for any backend: read the inputs, run the plain-Rust
 //! reference, write the result back with the device's default dtypes.
 //!
-//! The index ops call `ronet_data::neighbors` (the specification); the selective scan, the
-//! convolution and the norm call the kernels of [`super::scan`], [`super::conv`], [`super::norm`].
+//! The index ops call `ronet_data::neighbors` (the specification); the other ops call the kernels
+//! of [`super::scan`], [`super::conv`], [`super::norm`], [`super::leaky`], [`super::gather`], reading
+//! their inputs as [`PointOps::READ_FLOATS`] says.
 
 use burn::backend::tensor::{FloatTensor, IntTensor};
 use burn::backend::{Backend, TensorMetadata, get_or_init_device_settings};
@@ -10,6 +11,7 @@ use burn::tensor::{DType, Shape, TensorData, read_sync};
 use rayon::prelude::*;
 use ronet_data::neighbors;
 
+use super::PointOps;
 use super::conv::{ConvDims, conv_backward, conv_forward};
 use super::gather::{gather_backward, gather_forward};
 use super::leaky::{leaky_backward, leaky_forward};
@@ -103,10 +105,8 @@ fn per_query(
 /// The eight scan inputs as backend tensors, in [`ScanSlices`] order.
 pub(crate) type ScanTensors<B> = [FloatTensor<B>; 8];
 
-pub(crate) fn selective_scan<B: Backend>(
-    inputs: ScanTensors<B>,
-    read: ReadFloats<B>,
-) -> FloatTensor<B> {
+pub(crate) fn selective_scan<B: PointOps>(inputs: ScanTensors<B>) -> FloatTensor<B> {
+    let read = B::READ_FLOATS;
     let device = inputs[0].device();
     let dims = scan_dims::<B>(&inputs);
     let host = inputs.map(read);
@@ -114,11 +114,11 @@ pub(crate) fn selective_scan<B: Backend>(
     float_tensor::<B>(out, [dims.s, dims.l, dims.e], &device)
 }
 
-pub(crate) fn selective_scan_backward<B: Backend>(
+pub(crate) fn selective_scan_backward<B: PointOps>(
     inputs: ScanTensors<B>,
     grad_out: FloatTensor<B>,
-    read: ReadFloats<B>,
 ) -> ScanTensors<B> {
+    let read = B::READ_FLOATS;
     let device = inputs[0].device();
     let dims = scan_dims::<B>(&inputs);
     let host = inputs.map(read);
@@ -157,10 +157,10 @@ fn slices<B: Backend>(host: &[HostFloats<B>; 8]) -> ScanSlices<'_> {
     }
 }
 
-pub(crate) fn causal_conv_silu<B: Backend>(
+pub(crate) fn causal_conv_silu<B: PointOps>(
     [x, weight, bias]: [FloatTensor<B>; 3],
-    read: ReadFloats<B>,
 ) -> FloatTensor<B> {
+    let read = B::READ_FLOATS;
     let device = x.device();
     let dims = conv_dims::<B>(&x, &weight);
     let [x, weight, bias] = [x, weight, bias].map(read);
@@ -171,10 +171,10 @@ pub(crate) fn causal_conv_silu<B: Backend>(
     )
 }
 
-pub(crate) fn causal_conv_silu_backward<B: Backend>(
+pub(crate) fn causal_conv_silu_backward<B: PointOps>(
     [x, weight, bias, grad_out]: [FloatTensor<B>; 4],
-    read: ReadFloats<B>,
 ) -> [FloatTensor<B>; 3] {
+    let read = B::READ_FLOATS;
     let device = x.device();
     let dims = conv_dims::<B>(&x, &weight);
     let [x, weight, bias, grad_out] = [x, weight, bias, grad_out].map(read);
@@ -235,11 +235,11 @@ pub(crate) fn flex_floats(t: FloatTensor<burn::backend::Flex>) -> HostFloats<bur
     HostFloats::InPlace(t, view)
 }
 
-pub(crate) fn batch_norm_rows<B: Backend>(
+pub(crate) fn batch_norm_rows<B: PointOps>(
     [x, gamma, beta]: [FloatTensor<B>; 3],
     relu: bool,
-    read: ReadFloats<B>,
 ) -> [FloatTensor<B>; 2] {
+    let read = B::READ_FLOATS;
     let device = x.device();
     let [rows, c] = x.shape().dims::<2>();
     let (out, stats) = norm_forward(&read(x), &read(gamma), &read(beta), c, relu);
@@ -250,11 +250,11 @@ pub(crate) fn batch_norm_rows<B: Backend>(
     ]
 }
 
-pub(crate) fn batch_norm_rows_backward<B: Backend>(
+pub(crate) fn batch_norm_rows_backward<B: PointOps>(
     [x, out, gamma, stats, grad_out]: [FloatTensor<B>; 5],
     relu: bool,
-    read: ReadFloats<B>,
 ) -> [FloatTensor<B>; 3] {
+    let read = B::READ_FLOATS;
     let device = x.device();
     let [rows, c] = x.shape().dims::<2>();
     let stats = read(stats);
@@ -278,30 +278,27 @@ pub(crate) fn batch_norm_rows_backward<B: Backend>(
     ]
 }
 
-pub(crate) fn leaky_relu<B: Backend>(
-    x: FloatTensor<B>,
-    slope: f32,
-    read: ReadFloats<B>,
-) -> FloatTensor<B> {
+pub(crate) fn leaky_relu<B: PointOps>(x: FloatTensor<B>, slope: f32) -> FloatTensor<B> {
+    let read = B::READ_FLOATS;
     let (device, shape) = (x.device(), x.shape());
     float_tensor::<B>(leaky_forward(&read(x), slope), shape, &device)
 }
 
-pub(crate) fn leaky_relu_backward<B: Backend>(
+pub(crate) fn leaky_relu_backward<B: PointOps>(
     [out, grad_out]: [FloatTensor<B>; 2],
     slope: f32,
-    read: ReadFloats<B>,
 ) -> FloatTensor<B> {
+    let read = B::READ_FLOATS;
     let (device, shape) = (out.device(), out.shape());
     let gx = leaky_backward(&read(out), &read(grad_out), slope);
     float_tensor::<B>(gx, shape, &device)
 }
 
-pub(crate) fn gather_rows<B: Backend>(
+pub(crate) fn gather_rows<B: PointOps>(
     values: FloatTensor<B>,
     index: IntTensor<B>,
-    read: ReadFloats<B>,
 ) -> FloatTensor<B> {
+    let read = B::READ_FLOATS;
     let device = values.device();
     let [_, c] = values.shape().dims::<2>();
     let index = read_index::<B>(index);
@@ -309,12 +306,12 @@ pub(crate) fn gather_rows<B: Backend>(
     float_tensor::<B>(out, [index.len(), c], &device)
 }
 
-pub(crate) fn gather_rows_backward<B: Backend>(
+pub(crate) fn gather_rows_backward<B: PointOps>(
     index: IntTensor<B>,
     grad_out: FloatTensor<B>,
     rows: usize,
-    read: ReadFloats<B>,
 ) -> FloatTensor<B> {
+    let read = B::READ_FLOATS;
     let device = grad_out.device();
     let [_, c] = grad_out.shape().dims::<2>();
     let grad = gather_backward(&read(grad_out), c, &read_index::<B>(index), rows);

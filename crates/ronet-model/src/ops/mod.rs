@@ -6,9 +6,10 @@
 //! [`norm`], [`leaky`], [`gather`] —
 //! (the specification and the test oracle), the backend-extension trait [`PointOps`] whose default
 //! bodies run that reference on the host for any backend (Flex, NdArray, via [`host`]), and an
-//! `Autodiff` implementation (indices carry no gradient; the scan and the convolution have
-//! hand-written backwards). [`naive`] holds the plain tensor versions. With the `wgpu` feature the CubeCL
-//! backend implements every op as a GPU kernel (module `cube`), and the macro generates the lazy
+//! `Autodiff` implementation (indices carry no gradient; the other ops have hand-written
+//! backwards). [`naive`] holds the plain tensor versions. With the `wgpu` feature the CubeCL backend
+//! implements the index ops, the scan and the convolution as GPU kernels (module `cube`; the layer
+//! ops run only on Flex, [`fuses_layer_ops`]), and the macro generates the lazy
 //! `Fusion` implementation from each op's output metadata; callers only use the `Tensor`-level
 //! functions below, whatever the backend.
 //!
@@ -86,7 +87,7 @@ pub trait PointOps: Backend {
         weight: FloatTensor<Self>,
         bias: FloatTensor<Self>,
     ) -> FloatTensor<Self> {
-        host::causal_conv_silu::<Self>([x, weight, bias], Self::READ_FLOATS)
+        host::causal_conv_silu::<Self>([x, weight, bias])
     }
 
     /// Gradients of [`causal_conv_silu`] for `grad_out`: `(dx, dweight, dbias)`.
@@ -97,8 +98,7 @@ pub trait PointOps: Backend {
         bias: FloatTensor<Self>,
         grad_out: FloatTensor<Self>,
     ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
-        let [gx, gw, gb] =
-            host::causal_conv_silu_backward::<Self>([x, weight, bias, grad_out], Self::READ_FLOATS);
+        let [gx, gw, gb] = host::causal_conv_silu_backward::<Self>([x, weight, bias, grad_out]);
         (gx, gw, gb)
     }
 
@@ -115,7 +115,7 @@ pub trait PointOps: Backend {
         d: FloatTensor<Self>,
         z: FloatTensor<Self>,
     ) -> FloatTensor<Self> {
-        host::selective_scan::<Self>([u, delta, delta_bias, a, b, c, d, z], Self::READ_FLOATS)
+        host::selective_scan::<Self>([u, delta, delta_bias, a, b, c, d, z])
     }
 
     /// Gradients of [`selective_scan`] for `grad_out`, in input order. The hidden states are
@@ -142,18 +142,15 @@ pub trait PointOps: Backend {
         FloatTensor<Self>,
         FloatTensor<Self>,
     ) {
-        let [gu, gdelta, gbias, ga, gb, gc, gd, gz] = host::selective_scan_backward::<Self>(
-            [u, delta, delta_bias, a, b, c, d, z],
-            grad_out,
-            Self::READ_FLOATS,
-        );
+        let [gu, gdelta, gbias, ga, gb, gc, gd, gz] =
+            host::selective_scan_backward::<Self>([u, delta, delta_bias, a, b, c, d, z], grad_out);
         (gu, gdelta, gbias, ga, gb, gc, gd, gz)
     }
 
     /// Rows of `values [R, C]` picked by `index [M]` → `[M, C]` (see [`gather_points`]).
     #[fusion(meta = crate::ops::cube::gather_rows_meta)]
     fn gather_rows(values: FloatTensor<Self>, index: IntTensor<Self>) -> FloatTensor<Self> {
-        host::gather_rows::<Self>(values, index, Self::READ_FLOATS)
+        host::gather_rows::<Self>(values, index)
     }
 
     /// Gradient of [`gather_rows`] for `grad_out [M, C]`: `[rows, C]`.
@@ -163,13 +160,13 @@ pub trait PointOps: Backend {
         grad_out: FloatTensor<Self>,
         rows: usize,
     ) -> FloatTensor<Self> {
-        host::gather_rows_backward::<Self>(index, grad_out, rows, Self::READ_FLOATS)
+        host::gather_rows_backward::<Self>(index, grad_out, rows)
     }
 
     /// LeakyReLU with `slope` below zero (see [`leaky_relu`](fn@leaky_relu)).
     #[fusion(dtype = x, shape = x)]
     fn fused_leaky_relu(x: FloatTensor<Self>, slope: f32) -> FloatTensor<Self> {
-        host::leaky_relu::<Self>(x, slope, Self::READ_FLOATS)
+        host::leaky_relu::<Self>(x, slope)
     }
 
     /// Gradient of [`fused_leaky_relu`] for `grad_out`, from its output.
@@ -179,7 +176,7 @@ pub trait PointOps: Backend {
         grad_out: FloatTensor<Self>,
         slope: f32,
     ) -> FloatTensor<Self> {
-        host::leaky_relu_backward::<Self>([out, grad_out], slope, Self::READ_FLOATS)
+        host::leaky_relu_backward::<Self>([out, grad_out], slope)
     }
 
     /// Training-mode BatchNorm over the rows of `x [R, C]`, ReLU after it when `relu` (see
@@ -192,7 +189,7 @@ pub trait PointOps: Backend {
         beta: FloatTensor<Self>,
         relu: bool,
     ) -> (FloatTensor<Self>, FloatTensor<Self>) {
-        let [out, stats] = host::batch_norm_rows::<Self>([x, gamma, beta], relu, Self::READ_FLOATS);
+        let [out, stats] = host::batch_norm_rows::<Self>([x, gamma, beta], relu);
         (out, stats)
     }
 
@@ -207,11 +204,8 @@ pub trait PointOps: Backend {
         grad_out: FloatTensor<Self>,
         relu: bool,
     ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
-        let [gx, gg, gb] = host::batch_norm_rows_backward::<Self>(
-            [x, out, gamma, stats, grad_out],
-            relu,
-            Self::READ_FLOATS,
-        );
+        let [gx, gg, gb] =
+            host::batch_norm_rows_backward::<Self>([x, out, gamma, stats, grad_out], relu);
         (gx, gg, gb)
     }
 }
