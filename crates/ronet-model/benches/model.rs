@@ -42,6 +42,8 @@ fn sync<const D: usize>(t: Tensor<D>) -> f32 {
 type Backends = [(&'static str, Device); 2];
 
 fn main() {
+    // As the binaries run: this thread is one of rayon's workers and runs the steps.
+    ronet_model::backend::setup_threads();
     let quick = std::env::var_os("RONET_BENCH_QUICK").is_some();
     let reps = move |full: usize| if quick { 3.min(full) } else { full };
     #[allow(deprecated)]

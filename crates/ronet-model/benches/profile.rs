@@ -1,7 +1,8 @@
-//! `cargo bench --workspace --bench profile [-- step|paper|allocators N | against EXE N]`: N
+//! `cargo bench --workspace --bench profile [-- step|paper|repro|allocators N | against EXE N]`: N
 //! training steps of the issue-22 profile (`small`, 10 single-pair clips, BatchNorm:
-//! `configs/synth.toml`'s batch) and their median, or N `paper` forwards; `allocators` runs `step N`
-//! as child processes on the system allocator and on ronet's ([`ronet_model::alloc`]), `against`
+//! `configs/synth.toml`'s batch) and their median, or N `paper` forwards; `repro` hashes each
+//! step's gradients and parameters; `allocators` runs `step N` as child processes on the system
+//! allocator and on ronet's ([`ronet_model::alloc`]), `against`
 //! runs another build of this bench (`EXE`, e.g. from an older commit) and this one, alternating,
 //! seven rounds, with the median of the paired ratios. Under `perf record` it is the profile's driver
 //! (docs/performance.md).
@@ -21,6 +22,8 @@ use ronet_model::loss::{PoseTargets, TranslationNorm};
 static ALLOCATOR: ronet_model::alloc::Allocator = ronet_model::alloc::Allocator;
 
 fn main() {
+    // As the binaries run: this thread is one of rayon's workers and runs the steps.
+    ronet_model::backend::setup_threads();
     let args: Vec<String> = std::env::args()
         .skip(1)
         .filter(|a| !a.starts_with("--"))
@@ -35,6 +38,10 @@ fn main() {
         let baseline = args.get(1).expect("profile against BASELINE_EXE [N]");
         let n = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(8);
         compare_against(baseline, n);
+        return;
+    }
+    if what == "repro" {
+        repro(n);
         return;
     }
     if what == "paper" {
@@ -154,4 +161,56 @@ fn alternate(labels: [&str; 2], mut commands: [Command; 2], n: usize) {
         labels[1],
         middle(ratios)
     );
+}
+
+/// `repro N`: N training steps of the profile's `small` model from a seeded start; prints a hash of
+/// the gradients and of the parameters (BatchNorm running statistics included) after each step, to
+/// compare runs, e.g. one alone and one on a loaded machine.
+fn repro(n: usize) {
+    struct Hash<'a> {
+        grads: Option<&'a GradientsParams>,
+        hash: u64,
+    }
+    impl burn::module::ModuleVisitor for Hash<'_> {
+        fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
+            let tensor = match self.grads {
+                Some(grads) => grads.get::<D>(param.id),
+                None => Some(param.val()),
+            };
+            if let Some(t) = tensor {
+                let data = t.into_data();
+                for v in data.as_slice::<f32>().expect("f32 tensors") {
+                    self.hash = (self.hash ^ v.to_bits() as u64).wrapping_mul(0x100000001b3);
+                }
+            }
+        }
+    }
+    let hash = |model: &ronet_model::CaoRonet, grads: Option<&GradientsParams>| {
+        let mut h = Hash {
+            grads,
+            hash: 0xcbf29ce484222325,
+        };
+        model.visit(&mut h);
+        h.hash
+    };
+    let device = Device::flex().autodiff();
+    let mut config = ModelConfig::small();
+    config.norm = ronet_model::config::NormKind::Batch;
+    device.seed(1);
+    let mut model = config.init(&device);
+    let batch = pairs(&config, 10, &device);
+    let poses = vec![ronet_data::geometry::Pose::identity(); 10];
+    let targets = PoseTargets::from_poses(&poses, &device);
+    let mut optim = AdamConfig::new().init();
+    for i in 0..n {
+        let out = model.forward_clips(&batch, 1);
+        let loss = model.loss(&out, &targets, TranslationNorm::L2).total;
+        let grads = GradientsParams::from_grads(loss.backward(), &model);
+        let g = hash(&model, Some(&grads));
+        model = optim.step(1e-3, model.clone(), grads);
+        println!(
+            "step {i}: gradients {g:016x}, parameters {:016x}",
+            hash(&model, None)
+        );
+    }
 }

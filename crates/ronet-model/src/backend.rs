@@ -35,17 +35,27 @@ impl Backend {
     }
 }
 
-/// Makes this thread and rayon's worker threads (the CPU backends compute on them) flush subnormal
-/// floats to zero: x86 FTZ + DAZ, aarch64 FZ, as PyTorch's `set_flush_denormal(True)`. Training
-/// drives some values into the subnormal range (which ones was not isolated), where arithmetic on
-/// them is many times slower: a `synth.toml` run fell from 2.3 to 1.0 pairs/s within an hour, and a
-/// fresh process resumed from its checkpoint ran at 1.06 too (2.0–2.1 with the flush).
-/// Values below 1.2e-38 become 0, which changes no result measurably. Call it first in `main`,
-/// before anything uses rayon (the worker threads get it when the global pool starts; returns false
-/// when the pool had already started, in which case only this thread flushes).
-pub fn flush_denormals() -> bool {
+/// Sets up the process's threads for the CPU backends; call it first in `main`, before anything
+/// uses rayon. Returns false when rayon's global pool had already started (then only the first
+/// part holds, for this thread).
+///
+/// 1. This thread and rayon's worker threads (the CPU backends compute on them) flush subnormal
+///    floats to zero: x86 FTZ + DAZ, aarch64 FZ, as PyTorch's `set_flush_denormal(True)`. Training
+///    drives some values into the subnormal range (which ones was not isolated), where arithmetic
+///    on them is many times slower: a `synth.toml` run fell from 2.3 to 1.0 pairs/s within an hour,
+///    and a fresh process resumed from its checkpoint ran at 1.06 too (2.0–2.1 with the flush).
+///    Values below 1.2e-38 become 0, which changes no result measurably.
+/// 2. This thread becomes worker 0 of the global pool (`use_current_thread`), so the ops' parallel
+///    loops split from the thread that issues them instead of being injected from outside while it
+///    waits: ×1.1 the pairs/s of a `small` training step on 2 cores (docs/performance.md). The
+///    training steps still all run on this one thread, which the BatchNorm running statistics need:
+///    Burn's `RunningState` keeps one value per thread and averages them, so steps run on
+///    whichever worker was free (`rayon::scope` around each step) gave statistics that depended on
+///    the machine's load.
+pub fn setup_threads() -> bool {
     set_flush_to_zero();
     rayon::ThreadPoolBuilder::new()
+        .use_current_thread()
         .start_handler(|_| set_flush_to_zero())
         .build_global()
         .is_ok()

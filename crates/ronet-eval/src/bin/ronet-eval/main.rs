@@ -389,7 +389,7 @@ fn run() -> anyhow::Result<()> {
 }
 
 fn main() -> ExitCode {
-    ronet_model::backend::flush_denormals();
+    ronet_model::backend::setup_threads();
     match run() {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => {
