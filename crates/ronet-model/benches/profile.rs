@@ -15,8 +15,8 @@ use std::time::{Duration, Instant};
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
 use common::{median, pairs};
-use ronet_model::ModelConfig;
 use ronet_model::loss::{PoseTargets, TranslationNorm};
+use ronet_model::{CaoRonet, ModelConfig, PairBatch};
 
 #[global_allocator]
 static ALLOCATOR: ronet_model::alloc::Allocator = ronet_model::alloc::Allocator;
@@ -57,13 +57,7 @@ fn main() {
         }
         return;
     }
-    let device = Device::flex().autodiff();
-    let mut config = ModelConfig::small();
-    config.norm = ronet_model::config::NormKind::Batch;
-    let mut model = config.init(&device);
-    let batch = pairs(&config, 10, &device);
-    let poses = vec![ronet_data::geometry::Pose::identity(); 10];
-    let targets = PoseTargets::from_poses(&poses, &device);
+    let (mut model, batch, targets) = small_step();
     let mut optim = AdamConfig::new().init();
     let mut times = Vec::new();
     for i in 0..=n {
@@ -84,6 +78,20 @@ fn main() {
         t.as_secs_f64() * 1e3,
         10.0 / t.as_secs_f64()
     );
+}
+
+/// The profile's step: the `small` model with BatchNorm (seeded weights), 10 single-pair clips and
+/// their targets, on Flex with autodiff.
+fn small_step() -> (CaoRonet, PairBatch, PoseTargets) {
+    let device = Device::flex().autodiff();
+    let mut config = ModelConfig::small();
+    config.norm = ronet_model::config::NormKind::Batch;
+    device.seed(1);
+    let model = config.init(&device);
+    let batch = pairs(&config, 10, &device);
+    let poses = vec![ronet_data::geometry::Pose::identity(); 10];
+    let targets = PoseTargets::from_poses(&poses, &device);
+    (model, batch, targets)
 }
 
 /// `step n` in child processes, system allocator and ronet's alternating, in [`ROUNDS`] rounds.
@@ -185,7 +193,7 @@ fn repro(n: usize) {
             }
         }
     }
-    let hash = |model: &ronet_model::CaoRonet, grads: Option<&GradientsParams>| {
+    let hash = |model: &CaoRonet, grads: Option<&GradientsParams>| {
         let mut h = Hash {
             grads,
             hash: 0xcbf29ce484222325,
@@ -193,14 +201,7 @@ fn repro(n: usize) {
         model.visit(&mut h);
         h.hash
     };
-    let device = Device::flex().autodiff();
-    let mut config = ModelConfig::small();
-    config.norm = ronet_model::config::NormKind::Batch;
-    device.seed(1);
-    let mut model = config.init(&device);
-    let batch = pairs(&config, 10, &device);
-    let poses = vec![ronet_data::geometry::Pose::identity(); 10];
-    let targets = PoseTargets::from_poses(&poses, &device);
+    let (mut model, batch, targets) = small_step();
     let mut optim = AdamConfig::new().init();
     for i in 0..n {
         let out = model.forward_clips(&batch, 1);

@@ -138,7 +138,9 @@ impl ChannelNorm {
     }
 
     /// Moves the running statistics towards the batch mean and (biased) variance `[C]` of `rows`
-    /// rows, PyTorch's way: momentum 0.1, the variance made unbiased.
+    /// rows, PyTorch's way: momentum 0.1, the variance made unbiased. Every update must come from
+    /// the same thread: Burn's `RunningState` keeps one value per thread and averages them
+    /// (`backend::setup_threads` keeps the binaries' training steps on the main thread).
     fn update_running(&self, mean: Tensor<1>, var: Tensor<1>, rows: usize) {
         let (running_mean, running_var) = self.running();
         let unbiased = rows as f64 / (rows.max(2) - 1) as f64;
