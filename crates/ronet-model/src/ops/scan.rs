@@ -11,7 +11,8 @@
 //! memory. The backward recomputes each channel's states and runs the adjoint recurrence
 //! `g_t = ∂out/∂h_t + exp(Δ_{t+1} A) ⊙ g_{t+1}` in reverse (Mamba's `selective_scan_bwd`).
 //! Sequences run in parallel; `exp` is a vectorisable polynomial (relative error about 1e-7); on
-//! x86-64 CPUs with AVX2 the per-sequence kernels run an AVX2 build of themselves (same bits).
+//! x86-64 CPUs with AVX2 or AVX-512 the per-sequence kernels run a build of themselves for it (same
+//! bits).
 
 use rayon::prelude::*;
 
@@ -155,57 +156,116 @@ pub fn scan_forward(x: &ScanSlices<'_>, dims: ScanDims) -> Vec<f32> {
 }
 
 /// One scan's inputs, with `A` as `[N, E]` so that every inner loop runs over the channels
-/// (contiguous, vectorised).
+/// (contiguous, vectorised), and the instruction set its kernels run on.
 struct Scan<'a> {
     x: &'a ScanSlices<'a>,
     a_t: Vec<f32>,
     dims: ScanDims,
+    isa: Isa,
 }
 
 impl<'a> Scan<'a> {
     fn new(x: &'a ScanSlices<'a>, dims: ScanDims) -> Scan<'a> {
         let a_t = transpose(x.a, dims.e, dims.n);
-        Scan { x, a_t, dims }
+        Scan {
+            x,
+            a_t,
+            dims,
+            isa: Isa::best(),
+        }
     }
 }
 
-/// `true` where the kernels run their AVX2 build (8 lanes instead of the baseline's 4). They use
-/// no fused multiply-add and no reordered sums, so both builds give the same bits (tested).
-#[cfg(target_arch = "x86_64")]
-#[inline]
-fn wide_vectors() -> bool {
-    std::arch::is_x86_feature_detected!("avx2")
+/// The builds of the per-sequence kernels: the target's baseline, and on x86-64 AVX2 (8 lanes)
+/// and AVX-512 (16 lanes) where the CPU has them. The kernels use no fused multiply-add and no
+/// reordered sums (their horizontal sums have eight explicit accumulators in every build), so
+/// all builds give the same bits (tested).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Isa {
+    Baseline,
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
+    #[cfg(target_arch = "x86_64")]
+    Avx512,
 }
 
-/// [`forward_one`], built for AVX2 where the CPU has it. (A `#[target_feature]` function around
-/// a closure would not do: the closure's body is compiled apart, without the feature.)
+impl Isa {
+    /// The widest build this CPU runs.
+    fn best() -> Isa {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                return Isa::Avx512;
+            }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                return Isa::Avx2;
+            }
+        }
+        Isa::Baseline
+    }
+}
+
+/// [`forward_one`], built for `scan.isa`. (A `#[target_feature]` function around a closure
+/// would not do: the closure's body is compiled apart, without the feature.)
 fn forward_seq(scan: &Scan<'_>, seq: usize, out: &mut [f32]) {
-    #[cfg(target_arch = "x86_64")]
-    if wide_vectors() {
-        #[target_feature(enable = "avx2")]
-        fn wide(scan: &Scan<'_>, seq: usize, out: &mut [f32]) {
-            forward_one(scan, seq, out)
+    match scan.isa {
+        Isa::Baseline => forward_one(scan, seq, out),
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => {
+            #[target_feature(enable = "avx2")]
+            fn avx2(scan: &Scan<'_>, seq: usize, out: &mut [f32]) {
+                forward_one(scan, seq, out)
+            }
+            // SAFETY: `Isa::best` found AVX2 on this CPU.
+            #[allow(unsafe_code)]
+            unsafe {
+                avx2(scan, seq, out)
+            }
         }
-        // SAFETY: the CPU has AVX2.
-        #[allow(unsafe_code)]
-        return unsafe { wide(scan, seq, out) };
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => {
+            #[target_feature(enable = "avx512f")]
+            fn avx512(scan: &Scan<'_>, seq: usize, out: &mut [f32]) {
+                forward_one(scan, seq, out)
+            }
+            // SAFETY: `Isa::best` found AVX-512F on this CPU.
+            #[allow(unsafe_code)]
+            unsafe {
+                avx512(scan, seq, out)
+            }
+        }
     }
-    forward_one(scan, seq, out)
 }
 
-/// [`backward_one`], built for AVX2 where the CPU has it.
+/// [`backward_one`], built for `scan.isa`.
 fn backward_seq(scan: &Scan<'_>, seq: usize, g_out: &[f32], g: SeqGrads<'_>) {
-    #[cfg(target_arch = "x86_64")]
-    if wide_vectors() {
-        #[target_feature(enable = "avx2")]
-        fn wide(scan: &Scan<'_>, seq: usize, g_out: &[f32], g: SeqGrads<'_>) {
-            backward_one(scan, seq, g_out, g)
+    match scan.isa {
+        Isa::Baseline => backward_one(scan, seq, g_out, g),
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2 => {
+            #[target_feature(enable = "avx2")]
+            fn avx2(scan: &Scan<'_>, seq: usize, g_out: &[f32], g: SeqGrads<'_>) {
+                backward_one(scan, seq, g_out, g)
+            }
+            // SAFETY: `Isa::best` found AVX2 on this CPU.
+            #[allow(unsafe_code)]
+            unsafe {
+                avx2(scan, seq, g_out, g)
+            }
         }
-        // SAFETY: the CPU has AVX2.
-        #[allow(unsafe_code)]
-        return unsafe { wide(scan, seq, g_out, g) };
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => {
+            #[target_feature(enable = "avx512f")]
+            fn avx512(scan: &Scan<'_>, seq: usize, g_out: &[f32], g: SeqGrads<'_>) {
+                backward_one(scan, seq, g_out, g)
+            }
+            // SAFETY: `Isa::best` found AVX-512F on this CPU.
+            #[allow(unsafe_code)]
+            unsafe {
+                avx512(scan, seq, g_out, g)
+            }
+        }
     }
-    backward_one(scan, seq, g_out, g)
 }
 
 /// One sequence of the forward into its `out [L, E]`.
@@ -386,8 +446,8 @@ fn backward_one(scan: &Scan<'_>, seq: usize, g_out: &[f32], g: SeqGrads<'_>) {
         let i0 = t * e;
         let (dt, u_t) = (&dt[i0..][..e], &u[i0..][..e]);
         let (h_prev, h_t) = (&hs[t * ne..][..ne], &hs[(t + 1) * ne..][..ne]);
-        // out = y1 · SiLU(z), y1 = h_t C_t + D u: SiLU'(z) = σ(z)(1 + z(1 − σ(z))). The sum over
-        // the states runs over rows of h_t (contiguous in the channels), in the order of j.
+        // out = y1 · SiLU(z), y1 = h_t C_t + D u. The sum over the states runs over rows of h_t
+        // (contiguous in the channels), in the order of j.
         y0.fill(0.0);
         for j in 0..n {
             let c_j = c[t * n + j];
@@ -395,47 +455,183 @@ fn backward_one(scan: &Scan<'_>, seq: usize, g_out: &[f32], g: SeqGrads<'_>) {
                 *y += h * c_j;
             }
         }
-        for ch in 0..e {
-            let y1 = y0[ch] + x.d[ch] * u_t[ch];
-            let (zi, go) = (z[i0 + ch], g_out[i0 + ch]);
-            let sig = sigmoid(zi);
-            g.z[i0 + ch] = go * y1 * sig * (1.0 + zi * (1.0 - sig));
-            gy[ch] = go * gate[i0 + ch];
-            shared_d[ch] += gy[ch] * u_t[ch];
-            g_u[ch] = gy[ch] * x.d[ch];
-            g_delta[ch] = 0.0;
-        }
+        let gate_in = GateStep {
+            y0: &y0,
+            d: x.d,
+            u: u_t,
+            z: &z[i0..][..e],
+            g_out: &g_out[i0..][..e],
+            gate: &gate[i0..][..e],
+        };
+        gate_backward(
+            gate_in,
+            &mut g.z[i0..][..e],
+            &mut gy,
+            shared_d,
+            &mut g_u,
+            &mut g_delta,
+        );
         for j in 0..n {
             let (b_j, c_j) = (b[t * n + j], c[t * n + j]);
             let r = j * e..(j + 1) * e;
-            let rows = (
-                &h_prev[r.clone()],
-                &h_t[r.clone()],
-                &decay[t * ne..][r.clone()],
-                &a_t[r.clone()],
-            );
+            let rows = StateRows {
+                h_prev: &h_prev[r.clone()],
+                h: &h_t[r.clone()],
+                decay: &decay[t * ne..][r.clone()],
+                a: &a_t[r.clone()],
+                dt,
+                u: u_t,
+                gy: &gy,
+            };
             let (carry, shared_a) = (&mut carry[r.clone()], &mut shared_a[r]);
-            for ch in 0..e {
-                let gh = gy[ch] * c_j + carry[ch];
-                tmp_c[ch] = gy[ch] * rows.1[ch];
-                let dec = rows.2[ch];
-                let g_exponent = gh * rows.0[ch] * dec; // ∂/∂(Δ A) of exp(Δ A) h_{t−1}
-                g_delta[ch] += g_exponent * rows.3[ch] + gh * b_j * u_t[ch];
-                shared_a[ch] += g_exponent * dt[ch];
-                tmp_b[ch] = gh * dt[ch] * u_t[ch];
-                g_u[ch] += gh * dt[ch] * b_j;
-                carry[ch] = dec * gh;
-            }
+            state_backward(
+                rows,
+                (b_j, c_j),
+                carry,
+                shared_a,
+                &mut g_delta,
+                &mut g_u,
+                &mut tmp_c,
+                &mut tmp_b,
+            );
             g.c[t * n + j] = lane_sum(&tmp_c);
             g.b[t * n + j] = lane_sum(&tmp_b);
         }
-        for ch in 0..e {
-            // Δ = softplus(delta + bias): dΔ/d(delta) = σ(delta + bias).
-            let g_pre = g_delta[ch] * sigmoid(delta_in[i0 + ch] + x.delta_bias[ch]);
-            g.delta[i0 + ch] = g_pre;
-            shared_bias[ch] += g_pre;
-            g.u[i0 + ch] = g_u[ch];
-        }
+        delta_backward(
+            (&g_delta, &g_u),
+            (&delta_in[i0..][..e], x.delta_bias),
+            &mut g.delta[i0..][..e],
+            shared_bias,
+            &mut g.u[i0..][..e],
+        );
+    }
+}
+
+/// The softplus of one step, backward: `Δ = softplus(delta + bias)`, so `∂delta = ∂Δ ·
+/// σ(delta + bias)`, which is also added to `∂bias`; `∂u` is copied out. Separate output
+/// arguments, as in [`gate_backward`].
+#[inline(always)]
+fn delta_backward(
+    (g_dt, g_u): (&[f32], &[f32]),
+    (delta, bias): (&[f32], &[f32]),
+    g_delta: &mut [f32],
+    g_bias: &mut [f32],
+    g_u_out: &mut [f32],
+) {
+    let e = g_delta.len();
+    let (g_dt, g_u, delta, bias) = (&g_dt[..e], &g_u[..e], &delta[..e], &bias[..e]);
+    let (g_bias, g_u_out) = (&mut g_bias[..e], &mut g_u_out[..e]);
+    for ch in 0..e {
+        g_delta[ch] = g_dt[ch] * sigmoid(delta[ch] + bias[ch]);
+        g_bias[ch] += g_delta[ch];
+        g_u_out[ch] = g_u[ch];
+    }
+}
+
+/// One step's per-channel inputs to [`gate_backward`], each `[E]`.
+struct GateStep<'a> {
+    y0: &'a [f32],
+    d: &'a [f32],
+    u: &'a [f32],
+    z: &'a [f32],
+    g_out: &'a [f32],
+    gate: &'a [f32],
+}
+
+/// The gate and the `D` skip of one step, backward: `out = y1 · SiLU(z)`, `y1 = y0 + D u`,
+/// `SiLU'(z) = σ(z)(1 + z(1 − σ(z)))`. Writes `∂z`, `gy = ∂out/∂y1`, starts `∂u` and `∂Δ`, adds
+/// `∂D`. The outputs are separate arguments so that LLVM knows they do not overlap (it keeps
+/// that when it inlines the function) and vectorises the loop without run-time overlap checks.
+#[inline(always)]
+fn gate_backward(
+    x: GateStep<'_>,
+    g_z: &mut [f32],
+    gy: &mut [f32],
+    shared_d: &mut [f32],
+    g_u: &mut [f32],
+    g_delta: &mut [f32],
+) {
+    let e = g_z.len();
+    let (y0, d, u, z, g_out, gate) = (
+        &x.y0[..e],
+        &x.d[..e],
+        &x.u[..e],
+        &x.z[..e],
+        &x.g_out[..e],
+        &x.gate[..e],
+    );
+    let (gy, shared_d, g_u, g_delta) = (
+        &mut gy[..e],
+        &mut shared_d[..e],
+        &mut g_u[..e],
+        &mut g_delta[..e],
+    );
+    for ch in 0..e {
+        let y1 = y0[ch] + d[ch] * u[ch];
+        let (zi, go) = (z[ch], g_out[ch]);
+        let sig = sigmoid(zi);
+        g_z[ch] = go * y1 * sig * (1.0 + zi * (1.0 - sig));
+        gy[ch] = go * gate[ch];
+        shared_d[ch] += gy[ch] * u[ch];
+        g_u[ch] = gy[ch] * d[ch];
+        g_delta[ch] = 0.0;
+    }
+}
+
+/// One state's rows of one step, each `[E]`: `h_{t−1}`, `h_t`, `exp(Δ_t A)`, `A`, and the step's
+/// `Δ`, `u` and `gy`.
+struct StateRows<'a> {
+    h_prev: &'a [f32],
+    h: &'a [f32],
+    decay: &'a [f32],
+    a: &'a [f32],
+    dt: &'a [f32],
+    u: &'a [f32],
+    gy: &'a [f32],
+}
+
+/// One state `j` of one step, backward, for `(B_t[j], C_t[j])`: `∂h_t = gy C + carry`, adds
+/// `∂Δ`, `∂u` and `∂A`, writes the terms of `∂C_t[j]`, `∂B_t[j]` per channel and the next
+/// `carry = exp(Δ_t A) ⊙ ∂h_t`. Separate output arguments, as in [`gate_backward`].
+#[inline(always)]
+#[allow(clippy::too_many_arguments)] // each output its own argument: see gate_backward
+fn state_backward(
+    x: StateRows<'_>,
+    (b_j, c_j): (f32, f32),
+    carry: &mut [f32],
+    shared_a: &mut [f32],
+    g_delta: &mut [f32],
+    g_u: &mut [f32],
+    tmp_c: &mut [f32],
+    tmp_b: &mut [f32],
+) {
+    let e = carry.len();
+    let (h_prev, h, decay, a, dt, u, gy) = (
+        &x.h_prev[..e],
+        &x.h[..e],
+        &x.decay[..e],
+        &x.a[..e],
+        &x.dt[..e],
+        &x.u[..e],
+        &x.gy[..e],
+    );
+    let (shared_a, g_delta, g_u, tmp_c, tmp_b) = (
+        &mut shared_a[..e],
+        &mut g_delta[..e],
+        &mut g_u[..e],
+        &mut tmp_c[..e],
+        &mut tmp_b[..e],
+    );
+    for ch in 0..e {
+        let gh = gy[ch] * c_j + carry[ch];
+        tmp_c[ch] = gy[ch] * h[ch];
+        let dec = decay[ch];
+        let g_exponent = gh * h_prev[ch] * dec; // ∂/∂(Δ A) of exp(Δ A) h_{t−1}
+        g_delta[ch] += g_exponent * a[ch] + gh * b_j * u[ch];
+        shared_a[ch] += g_exponent * dt[ch];
+        tmp_b[ch] = gh * dt[ch] * u[ch];
+        g_u[ch] += gh * dt[ch] * b_j;
+        carry[ch] = dec * gh;
     }
 }
 
@@ -456,11 +652,11 @@ pub(crate) mod tests {
             .collect()
     }
 
-    /// The dispatched kernels (AVX2 where the CPU has it) against the same bodies inlined here,
-    /// built for the baseline target: every output and gradient bit for bit. E = 37 leaves tails
-    /// of every vector width.
+    /// Every build of the kernels this CPU runs ([`Isa`]) against the same bodies inlined here,
+    /// built for the baseline target, and the parallel drivers against them: every output and
+    /// gradient bit for bit. E = 37 leaves tails of every vector width.
     #[test]
-    fn wide_vector_kernels_give_the_same_bits_as_the_baseline_build() {
+    fn every_vector_build_gives_the_same_bits_as_the_baseline_build() {
         let dims = ScanDims {
             s: 3,
             l: 7,
@@ -486,41 +682,69 @@ pub(crate) mod tests {
             z: &z,
         };
         let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
-        let scan = Scan::new(&x, dims);
-
-        let mut out = vec![0.0f32; s * l * e];
-        for (seq, out) in out.chunks_mut(l * e).enumerate() {
-            forward_one(&scan, seq, out);
-        }
-        assert_eq!(bits(&scan_forward(&x, dims)), bits(&out));
-
+        let all = |g: &ScanGrads| {
+            [&g.u, &g.delta, &g.delta_bias, &g.a, &g.b, &g.c, &g.d, &g.z].map(|v| bits(v))
+        };
         assert!(
             s <= SUM_BLOCK,
             "one block: its shared sums run in sequence order"
         );
-        let mut g = ScanGrads::zeroed(dims);
-        let mut shared = vec![0.0f32; e * n + 2 * e];
-        for seq in 0..s {
-            let (le, ln) = (
-                seq * l * e..(seq + 1) * l * e,
-                seq * l * n..(seq + 1) * l * n,
-            );
-            let out = SeqGrads {
-                u: &mut g.u[le.clone()],
-                delta: &mut g.delta[le.clone()],
-                z: &mut g.z[le.clone()],
-                b: &mut g.b[ln.clone()],
-                c: &mut g.c[ln],
-                shared: &mut shared,
-            };
-            backward_one(&scan, seq, &g_out[le], out);
-        }
-        g.set_shared(&sum_in_order(vec![shared], e * n + 2 * e), dims);
-        let wide = scan_backward(&x, &g_out, dims);
-        let all = |g: &ScanGrads| {
-            [&g.u, &g.delta, &g.delta_bias, &g.a, &g.b, &g.c, &g.d, &g.z].map(|v| bits(v))
+        // The forward and backward, one sequence after another, with `run` per sequence.
+        let forward = |run: &dyn Fn(usize, &mut [f32])| {
+            let mut out = vec![0.0f32; s * l * e];
+            for (seq, out) in out.chunks_mut(l * e).enumerate() {
+                run(seq, out);
+            }
+            out
         };
-        assert_eq!(all(&wide), all(&g));
+        let backward = |run: &dyn Fn(usize, &[f32], SeqGrads<'_>)| {
+            let mut g = ScanGrads::zeroed(dims);
+            let mut shared = vec![0.0f32; e * n + 2 * e];
+            for seq in 0..s {
+                let (le, ln) = (
+                    seq * l * e..(seq + 1) * l * e,
+                    seq * l * n..(seq + 1) * l * n,
+                );
+                let out = SeqGrads {
+                    u: &mut g.u[le.clone()],
+                    delta: &mut g.delta[le.clone()],
+                    z: &mut g.z[le.clone()],
+                    b: &mut g.b[ln.clone()],
+                    c: &mut g.c[ln],
+                    shared: &mut shared,
+                };
+                run(seq, &g_out[le], out);
+            }
+            g.set_shared(&sum_in_order(vec![shared], e * n + 2 * e), dims);
+            g
+        };
+
+        let scan = Scan::new(&x, dims);
+        let want_out = forward(&|seq, out| forward_one(&scan, seq, out));
+        let want_grads = backward(&|seq, g_out, g| backward_one(&scan, seq, g_out, g));
+        let mut builds = vec![Isa::Baseline];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                builds.push(Isa::Avx2);
+            }
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                builds.push(Isa::Avx512);
+            }
+        }
+        assert!(builds.contains(&Isa::best()));
+        for isa in builds {
+            let scan = Scan {
+                isa,
+                ..Scan::new(&x, dims)
+            };
+            let out = forward(&|seq, out| forward_seq(&scan, seq, out));
+            assert_eq!(bits(&out), bits(&want_out), "{isa:?} forward");
+            let grads = backward(&|seq, g_out, g| backward_seq(&scan, seq, g_out, g));
+            assert_eq!(all(&grads), all(&want_grads), "{isa:?} backward");
+        }
+        assert_eq!(bits(&scan_forward(&x, dims)), bits(&want_out));
+        assert_eq!(all(&scan_backward(&x, &g_out, dims)), all(&want_grads));
     }
 
     #[test]
