@@ -57,20 +57,39 @@ pub struct ScanGrads {
 /// over it vectorise; relative error about 1e-7.
 #[inline(always)]
 pub fn fast_exp(x: f32) -> f32 {
+    exp_with::<false>(x)
+}
+
+/// `a · b + c`: fused, with one rounding, in the builds with fused multiply-add (`FMA`), two
+/// roundings otherwise.
+#[inline(always)]
+fn madd<const FMA: bool>(a: f32, b: f32, c: f32) -> f32 {
+    if FMA { a.mul_add(b, c) } else { a * b + c }
+}
+
+/// [`fast_exp`], its products and sums fused where `FMA`.
+#[inline(always)]
+fn exp_with<const FMA: bool>(x: f32) -> f32 {
     const MAGIC: f32 = 12_582_912.0; // 1.5 · 2^23
     const LN2_HI: f32 = 0.693_359_4;
     const LN2_LO: f32 = -2.121_944_4e-4;
     let x = x.clamp(-87.0, 88.0);
     // k = round(x / ln 2): the sum's low mantissa bits hold k + 2^22 (so k needs no float→int cast).
-    let shifted = x * std::f32::consts::LOG2_E + MAGIC;
+    let shifted = madd::<FMA>(x, std::f32::consts::LOG2_E, MAGIC);
     let k = shifted - MAGIC;
-    let f = (x - k * LN2_HI) - k * LN2_LO;
-    let p = 1.0
-        + f * (1.0
-            + f * (0.5
-                + f * (1.0 / 6.0
-                    + f * (1.0 / 24.0
-                        + f * (1.0 / 120.0 + f * (1.0 / 720.0 + f * (1.0 / 5040.0)))))));
+    let f = madd::<FMA>(-k, LN2_LO, madd::<FMA>(-k, LN2_HI, x));
+    // Horner, from the highest power.
+    let p = [
+        1.0 / 720.0,
+        1.0 / 120.0,
+        1.0 / 24.0,
+        1.0 / 6.0,
+        0.5,
+        1.0,
+        1.0,
+    ]
+    .iter()
+    .fold(1.0 / 5040.0, |p, &c| madd::<FMA>(f, p, c));
     let two_k = (shifted
         .to_bits()
         .wrapping_sub(MAGIC.to_bits())
@@ -81,15 +100,20 @@ pub fn fast_exp(x: f32) -> f32 {
 
 #[inline(always)]
 pub(crate) fn sigmoid(x: f32) -> f32 {
-    1.0 / (1.0 + fast_exp(-x))
+    sigmoid_with::<false>(x)
+}
+
+#[inline(always)]
+fn sigmoid_with<const FMA: bool>(x: f32) -> f32 {
+    1.0 / (1.0 + exp_with::<FMA>(-x))
 }
 
 /// `softplus(x) = max(x, 0) + ln(1 + e^{−|x|})` without branches (equal to PyTorch's thresholded
 /// form to f32 precision); `ln(1 + y)` for y in (0, 1] by the atanh series `2(s + s³/3 + …)`,
 /// `s = y / (2 + y)`.
 #[inline(always)]
-fn softplus(x: f32) -> f32 {
-    let tiny = fast_exp(-x.abs()); // ln(1 + tiny) with s = tiny / (2 + tiny): no cancellation
+fn softplus<const FMA: bool>(x: f32) -> f32 {
+    let tiny = exp_with::<FMA>(-x.abs()); // ln(1 + tiny) with s = tiny / (2 + tiny): no cancellation
     let s = tiny / (2.0 + tiny);
     let s2 = s * s;
     let ln = 2.0
@@ -100,7 +124,11 @@ fn softplus(x: f32) -> f32 {
 
 /// Per-step, per-channel values of one sequence: `Δ` and `SiLU(z)`, `[L, E]`.
 #[inline(always)]
-fn step_values(x: &ScanSlices<'_>, seq: usize, dims: ScanDims) -> (Vec<f32>, Vec<f32>) {
+fn step_values<const FMA: bool>(
+    x: &ScanSlices<'_>,
+    seq: usize,
+    dims: ScanDims,
+) -> (Vec<f32>, Vec<f32>) {
     let (l, e) = (dims.l, dims.e);
     let delta = &x.delta[seq * l * e..][..l * e];
     let z = &x.z[seq * l * e..][..l * e];
@@ -109,12 +137,12 @@ fn step_values(x: &ScanSlices<'_>, seq: usize, dims: ScanDims) -> (Vec<f32>, Vec
     let mut dt = vec![0.0f32; l * e];
     for (out, row) in dt.chunks_exact_mut(e).zip(delta.chunks_exact(e)) {
         for ((o, &v), &b) in out.iter_mut().zip(row).zip(x.delta_bias) {
-            *o = softplus(v + b);
+            *o = softplus::<FMA>(v + b);
         }
     }
     let mut gate = vec![0.0f32; l * e];
     for (o, &v) in gate.iter_mut().zip(z) {
-        *o = v * sigmoid(v);
+        *o = v * sigmoid_with::<FMA>(v);
     }
     (dt, gate)
 }
@@ -177,9 +205,10 @@ impl<'a> Scan<'a> {
 }
 
 /// The builds of the per-sequence kernels: the target's baseline, and on x86-64 AVX2 (8 lanes)
-/// and AVX-512 (16 lanes) where the CPU has them. The kernels use no fused multiply-add and no
-/// reordered sums (their horizontal sums have eight explicit accumulators in every build), so
-/// all builds give the same bits (tested).
+/// and AVX-512 (16 lanes), both with fused multiply-add, where the CPU has them. The kernels
+/// reorder no sums (their horizontal sums have eight explicit accumulators in every build), so
+/// the two FMA builds give the same bits, and the baseline build those of the same arithmetic
+/// with separate products and sums (tested; the two differ by float rounding).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Isa {
     Baseline,
@@ -194,10 +223,11 @@ impl Isa {
     fn best() -> Isa {
         #[cfg(target_arch = "x86_64")]
         {
-            if std::arch::is_x86_feature_detected!("avx512f") {
+            use std::arch::is_x86_feature_detected as has;
+            if has!("avx512f") && has!("fma") {
                 return Isa::Avx512;
             }
-            if std::arch::is_x86_feature_detected!("avx2") {
+            if has!("avx2") && has!("fma") {
                 return Isa::Avx2;
             }
         }
@@ -209,14 +239,14 @@ impl Isa {
 /// would not do: the closure's body is compiled apart, without the feature.)
 fn forward_seq(scan: &Scan<'_>, seq: usize, out: &mut [f32]) {
     match scan.isa {
-        Isa::Baseline => forward_one(scan, seq, out),
+        Isa::Baseline => forward_one::<false>(scan, seq, out),
         #[cfg(target_arch = "x86_64")]
         Isa::Avx2 => {
-            #[target_feature(enable = "avx2")]
+            #[target_feature(enable = "avx2,fma")]
             fn avx2(scan: &Scan<'_>, seq: usize, out: &mut [f32]) {
-                forward_one(scan, seq, out)
+                forward_one::<true>(scan, seq, out)
             }
-            // SAFETY: `Isa::best` found AVX2 on this CPU.
+            // SAFETY: `Isa::best` found AVX2 and FMA on this CPU.
             #[allow(unsafe_code)]
             unsafe {
                 avx2(scan, seq, out)
@@ -224,11 +254,11 @@ fn forward_seq(scan: &Scan<'_>, seq: usize, out: &mut [f32]) {
         }
         #[cfg(target_arch = "x86_64")]
         Isa::Avx512 => {
-            #[target_feature(enable = "avx512f")]
+            #[target_feature(enable = "avx512f,fma")]
             fn avx512(scan: &Scan<'_>, seq: usize, out: &mut [f32]) {
-                forward_one(scan, seq, out)
+                forward_one::<true>(scan, seq, out)
             }
-            // SAFETY: `Isa::best` found AVX-512F on this CPU.
+            // SAFETY: `Isa::best` found AVX-512F and FMA on this CPU.
             #[allow(unsafe_code)]
             unsafe {
                 avx512(scan, seq, out)
@@ -240,14 +270,14 @@ fn forward_seq(scan: &Scan<'_>, seq: usize, out: &mut [f32]) {
 /// [`backward_one`], built for `scan.isa`.
 fn backward_seq(scan: &Scan<'_>, seq: usize, g_out: &[f32], g: SeqGrads<'_>) {
     match scan.isa {
-        Isa::Baseline => backward_one(scan, seq, g_out, g),
+        Isa::Baseline => backward_one::<false>(scan, seq, g_out, g),
         #[cfg(target_arch = "x86_64")]
         Isa::Avx2 => {
-            #[target_feature(enable = "avx2")]
+            #[target_feature(enable = "avx2,fma")]
             fn avx2(scan: &Scan<'_>, seq: usize, g_out: &[f32], g: SeqGrads<'_>) {
-                backward_one(scan, seq, g_out, g)
+                backward_one::<true>(scan, seq, g_out, g)
             }
-            // SAFETY: `Isa::best` found AVX2 on this CPU.
+            // SAFETY: `Isa::best` found AVX2 and FMA on this CPU.
             #[allow(unsafe_code)]
             unsafe {
                 avx2(scan, seq, g_out, g)
@@ -255,11 +285,11 @@ fn backward_seq(scan: &Scan<'_>, seq: usize, g_out: &[f32], g: SeqGrads<'_>) {
         }
         #[cfg(target_arch = "x86_64")]
         Isa::Avx512 => {
-            #[target_feature(enable = "avx512f")]
+            #[target_feature(enable = "avx512f,fma")]
             fn avx512(scan: &Scan<'_>, seq: usize, g_out: &[f32], g: SeqGrads<'_>) {
-                backward_one(scan, seq, g_out, g)
+                backward_one::<true>(scan, seq, g_out, g)
             }
-            // SAFETY: `Isa::best` found AVX-512F on this CPU.
+            // SAFETY: `Isa::best` found AVX-512F and FMA on this CPU.
             #[allow(unsafe_code)]
             unsafe {
                 avx512(scan, seq, g_out, g)
@@ -270,12 +300,12 @@ fn backward_seq(scan: &Scan<'_>, seq: usize, g_out: &[f32], g: SeqGrads<'_>) {
 
 /// One sequence of the forward into its `out [L, E]`.
 #[inline(always)]
-fn forward_one(scan: &Scan<'_>, seq: usize, out: &mut [f32]) {
+fn forward_one<const FMA: bool>(scan: &Scan<'_>, seq: usize, out: &mut [f32]) {
     // The slices by value: read through `scan`, LLVM would have to assume that the writes below
     // could change them, and re-reads them in the inner loops (~20 % slower backward).
     let (x, a_t, dims) = (&{ *scan.x }, scan.a_t.as_slice(), scan.dims);
     let ScanDims { l, e, n, .. } = dims;
-    let (dt, gate) = step_values(x, seq, dims);
+    let (dt, gate) = step_values::<FMA>(x, seq, dims);
     let u = &x.u[seq * l * e..][..l * e];
     let (b, c) = (&x.b[seq * l * n..][..l * n], &x.c[seq * l * n..][..l * n]);
     let mut h = vec![0.0f32; n * e]; // [N, E]
@@ -297,8 +327,8 @@ fn forward_one(scan: &Scan<'_>, seq: usize, out: &mut [f32]) {
                 .zip(y.iter_mut())
                 .zip(a.iter().zip(dt).zip(&drive))
             {
-                *h = fast_exp(dt * a) * *h + drive * b_j;
-                *y += *h * c_j;
+                *h = madd::<FMA>(exp_with::<FMA>(dt * a), *h, drive * b_j);
+                *y = madd::<FMA>(*h, c_j, *y);
             }
         }
         for (y, &g) in y.iter_mut().zip(&gate[t * e..][..e]) {
@@ -399,12 +429,12 @@ struct SeqGrads<'a> {
 /// One sequence of the backward for its `g_out [L, E]`: its gradients into `g`, the per-channel
 /// ones added to `g.shared`.
 #[inline(always)]
-fn backward_one(scan: &Scan<'_>, seq: usize, g_out: &[f32], g: SeqGrads<'_>) {
+fn backward_one<const FMA: bool>(scan: &Scan<'_>, seq: usize, g_out: &[f32], g: SeqGrads<'_>) {
     // The slices by value: read through `scan`, LLVM would have to assume that the writes below
     // could change them, and re-reads them in the inner loops (~20 % slower backward).
     let (x, a_t, dims) = (&{ *scan.x }, scan.a_t.as_slice(), scan.dims);
     let ScanDims { l, e, n, .. } = dims;
-    let (dt, gate) = step_values(x, seq, dims);
+    let (dt, gate) = step_values::<FMA>(x, seq, dims);
     let u = &x.u[seq * l * e..][..l * e];
     let (delta_in, z) = (
         &x.delta[seq * l * e..][..l * e],
@@ -434,8 +464,8 @@ fn backward_one(scan: &Scan<'_>, seq: usize, g_out: &[f32], g: SeqGrads<'_>) {
                 .zip(rows.2)
                 .zip(a_t[j * e..][..e].iter().zip(dt).zip(u))
             {
-                *dec = fast_exp(dt * a);
-                *h = *dec * prev + dt * u * b_j;
+                *dec = exp_with::<FMA>(dt * a);
+                *h = madd::<FMA>(*dec, prev, dt * u * b_j);
             }
         }
     }
@@ -452,7 +482,7 @@ fn backward_one(scan: &Scan<'_>, seq: usize, g_out: &[f32], g: SeqGrads<'_>) {
         for j in 0..n {
             let c_j = c[t * n + j];
             for (y, &h) in y0.iter_mut().zip(&h_t[j * e..][..e]) {
-                *y += h * c_j;
+                *y = madd::<FMA>(h, c_j, *y);
             }
         }
         let gate_in = GateStep {
@@ -463,7 +493,7 @@ fn backward_one(scan: &Scan<'_>, seq: usize, g_out: &[f32], g: SeqGrads<'_>) {
             g_out: &g_out[i0..][..e],
             gate: &gate[i0..][..e],
         };
-        gate_backward(
+        gate_backward::<FMA>(
             gate_in,
             &mut g.z[i0..][..e],
             &mut gy,
@@ -484,7 +514,7 @@ fn backward_one(scan: &Scan<'_>, seq: usize, g_out: &[f32], g: SeqGrads<'_>) {
                 gy: &gy,
             };
             let (carry, shared_a) = (&mut carry[r.clone()], &mut shared_a[r]);
-            state_backward(
+            state_backward::<FMA>(
                 rows,
                 (b_j, c_j),
                 carry,
@@ -497,7 +527,7 @@ fn backward_one(scan: &Scan<'_>, seq: usize, g_out: &[f32], g: SeqGrads<'_>) {
             g.c[t * n + j] = lane_sum(&tmp_c);
             g.b[t * n + j] = lane_sum(&tmp_b);
         }
-        delta_backward(
+        delta_backward::<FMA>(
             (&g_delta, &g_u),
             (&delta_in[i0..][..e], x.delta_bias),
             &mut g.delta[i0..][..e],
@@ -511,7 +541,7 @@ fn backward_one(scan: &Scan<'_>, seq: usize, g_out: &[f32], g: SeqGrads<'_>) {
 /// σ(delta + bias)`, which is also added to `∂bias`; `∂u` is copied out. Separate output
 /// arguments, as in [`gate_backward`].
 #[inline(always)]
-fn delta_backward(
+fn delta_backward<const FMA: bool>(
     (g_dt, g_u): (&[f32], &[f32]),
     (delta, bias): (&[f32], &[f32]),
     g_delta: &mut [f32],
@@ -522,7 +552,7 @@ fn delta_backward(
     let (g_dt, g_u, delta, bias) = (&g_dt[..e], &g_u[..e], &delta[..e], &bias[..e]);
     let (g_bias, g_u_out) = (&mut g_bias[..e], &mut g_u_out[..e]);
     for ch in 0..e {
-        g_delta[ch] = g_dt[ch] * sigmoid(delta[ch] + bias[ch]);
+        g_delta[ch] = g_dt[ch] * sigmoid_with::<FMA>(delta[ch] + bias[ch]);
         g_bias[ch] += g_delta[ch];
         g_u_out[ch] = g_u[ch];
     }
@@ -543,7 +573,7 @@ struct GateStep<'a> {
 /// `∂D`. The outputs are separate arguments so that LLVM knows they do not overlap (it keeps
 /// that when it inlines the function) and vectorises the loop without run-time overlap checks.
 #[inline(always)]
-fn gate_backward(
+fn gate_backward<const FMA: bool>(
     x: GateStep<'_>,
     g_z: &mut [f32],
     gy: &mut [f32],
@@ -567,12 +597,12 @@ fn gate_backward(
         &mut g_delta[..e],
     );
     for ch in 0..e {
-        let y1 = y0[ch] + d[ch] * u[ch];
+        let y1 = madd::<FMA>(d[ch], u[ch], y0[ch]);
         let (zi, go) = (z[ch], g_out[ch]);
-        let sig = sigmoid(zi);
-        g_z[ch] = go * y1 * sig * (1.0 + zi * (1.0 - sig));
+        let sig = sigmoid_with::<FMA>(zi);
+        g_z[ch] = go * y1 * sig * madd::<FMA>(zi, 1.0 - sig, 1.0);
         gy[ch] = go * gate[ch];
-        shared_d[ch] += gy[ch] * u[ch];
+        shared_d[ch] = madd::<FMA>(gy[ch], u[ch], shared_d[ch]);
         g_u[ch] = gy[ch] * d[ch];
         g_delta[ch] = 0.0;
     }
@@ -595,7 +625,7 @@ struct StateRows<'a> {
 /// `carry = exp(Δ_t A) ⊙ ∂h_t`. Separate output arguments, as in [`gate_backward`].
 #[inline(always)]
 #[allow(clippy::too_many_arguments)] // each output its own argument: see gate_backward
-fn state_backward(
+fn state_backward<const FMA: bool>(
     x: StateRows<'_>,
     (b_j, c_j): (f32, f32),
     carry: &mut [f32],
@@ -623,14 +653,14 @@ fn state_backward(
         &mut tmp_b[..e],
     );
     for ch in 0..e {
-        let gh = gy[ch] * c_j + carry[ch];
+        let gh = madd::<FMA>(gy[ch], c_j, carry[ch]);
         tmp_c[ch] = gy[ch] * h[ch];
         let dec = decay[ch];
         let g_exponent = gh * h_prev[ch] * dec; // ∂/∂(Δ A) of exp(Δ A) h_{t−1}
-        g_delta[ch] += g_exponent * a[ch] + gh * b_j * u[ch];
-        shared_a[ch] += g_exponent * dt[ch];
+        g_delta[ch] += madd::<FMA>(g_exponent, a[ch], gh * b_j * u[ch]);
+        shared_a[ch] = madd::<FMA>(g_exponent, dt[ch], shared_a[ch]);
         tmp_b[ch] = gh * dt[ch] * u[ch];
-        g_u[ch] += gh * dt[ch] * b_j;
+        g_u[ch] = madd::<FMA>(gh * dt[ch], b_j, g_u[ch]);
         carry[ch] = dec * gh;
     }
 }
@@ -653,10 +683,11 @@ pub(crate) mod tests {
     }
 
     /// Every build of the kernels this CPU runs ([`Isa`]) against the same bodies inlined here,
-    /// built for the baseline target, and the parallel drivers against them: every output and
-    /// gradient bit for bit. E = 37 leaves tails of every vector width.
+    /// built for the baseline target, with the build's arithmetic, and the parallel drivers
+    /// against them: every output and gradient bit for bit. E = 37 leaves tails of every vector
+    /// width.
     #[test]
-    fn every_vector_build_gives_the_same_bits_as_the_baseline_build() {
+    fn every_vector_build_gives_the_bits_of_its_arithmetic() {
         let dims = ScanDims {
             s: 3,
             l: 7,
@@ -719,44 +750,90 @@ pub(crate) mod tests {
             g
         };
 
+        // The references, inlined here and built for the baseline target: with separate products
+        // and sums, and with them fused (`f32::mul_add`, correctly rounded in software).
         let scan = Scan::new(&x, dims);
-        let want_out = forward(&|seq, out| forward_one(&scan, seq, out));
-        let want_grads = backward(&|seq, g_out, g| backward_one(&scan, seq, g_out, g));
+        let separate = (
+            forward(&|seq, out| forward_one::<false>(&scan, seq, out)),
+            backward(&|seq, g_out, g| backward_one::<false>(&scan, seq, g_out, g)),
+        );
+        let fused = (
+            forward(&|seq, out| forward_one::<true>(&scan, seq, out)),
+            backward(&|seq, g_out, g| backward_one::<true>(&scan, seq, g_out, g)),
+        );
+        // The two arithmetics agree to float rounding.
+        let close = |a: &[f32], b: &[f32], what: &str| {
+            let scale = a.iter().fold(0.0f32, |m, v| m.max(v.abs())).max(1e-6);
+            let worst = a
+                .iter()
+                .zip(b)
+                .fold(0.0f32, |m, (x, y)| m.max((x - y).abs()));
+            assert!(
+                worst <= 1e-5 * scale,
+                "{what}: fused and separate differ by {worst} (scale {scale})"
+            );
+        };
+        close(&separate.0, &fused.0, "out");
+        for (i, (a, b)) in all(&separate.1).iter().zip(all(&fused.1)).enumerate() {
+            let (a, b) = (
+                a.iter().map(|&v| f32::from_bits(v)),
+                b.iter().map(|&v| f32::from_bits(v)),
+            );
+            close(
+                &a.collect::<Vec<_>>(),
+                &b.collect::<Vec<_>>(),
+                &format!("gradient {i}"),
+            );
+        }
         let mut builds = vec![Isa::Baseline];
         #[cfg(target_arch = "x86_64")]
         {
-            if std::arch::is_x86_feature_detected!("avx2") {
+            use std::arch::is_x86_feature_detected as has;
+            if has!("avx2") && has!("fma") {
                 builds.push(Isa::Avx2);
             }
-            if std::arch::is_x86_feature_detected!("avx512f") {
+            if has!("avx512f") && has!("fma") {
                 builds.push(Isa::Avx512);
             }
         }
         assert!(builds.contains(&Isa::best()));
+        let want = |isa: Isa| {
+            if isa == Isa::Baseline {
+                &separate
+            } else {
+                &fused
+            }
+        };
         for isa in builds {
             let scan = Scan {
                 isa,
                 ..Scan::new(&x, dims)
             };
             let out = forward(&|seq, out| forward_seq(&scan, seq, out));
-            assert_eq!(bits(&out), bits(&want_out), "{isa:?} forward");
+            assert_eq!(bits(&out), bits(&want(isa).0), "{isa:?} forward");
             let grads = backward(&|seq, g_out, g| backward_seq(&scan, seq, g_out, g));
-            assert_eq!(all(&grads), all(&want_grads), "{isa:?} backward");
+            assert_eq!(all(&grads), all(&want(isa).1), "{isa:?} backward");
         }
-        assert_eq!(bits(&scan_forward(&x, dims)), bits(&want_out));
-        assert_eq!(all(&scan_backward(&x, &g_out, dims)), all(&want_grads));
+        let best = want(Isa::best());
+        assert_eq!(bits(&scan_forward(&x, dims)), bits(&best.0));
+        assert_eq!(all(&scan_backward(&x, &g_out, dims)), all(&best.1));
     }
 
     #[test]
     fn fast_exp_is_accurate_over_the_useful_range() {
+        check_exp_and_softplus(exp_with::<false>, softplus::<false>);
+        check_exp_and_softplus(exp_with::<true>, softplus::<true>);
+    }
+
+    fn check_exp_and_softplus(exp: fn(f32) -> f32, softplus: fn(f32) -> f32) {
         let mut worst = 0.0f64;
         for i in -8700..=8800 {
             let x = i as f32 * 0.01;
-            let (got, want) = (fast_exp(x) as f64, (x as f64).exp());
+            let (got, want) = (exp(x) as f64, (x as f64).exp());
             worst = worst.max(((got - want) / want).abs());
         }
         assert!(worst < 4e-7, "relative error {worst}");
-        assert_eq!(fast_exp(-1000.0), fast_exp(-87.0)); // clamped, never NaN or denormal garbage
+        assert_eq!(exp(-1000.0), exp(-87.0)); // clamped, never NaN or denormal garbage
         for i in -3000..=3000 {
             let x = i as f32 * 0.01;
             let want = if x > 20.0 {
