@@ -27,7 +27,11 @@ pub struct ConvGrads {
 /// Pre-activations of one sequence, `[L, E]`.
 fn pre_activation(x: &[f32], weight: &[f32], bias: &[f32], dims: ConvDims) -> Vec<f32> {
     let ConvDims { l, e, k, .. } = dims;
-    let mut pre: Vec<f32> = bias.iter().cycle().take(l * e).copied().collect();
+    // Row by row: a cycled iterator does not vectorise (it was 2.5 % of a `paper` forward).
+    let mut pre = Vec::with_capacity(l * e);
+    for _ in 0..l {
+        pre.extend_from_slice(&bias[..e]);
+    }
     for t in 0..l {
         for tap in 0..k {
             // Tap `tap` reads step t − (k − 1) + tap.

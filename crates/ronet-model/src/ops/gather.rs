@@ -12,18 +12,29 @@ const ROWS_PER_TASK: usize = 256;
 /// `values [R, C]` rows picked by `index [M]` → `[M, C]`.
 pub fn gather_forward(values: &[f32], channels: usize, index: &[usize]) -> Vec<f32> {
     let rows = values.len() / channels.max(1);
-    let mut out = vec![0.0f32; index.len() * channels];
     if channels == 0 {
-        return out;
+        return Vec::new();
     }
-    out.par_chunks_mut(ROWS_PER_TASK * channels)
+    if let Some(&bad) = index.iter().find(|&&i| i >= rows) {
+        panic!("gather: row {bad} of {rows}");
+    }
+    // Every row is written once, so the output is not zeroed first (a pass over it on one
+    // thread, 1.4 % of a `paper` forward).
+    let len = index.len() * channels;
+    let mut out = Vec::<f32>::with_capacity(len);
+    out.spare_capacity_mut()[..len]
+        .par_chunks_mut(ROWS_PER_TASK * channels)
         .zip(index.par_chunks(ROWS_PER_TASK))
         .for_each(|(out, index)| {
             for (row, &i) in out.chunks_exact_mut(channels).zip(index) {
-                assert!(i < rows, "gather: row {i} of {rows}");
-                row.copy_from_slice(&values[i * channels..][..channels]);
+                row.write_copy_of_slice(&values[i * channels..][..channels]);
             }
         });
+    // SAFETY: the loop above wrote all `len` elements: `index.len()` rows of `channels`.
+    #[allow(unsafe_code)]
+    unsafe {
+        out.set_len(len)
+    };
     out
 }
 
