@@ -34,6 +34,40 @@ fn time<T>(reps: usize, mut f: impl FnMut() -> T) -> Duration {
     )
 }
 
+/// Side of the square matmul the achieved rates are compared with.
+const MATMUL_SIZE: usize = 1024;
+
+/// GFLOP/s of one `MATMUL_SIZE`³ matmul on flex (the median of three, after a warm-up).
+fn matmul_rate(x: &Tensor<2>, y: &Tensor<2>) -> f64 {
+    let t = time(3, || sync(x.clone().matmul(y.clone())));
+    2.0 * (MATMUL_SIZE as f64).powi(3) / t.as_secs_f64() / 1e9
+}
+
+/// `f` run `reps` times on flex, each run followed by the matmul ([`matmul_rate`]): the median
+/// time, and the median over the runs of `gflop / t` as a fraction of the matmul measured
+/// right after it. This machine's speed drifts within seconds, so a rate measured minutes
+/// apart from the matmul moves the fraction more than any change to the code does.
+fn time_against_matmul<T>(reps: usize, gflop: f64, mut f: impl FnMut() -> T) -> (Duration, f64) {
+    let device = Device::flex();
+    let square = || Tensor::<2>::random([MATMUL_SIZE, MATMUL_SIZE], Distribution::Default, &device);
+    let (x, y) = (square(), square());
+    f(); // warm-up
+    let (times, fractions) = (0..reps)
+        .map(|_| {
+            let start = Instant::now();
+            std::hint::black_box(f());
+            let t = start.elapsed();
+            (t, gflop / t.as_secs_f64() / matmul_rate(&x, &y))
+        })
+        .unzip();
+    (median(times), median_f64(fractions))
+}
+
+fn median_f64(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
 fn sync<const D: usize>(t: Tensor<D>) -> f32 {
     t.sum().into_scalar::<f32>()
 }
@@ -54,8 +88,8 @@ fn main() {
         rayon::current_num_threads()
     );
     println!("| measurement | flex | ndarray |\n|---|---:|---:|");
-    let paper_flex = forward_rows(&backends, &reps);
-    let step_flex = training_row(&backends, &reps);
+    let (paper_flex, paper_paired) = forward_rows(&backends, &reps);
+    let (step_flex, step_paired) = training_row(&backends, &reps);
     let ratio_flex = scan_row(&backends, &reps);
     let matmul_flex = matmul_row(&backends, &reps);
     let summary = Summary::of(&ModelConfig::paper().init(&Device::flex()));
@@ -72,11 +106,13 @@ fn main() {
         100.0 * achieved / matmul_flex,
         matmul_flex
     );
-    // Forward + backward of the matrix products: the backward computes two products (the input's
-    // and the weight's gradient) per forward one, so 3× the forward's executed FLOPs.
+    println!(
+        "`paper` forward against the matmul run right after each forward: median {:.0} %",
+        100.0 * paper_paired
+    );
     let small = Summary::of(&ModelConfig::small().init(&Device::flex()));
     let step_secs = step_flex.as_secs_f64();
-    let step_gflop = 3.0 * small.executed_flops() * TRAINING_PAIRS as f64 / 1e9;
+    let step_gflop = step_gflop(&small);
     println!(
         "`small` training step on flex: {:.3} s per step of {TRAINING_PAIRS} pairs ({:.2} pairs/s); \
          forward + backward ≈ 3 × {:.2} GFLOP per pair executed → {:.1} GFLOP/s achieved = {:.0} % \
@@ -88,15 +124,20 @@ fn main() {
         100.0 * step_gflop / step_secs / matmul_flex,
     );
     println!(
+        "`small` training step against the matmul run right after each step: median {:.0} %",
+        100.0 * step_paired
+    );
+    println!(
         "targets: paper forward <= 1.0 s ({}), custom scan >= 5x the naive loop on flex ({})",
         if secs <= 1.0 { "met" } else { "NOT met" },
         if ratio_flex >= 5.0 { "met" } else { "NOT met" }
     );
 }
 
-/// Forward per pair of each preset; returns `paper`'s time on flex.
-fn forward_rows(backends: &Backends, reps: &dyn Fn(usize) -> usize) -> Duration {
-    let mut paper_flex = Duration::ZERO;
+/// Forward per pair of each preset; returns `paper`'s time on flex and its fraction of the
+/// matmul run after each forward ([`time_against_matmul`]).
+fn forward_rows(backends: &Backends, reps: &dyn Fn(usize) -> usize) -> (Duration, f64) {
+    let mut paper_flex = (Duration::ZERO, 0.0);
     for preset in ["paper", "small", "tiny"] {
         let config = ModelConfig::preset(preset).unwrap();
         let mut cells = Vec::new();
@@ -108,10 +149,15 @@ fn forward_rows(backends: &Backends, reps: &dyn Fn(usize) -> usize) -> Duration 
                 "small" => reps(9),
                 _ => reps(15),
             };
-            let t = time(runs, || sync(model.forward_clips(&batch, 1).translation));
-            if preset == "paper" && *name == "flex" {
-                paper_flex = t;
-            }
+            let forward = || sync(model.forward_clips(&batch, 1).translation);
+            let t = if preset == "paper" && *name == "flex" {
+                let gflop = Summary::of(&model).executed_flops() / 1e9;
+                let (t, fraction) = time_against_matmul(runs, gflop, forward);
+                paper_flex = (t, fraction);
+                t
+            } else {
+                time(runs, forward)
+            };
             cells.push(format!("{:.1} ms", t.as_secs_f64() * 1e3));
         }
         println!(
@@ -126,10 +172,18 @@ fn forward_rows(backends: &Backends, reps: &dyn Fn(usize) -> usize) -> Duration 
 /// Pairs in the benchmark's training step: 4 clips of 5.
 const TRAINING_PAIRS: usize = 20;
 
-/// Training step of `small`: 4 clips of 5 pairs, forward + backward + Adam; returns flex's time.
-fn training_row(backends: &Backends, reps: &dyn Fn(usize) -> usize) -> Duration {
+/// Executed GFLOP of one training step of `small`: forward + backward of the matrix products. The
+/// backward computes two products (the input's and the weight's gradient) per forward one, so 3×
+/// the forward's executed FLOPs.
+fn step_gflop(small: &Summary) -> f64 {
+    3.0 * small.executed_flops() * TRAINING_PAIRS as f64 / 1e9
+}
+
+/// Training step of `small`: 4 clips of 5 pairs, forward + backward + Adam; returns flex's time
+/// and its fraction of the matmul run after each step ([`time_against_matmul`]).
+fn training_row(backends: &Backends, reps: &dyn Fn(usize) -> usize) -> (Duration, f64) {
     let mut cells = Vec::new();
-    let mut step_flex = Duration::ZERO;
+    let mut step_flex = (Duration::ZERO, 0.0);
     for (name, device) in backends {
         let device = device.clone().autodiff();
         let config = ModelConfig::small();
@@ -140,15 +194,20 @@ fn training_row(backends: &Backends, reps: &dyn Fn(usize) -> usize) -> Duration 
             &device,
         );
         let mut optim = AdamConfig::new().init();
-        let t = time(reps(5), || {
+        let step = || {
             let out = model.forward_clips(&batch, 5);
             let loss = model.loss(&out, &targets, TranslationNorm::L2).total;
             let grads = GradientsParams::from_grads(loss.backward(), &model);
             model = optim.step(1e-4, model.clone(), grads);
-        });
-        if *name == "flex" {
-            step_flex = t;
-        }
+        };
+        let t = if *name == "flex" {
+            let gflop = step_gflop(&Summary::of(&config.init(&Device::flex())));
+            let (t, fraction) = time_against_matmul(reps(5), gflop, step);
+            step_flex = (t, fraction);
+            t
+        } else {
+            time(reps(5), step)
+        };
         cells.push(format!("{:.0} ms", t.as_secs_f64() * 1e3));
     }
     println!(
@@ -216,7 +275,7 @@ fn scan_row(backends: &Backends, reps: &dyn Fn(usize) -> usize) -> f64 {
 fn matmul_row(backends: &Backends, reps: &dyn Fn(usize) -> usize) -> f64 {
     let mut cells = Vec::new();
     let mut matmul_flex = 0.0;
-    let size = 1024;
+    let size = MATMUL_SIZE;
     for (name, device) in backends {
         let x = Tensor::<2>::random([size, size], Distribution::Default, device);
         let y = Tensor::<2>::random([size, size], Distribution::Default, device);
