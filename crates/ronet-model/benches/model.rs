@@ -194,6 +194,7 @@ fn training_row(backends: &Backends, reps: &dyn Fn(usize) -> usize) -> (Duration
             &device,
         );
         let mut optim = AdamConfig::new().init();
+        let gflop = step_gflop(&Summary::of(&model));
         let step = || {
             let out = model.forward_clips(&batch, 5);
             let loss = model.loss(&out, &targets, TranslationNorm::L2).total;
@@ -201,7 +202,6 @@ fn training_row(backends: &Backends, reps: &dyn Fn(usize) -> usize) -> (Duration
             model = optim.step(1e-4, model.clone(), grads);
         };
         let t = if *name == "flex" {
-            let gflop = step_gflop(&Summary::of(&config.init(&Device::flex())));
             let (t, fraction) = time_against_matmul(reps(5), gflop, step);
             step_flex = (t, fraction);
             t

@@ -11,8 +11,8 @@
 //! memory. The backward recomputes each channel's states and runs the adjoint recurrence
 //! `g_t = ∂out/∂h_t + exp(Δ_{t+1} A) ⊙ g_{t+1}` in reverse (Mamba's `selective_scan_bwd`).
 //! Sequences run in parallel; `exp` is a vectorisable polynomial (relative error about 1e-7); on
-//! x86-64 CPUs with AVX2 or AVX-512 the per-sequence kernels run a build of themselves for it (same
-//! bits).
+//! x86-64 CPUs with AVX2 or AVX-512 the per-sequence kernels run a build of themselves for it, with
+//! fused multiply-add: float rounding away from the baseline build's bits ([`Isa`]).
 
 use rayon::prelude::*;
 
