@@ -54,6 +54,22 @@ fn text<E: std::fmt::Display>(e: E) -> String {
     e.to_string()
 }
 
+/// The series labels of a chart in a framed, nearly opaque box.
+fn legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    font_size: u32,
+    position: SeriesLabelPosition,
+) -> std::result::Result<(), String> {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FONT, font_size))
+        .position(position)
+        .draw()
+        .map_err(text)
+}
+
 /// Draws `figure` into `<stem>.svg` and `<stem>.png`; returns both paths.
 fn save(stem: &Path, size: (u32, u32), figure: &impl Figure) -> Result<Vec<PathBuf>> {
     register_font();
@@ -169,14 +185,7 @@ impl Figure for TrajectoryFigure {
                 .label("start")
                 .legend(|(x, y)| Circle::new((x + 10, y), 5, GREEN.filled()));
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT, 16))
-            .position(SeriesLabelPosition::UpperLeft)
-            .draw()
-            .map_err(text)
+        legend(&mut chart, 16, SeriesLabelPosition::UpperLeft)
     }
 }
 
@@ -283,14 +292,7 @@ impl ErrorFigure {
                 .draw_series(pts.iter().map(|&p| Circle::new(p, 4, colour.filled())))
                 .map_err(text)?;
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT, 15))
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()
-            .map_err(text)
+        legend(&mut chart, 15, SeriesLabelPosition::UpperRight)
     }
 }
 
@@ -322,4 +324,199 @@ pub fn error_vs_length(stem: &Path, rows: &[MethodReport]) -> Result<Vec<PathBuf
         .map(|r| r.report.protocol.segment_lengths_m.clone())
         .unwrap_or_default();
     save(stem, (1400, 600), &ErrorFigure { series, lengths })
+}
+
+/// One run's learning curves: t_rel / r_rel against training pairs seen.
+#[derive(Debug, Clone, Default)]
+pub struct Curve {
+    /// The run's name in the legend.
+    pub label: String,
+    /// (pairs seen, t_rel, r_rel) on the validation sequences.
+    pub validation: Vec<(f64, f64, f64)>,
+    /// The same on the training-fit sequences (inference mode).
+    pub fit: Vec<(f64, f64, f64)>,
+}
+
+/// A classical method's score on the validation or the fit sequences: a horizontal line.
+#[derive(Debug, Clone)]
+pub struct CurveLevel {
+    /// The method (one colour per method).
+    pub method: String,
+    /// The legend's text, e.g. `icp-po2po (validation)`.
+    pub label: String,
+    /// True for the fit sequences (drawn dashed, as the fit curves).
+    pub fit: bool,
+    pub t_rel: f64,
+    pub r_rel: f64,
+}
+
+struct CurveFigure {
+    curves: Vec<Curve>,
+    levels: Vec<CurveLevel>,
+}
+
+/// The level colours follow the methods (grey shades after the run palette's colours).
+const LEVEL_PALETTE: [RGBColor; 4] = [
+    RGBColor(90, 90, 90),
+    RGBColor(0, 0, 128),
+    RGBColor(170, 110, 40),
+    RGBColor(0, 128, 128),
+];
+
+impl CurveFigure {
+    fn panel<DB: DrawingBackend>(
+        &self,
+        area: &DrawingArea<DB, Shift>,
+        title: &str,
+        y_desc: &str,
+        pick: fn(&(f64, f64, f64)) -> f64,
+        level: fn(&CurveLevel) -> f64,
+    ) -> std::result::Result<(), String> {
+        let points = || {
+            self.curves
+                .iter()
+                .flat_map(|c| c.validation.iter().chain(&c.fit))
+        };
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        let xs: Vec<f64> = points().map(|p| p.0).filter(|&x| positive(x)).collect();
+        let ys: Vec<f64> = points()
+            .map(pick)
+            .chain(self.levels.iter().map(level))
+            .filter(|&y| positive(y))
+            .collect();
+        let min_max = |v: &[f64], lo: f64, hi: f64| {
+            let (a, b) = v
+                .iter()
+                .fold((f64::INFINITY, 0.0f64), |(a, b), &x| (a.min(x), b.max(x)));
+            if a.is_finite() { (a, b) } else { (lo, hi) }
+        };
+        let (x0, x1) = min_max(&xs, 100.0, 1e5);
+        let (y0, y1) = min_max(&ys, 0.01, 1.0);
+        let x_range = (x0 / 1.3)..(x1.max(x0 * 2.0) * 1.3);
+        let y_range = (y0 / 1.5)..(y1 * 1.5);
+        let mut chart = ChartBuilder::on(area)
+            .caption(title, (FONT, 22))
+            .margin(15)
+            .x_label_area_size(45)
+            .y_label_area_size(75)
+            .build_cartesian_2d(x_range.clone().log_scale(), y_range.log_scale())
+            .map_err(text)?;
+        chart
+            .configure_mesh()
+            .x_desc("training pairs seen")
+            .y_desc(y_desc)
+            .x_label_formatter(&|x| format!("{x:.0}"))
+            .y_label_formatter(&|y| format!("{y:.3}"))
+            .light_line_style(WHITE)
+            .y_labels(12)
+            .label_style((FONT, 15))
+            .draw()
+            .map_err(text)?;
+        let ends = [x_range.start, x_range.end];
+        let mut methods: Vec<&str> = Vec::new();
+        for l in &self.levels {
+            if !methods.contains(&l.method.as_str()) {
+                methods.push(&l.method);
+            }
+        }
+        for l in &self.levels {
+            let m = methods.iter().position(|m| *m == l.method).unwrap_or(0);
+            let colour = LEVEL_PALETTE[m % LEVEL_PALETTE.len()];
+            let y = level(l);
+            if !positive(y) {
+                continue;
+            }
+            let line = ends.map(|x| (x, y));
+            let style = colour.stroke_width(1);
+            let series = chart
+                .draw_series(DashedLineSeries::new(
+                    line,
+                    if l.fit { 4 } else { 14 },
+                    6,
+                    style,
+                ))
+                .map_err(text)?;
+            series.label(l.label.as_str()).legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(1))
+            });
+        }
+        for (i, c) in self.curves.iter().enumerate() {
+            let colour = PALETTE[i % PALETTE.len()];
+            for (fit, pts) in [(false, &c.validation), (true, &c.fit)] {
+                let pts: Vec<(f64, f64)> = pts
+                    .iter()
+                    .map(|p| (p.0, pick(p)))
+                    .filter(|&(x, y)| positive(x) && positive(y))
+                    .collect();
+                if pts.is_empty() {
+                    continue;
+                }
+                let label = format!("{} ({})", c.label, if fit { "fit" } else { "validation" });
+                let width = if fit { 1 } else { 2 };
+                let series = if fit {
+                    chart.draw_series(DashedLineSeries::new(
+                        pts.iter().copied(),
+                        5,
+                        4,
+                        colour.stroke_width(width),
+                    ))
+                } else {
+                    chart.draw_series(LineSeries::new(
+                        pts.iter().copied(),
+                        colour.stroke_width(width),
+                    ))
+                }
+                .map_err(text)?;
+                series.label(label).legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(width))
+                });
+                chart
+                    .draw_series(pts.iter().map(|&p| Circle::new(p, 3, colour.filled())))
+                    .map_err(text)?;
+            }
+        }
+        legend(&mut chart, 13, SeriesLabelPosition::UpperRight)
+    }
+}
+
+impl Figure for CurveFigure {
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+    ) -> std::result::Result<(), String> {
+        root.fill(&WHITE).map_err(text)?;
+        let (left, right) = root.split_horizontally(root.dim_in_pixel().0 / 2);
+        self.panel(
+            &left,
+            "translation drift",
+            "t_rel (m/m)",
+            |p| p.1,
+            |l| l.t_rel,
+        )?;
+        self.panel(
+            &right,
+            "rotation drift",
+            "r_rel (deg/m)",
+            |p| p.2,
+            |l| l.r_rel,
+        )
+    }
+}
+
+/// Learning curves on log axes: each run's validation (solid) and training fit (dashed) against
+/// pairs seen, the classical levels as horizontal dashed lines (long dashes: validation, short:
+/// fit). Writes `<stem>.svg` and `<stem>.png`.
+pub fn learning_curves(
+    stem: &Path,
+    curves: &[Curve],
+    levels: &[CurveLevel],
+) -> Result<Vec<PathBuf>> {
+    save(
+        stem,
+        (1400, 650),
+        &CurveFigure {
+            curves: curves.to_vec(),
+            levels: levels.to_vec(),
+        },
+    )
 }

@@ -136,6 +136,30 @@ pub struct TrainingConfig {
     /// them. Absent = raw values (the paper's).
     #[serde(default)]
     pub normalize_features: bool,
+    /// Start from this checkpoint's weights (`ronet-train --init-from`) with a fresh optimizer and
+    /// schedule; its model config must be the run's (its feature scaling is kept). Absent = a
+    /// fresh initialisation from `seed`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub init_from: Option<std::path::PathBuf>,
+    /// The training pairs the `init_from` weights have already seen (the learning curves' x axis
+    /// starts there); 0 without a warm start.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub init_pairs_seen: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
+}
+
+fn is_default_levels(levels: &Vec<String>) -> bool {
+    *levels == default_levels()
+}
+
+/// The classical methods whose levels the learning curves draw, unless `validation.levels` says.
+fn default_levels() -> Vec<String> {
+    ["icp-po2po", "kiss", "doppler-icp"]
+        .map(String::from)
+        .to_vec()
 }
 
 /// `[validation]`: the real metric on the validation sequences after every `every_epochs` epochs
@@ -147,6 +171,16 @@ pub struct ValidationConfig {
     /// Pairs per forward batch in validation.
     pub batch_pairs: usize,
     pub protocol: Preset,
+    /// Training sequences scored like the validation ones at every validation, in inference mode
+    /// on the same frames each time: the learning curves' training fit. Absent = the first two
+    /// training sequences; `[]` = none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fit: Option<Vec<String>>,
+    /// Classical methods (ronet-eval's names) run once at the start on the validation and fit
+    /// sequences: the learning curves' horizontal levels. Methods that need v_r are left out on data
+    /// without it.
+    #[serde(default = "default_levels", skip_serializing_if = "is_default_levels")]
+    pub levels: Vec<String>,
 }
 
 impl TrainConfig {
@@ -219,6 +253,19 @@ impl TrainConfig {
         r.non_negative("training.turn_weight_per_deg", t.turn_weight_per_deg);
         r.at_least("validation.every_epochs", v.every_epochs, 1);
         r.at_least("validation.batch_pairs", v.batch_pairs, 1);
+        for name in &v.levels {
+            r.relation(
+                ronet_eval::baselines::Method::parse(name).is_some(),
+                format!(
+                    "validation.levels: unknown method `{name}` (known: {})",
+                    ronet_eval::baselines::Method::known_names()
+                ),
+            );
+        }
+        r.relation(
+            t.init_pairs_seen == 0 || t.init_from.is_some(),
+            "training.init_pairs_seen counts the pairs of training.init_from's weights; it needs training.init_from".into(),
+        );
         r.relation(
             !self.data.validation.is_empty(),
             "data.validation must name at least one sequence (model selection never uses the test split)"

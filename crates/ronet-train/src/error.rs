@@ -44,6 +44,15 @@ pub enum TrainError {
         key: String,
     },
 
+    #[error(
+        "{ckpt}: cannot start from this checkpoint: its network differs from the run's in `{key}` ({detail}); choose a checkpoint of the same model, or change the run's [model] to match"
+    )]
+    IncompatibleInit {
+        ckpt: PathBuf,
+        key: String,
+        detail: String,
+    },
+
     #[error("{path}: corrupt or foreign checkpoint state: {message}")]
     BadState { path: PathBuf, message: String },
 

@@ -3,10 +3,12 @@
 //! * [`config`]: the experiment config ([`TrainConfig`]), model preset + overrides, Adam settings;
 //! * [`trainer`]: the training loop ([`train`]) in its phases;
 //! * [`setup`]: what a run prepares once (data, clips, input scaling, the plan);
+//! * [`curves`]: the learning curves (validation and training fit against pairs seen);
 //! * [`run_dir`]: the run directory (best and last checkpoints, resumable state, metrics, log);
 //! * `resume`: where a run starts (fresh, resumed, or refused); `progress`: the bars and peak memory.
 
 pub mod config;
+pub mod curves;
 pub mod error;
 mod progress;
 mod resume;

@@ -5,6 +5,8 @@
 //! runs/NAME/model.bpk, .toml    the best checkpoint on validation
 //! runs/NAME/last/               the resumable state: model.bpk + model.toml, optimizer.bpk, state.toml
 //! runs/NAME/metrics.csv         one row per epoch
+//! runs/NAME/levels.csv          the classical methods' scores on the validation and fit sequences
+//! runs/NAME/curves.svg, .png    the learning curves (validation and fit against pairs seen)
 //! runs/NAME/train.log           what happened, in order
 //! ```
 //!
@@ -98,26 +100,38 @@ pub struct EpochRow {
     pub loss: f64,
     pub loss_t: f64,
     pub loss_q: f64,
+    /// Training pairs seen so far, counting those of the `training.init_from` weights.
+    #[serde(default)]
+    pub pairs: usize,
     pub lr: f64,
     pub w_t: f64,
     pub w_q: f64,
     pub val_t_rel: Option<f64>,
     pub val_r_rel: Option<f64>,
+    /// The paper's metric on the fit sequences (`validation.fit`), in inference mode.
+    #[serde(default)]
+    pub fit_t_rel: Option<f64>,
+    #[serde(default)]
+    pub fit_r_rel: Option<f64>,
     pub pairs_per_s: f64,
     /// Fraction of the step time spent outside the model (loading, preprocessing, batching).
     pub data_fraction: f64,
+    /// Seconds of the epoch's end spent scoring validation and fit (not in `pairs_per_s`).
+    #[serde(default)]
+    pub eval_seconds: f64,
     pub seconds: f64,
 }
 
 impl EpochRow {
-    pub const CSV_HEADER: &'static str = "epoch,step,loss,loss_t,loss_q,lr,w_t,w_q,val_t_rel,val_r_rel,pairs_per_s,data_fraction,seconds";
+    pub const CSV_HEADER: &'static str = "epoch,step,pairs,loss,loss_t,loss_q,lr,w_t,w_q,val_t_rel,val_r_rel,fit_t_rel,fit_r_rel,pairs_per_s,data_fraction,eval_seconds,seconds";
 
     pub fn csv(&self) -> String {
         let opt = |v: Option<f64>| v.map(|v| format!("{v:.6}")).unwrap_or_default();
         format!(
-            "{},{},{:.6},{:.6},{:.6},{:.6e},{:.6},{:.6},{},{},{:.3},{:.4},{:.1}",
+            "{},{},{},{:.6},{:.6},{:.6},{:.6e},{:.6},{:.6},{},{},{},{},{:.3},{:.4},{:.1},{:.1}",
             self.epoch,
             self.step,
+            self.pairs,
             self.loss,
             self.loss_t,
             self.loss_q,
@@ -126,8 +140,11 @@ impl EpochRow {
             self.w_q,
             opt(self.val_t_rel),
             opt(self.val_r_rel),
+            opt(self.fit_t_rel),
+            opt(self.fit_r_rel),
             self.pairs_per_s,
             self.data_fraction,
+            self.eval_seconds,
             self.seconds
         )
     }
@@ -141,6 +158,9 @@ pub struct TrainState {
     /// Steps of `epoch` already done.
     pub step_in_epoch: usize,
     pub global_step: usize,
+    /// Training pairs seen, counting those of the `training.init_from` weights.
+    #[serde(default)]
+    pub pairs_seen: usize,
     /// Seconds of training (for `training.max_minutes`), summed over resumed runs.
     pub train_seconds: f64,
     /// Set when `training.max_minutes` ended the run.
@@ -175,6 +195,15 @@ impl RunDir {
 
     pub fn metrics(&self) -> PathBuf {
         self.path.join("metrics.csv")
+    }
+
+    pub fn levels(&self) -> PathBuf {
+        self.path.join("levels.csv")
+    }
+
+    /// `curves.svg` and `curves.png` without the extension.
+    pub fn curves(&self) -> PathBuf {
+        self.path.join("curves")
     }
 
     pub fn log_file(&self) -> PathBuf {
@@ -360,6 +389,16 @@ impl RunDir {
             text.push('\n');
         }
         Ok(write_atomic(&self.metrics(), text.as_bytes())?)
+    }
+
+    pub fn write_levels(&self, levels: &[crate::setup::Level]) -> Result<()> {
+        let mut text = String::from(crate::setup::Level::CSV_HEADER);
+        text.push('\n');
+        for level in levels {
+            text.push_str(&level.csv());
+            text.push('\n');
+        }
+        Ok(write_atomic(&self.levels(), text.as_bytes())?)
     }
 
     /// Appends one line to `train.log`.

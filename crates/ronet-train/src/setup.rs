@@ -6,8 +6,11 @@ use std::path::Path;
 
 use rayon::prelude::*;
 use ronet_data::samples::{ClipRef, clip_refs, clip_rotation_deg};
-use ronet_data::{Dataset, SplitSelection, load_sequences};
+use ronet_data::sequence::is_part_of;
+use ronet_data::{Dataset, Field, Sequence, SplitSelection, load_sequences};
 use ronet_eval::Protocol;
+use ronet_eval::baselines::run::evaluate_methods;
+use ronet_eval::baselines::{BaselineConfig, Method};
 use ronet_model::ModelConfig;
 use ronet_model::config::FeatureScaling;
 
@@ -19,6 +22,8 @@ pub(crate) struct Setup {
     pub(crate) model_config: ModelConfig,
     pub(crate) train: Dataset,
     pub(crate) validation: Dataset,
+    /// Training sequences scored in inference mode at every validation (the curves' training fit).
+    pub(crate) fit: Dataset,
     pub(crate) clips: Vec<ClipRef>,
     /// Sampling odds of the clips (`training.turn_weight_per_deg`); `None` = uniform.
     pub(crate) clip_weights: Option<Vec<f64>>,
@@ -56,6 +61,7 @@ pub(crate) fn setup(config: &TrainConfig, config_path: &Path) -> Result<Setup> {
             .map(|clip| 1.0 + per_deg * clip_rotation_deg(&train, clip))
             .collect()
     });
+    let fit = fit_sequences(&train, config.validation.fit.as_deref(), &config.data.root)?;
     let train = Dataset::new(train, preprocess.clone())?;
     if config.training.normalize_features {
         model_config.feature_scaling = Some(feature_scaling(&train, config)?);
@@ -64,11 +70,109 @@ pub(crate) fn setup(config: &TrainConfig, config_path: &Path) -> Result<Setup> {
         model_config,
         clip_weights,
         train,
-        validation: Dataset::new(validation, preprocess)?,
+        validation: Dataset::new(validation, preprocess.clone())?,
+        fit: Dataset::new(fit, preprocess)?,
         clips,
         protocol: Protocol::preset(config.validation.protocol),
         cuts,
     })
+}
+
+/// `validation.fit`: the named training sequences (every part of one split at a gap counts), or the
+/// first two when absent.
+fn fit_sequences(
+    train: &[Sequence],
+    names: Option<&[String]>,
+    root: &Path,
+) -> Result<Vec<Sequence>> {
+    let Some(names) = names else {
+        return Ok(train.iter().take(2).cloned().collect());
+    };
+    for name in names {
+        if !train.iter().any(|s| is_part_of(&s.name, name)) {
+            let known: Vec<&str> = train.iter().map(|s| s.name.as_str()).collect();
+            return Err(ronet_data::DataError::InvalidArgument {
+                path: root.into(),
+                message: format!(
+                    "validation.fit names `{name}`, which is not a training sequence (those are: {})",
+                    known.join(", ")
+                ),
+            }
+            .into());
+        }
+    }
+    Ok(train
+        .iter()
+        .filter(|s| names.iter().any(|n| is_part_of(&s.name, n)))
+        .cloned()
+        .collect())
+}
+
+/// A classical method's score on a set of sequences: a horizontal line of the learning curves.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Level {
+    /// `validation` or `fit`.
+    pub set: String,
+    pub method: String,
+    pub t_rel: f64,
+    pub r_rel: f64,
+}
+
+impl Level {
+    pub const CSV_HEADER: &'static str = "set,method,t_rel,r_rel";
+
+    pub fn csv(&self) -> String {
+        format!(
+            "{},{},{:.6},{:.6}",
+            self.set, self.method, self.t_rel, self.r_rel
+        )
+    }
+}
+
+/// `validation.levels` run on the validation and fit sequences (same frames and crop as the
+/// network), and the methods left out because a sequence lacks v_r.
+pub(crate) fn levels(setup: &Setup, config: &TrainConfig) -> Result<(Vec<Level>, Vec<String>)> {
+    let has_vr = setup
+        .validation
+        .sequences
+        .iter()
+        .chain(&setup.fit.sequences)
+        .all(|s| s.fields.contains(&Field::Vr));
+    let (methods, skipped): (Vec<Method>, Vec<Method>) = config
+        .validation
+        .levels
+        .iter()
+        .filter_map(|name| Method::parse(name))
+        .partition(|m| has_vr || !m.needs_velocity());
+    let baselines = BaselineConfig::default().with_mean_step_of(&setup.train.sequences);
+    let protocol = Protocol::preset(config.validation.protocol);
+    let mut levels = Vec::new();
+    for (set, data) in [("validation", &setup.validation), ("fit", &setup.fit)] {
+        if methods.is_empty() || data.sequences.is_empty() {
+            continue;
+        }
+        let (reports, _) = evaluate_methods(
+            &methods,
+            &baselines,
+            &data.sequences,
+            &data.preprocess,
+            &protocol,
+        )?;
+        for r in reports {
+            if let (Some(t_rel), Some(r_rel)) = (r.report.mean.t_rel, r.report.mean.r_rel) {
+                levels.push(Level {
+                    set: set.into(),
+                    method: r.method,
+                    t_rel,
+                    r_rel,
+                });
+            }
+        }
+    }
+    Ok((
+        levels,
+        skipped.iter().map(|m| m.name().to_owned()).collect(),
+    ))
 }
 
 /// `training.normalize_features`: mean and standard deviation of each feature over every valid

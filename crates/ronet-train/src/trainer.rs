@@ -23,7 +23,7 @@ use crate::error::{Result, TrainError};
 use crate::progress::{Bars, bars, peak_rss_mib};
 use crate::resume::open_run;
 use crate::run_dir::{Best, EpochRow, RunDir, RunLock, TrainState};
-use crate::setup::{Plan, Setup, setup};
+use crate::setup::{Plan, Setup, levels, setup};
 
 /// How to run (everything that is not the experiment itself).
 #[derive(Debug, Clone)]
@@ -71,9 +71,22 @@ fn train_run(
     options: &TrainOptions,
     started: &mut bool,
 ) -> Result<Outcome> {
-    let (run, lock, state, resume_from) = open_run(config, config_path, options)?;
+    let (run, lock, mut state, resume_from) = open_run(config, config_path, options)?;
     let device = options.backend.device()?.autodiff();
-    let setup = setup(config, config_path)?;
+    let mut setup = setup(config, config_path)?;
+    // The warm start is read and checked before the run directory is created: an incompatible
+    // checkpoint leaves nothing behind.
+    let init = match (&resume_from, &config.training.init_from) {
+        (None, Some(ckpt)) => {
+            let model = ronet_model::checkpoint::load(ckpt, &device)?;
+            setup.model_config = init_compatible(ckpt, model.config(), &setup.model_config)?;
+            Some(model)
+        }
+        _ => None,
+    };
+    if resume_from.is_none() {
+        state.pairs_seen = config.training.init_pairs_seen;
+    }
     run.create()?;
     let lock = match lock {
         Some(lock) => lock,
@@ -83,9 +96,10 @@ fn train_run(
     run.write_config(config, config_path)?;
 
     device.seed(config.seed);
-    let (model, optim) = match &resume_from {
-        Some(dir) => run.read_last(dir, &device, config.optimizer())?,
-        None => (setup.model_config.init(&device), config.optimizer()),
+    let (model, optim) = match (&resume_from, init) {
+        (Some(dir), _) => run.read_last(dir, &device, config.optimizer())?,
+        (None, Some(model)) => (model, config.optimizer()),
+        (None, None) => (setup.model_config.init(&device), config.optimizer()),
     };
     if model.config() != &setup.model_config {
         return Err(TrainError::ResumeConfigMismatch {
@@ -110,6 +124,7 @@ fn train_run(
         steps_this_call: 0,
     };
     training.log_start(resume_from.is_some())?;
+    training.write_levels()?;
     while training.state.epoch < config.training.epochs && !training.state.stopped_by_time {
         if let Some(outcome) = training.run_epoch()? {
             return Ok(outcome);
@@ -173,6 +188,13 @@ impl Training<'_> {
         self.run.log(&started_line)?;
         for cut in &setup.cuts {
             self.run.log(&format!("note: {cut}"))?;
+        }
+        if let (false, Some(ckpt)) = (resumed, &t.init_from) {
+            self.run.log(&format!(
+                "weights from {} ({} training pairs seen before), a fresh optimizer and schedule",
+                ckpt.display(),
+                t.init_pairs_seen
+            ))?;
         }
         let plan_line = self.plan.line(self.config);
         self.run.log(&plan_line)?;
@@ -293,6 +315,7 @@ impl Training<'_> {
         let sums = &mut state.running;
         sums.steps += 1;
         sums.pairs += step.pairs;
+        state.pairs_seen += step.pairs;
         sums.loss += f64::from(step.loss);
         sums.translation += f64::from(step.loss_t);
         sums.rotation += f64::from(step.loss_q);
@@ -328,32 +351,54 @@ impl Training<'_> {
         }
     }
 
+    /// The classical levels of the validation and fit sequences, to `levels.csv` and the log.
+    fn write_levels(&self) -> Result<()> {
+        let started = Instant::now();
+        let (levels, skipped) = levels(&self.setup, self.config)?;
+        self.run.write_levels(&levels)?;
+        let scores: Vec<String> = levels
+            .iter()
+            .map(|l| format!("{} {} {:.4} / {:.4}", l.method, l.set, l.t_rel, l.r_rel))
+            .collect();
+        self.run.log(&format!(
+            "levels (t_rel / r_rel, {:.1} s): {}{}",
+            started.elapsed().as_secs_f64(),
+            scores.join(", "),
+            if skipped.is_empty() {
+                String::new()
+            } else {
+                format!("; left out, the data has no v_r: {}", skipped.join(", "))
+            }
+        ))
+    }
+
     /// The streaming odometer over the validation sequences, scored with the run's protocol.
     fn validate(&self) -> Result<Best> {
+        let (t_rel, r_rel) = self.score(&self.setup.validation)?.ok_or_else(|| {
+            TrainError::NoValidationSegments {
+                sequences: names(&self.setup.validation),
+            }
+        })?;
+        Ok(Best {
+            epoch: self.state.epoch + 1,
+            t_rel,
+            r_rel,
+        })
+    }
+
+    /// Mean t_rel and r_rel of the model (inference mode) over `data`; `None` when no segment fits.
+    fn score(&self, data: &ronet_data::Dataset) -> Result<Option<(f64, f64)>> {
+        if data.sequences.is_empty() {
+            return Ok(None);
+        }
         let mut odometer = Odometer::new(self.model.clone(), &self.device);
         let (row, _) = evaluate_odometer(
             &mut odometer,
-            &self.setup.validation,
+            data,
             &self.setup.protocol,
             self.config.validation.batch_pairs,
         )?;
-        match (row.report.mean.t_rel, row.report.mean.r_rel) {
-            (Some(t_rel), Some(r_rel)) => Ok(Best {
-                epoch: self.state.epoch + 1,
-                t_rel,
-                r_rel,
-            }),
-            _ => Err(TrainError::NoValidationSegments {
-                sequences: self
-                    .setup
-                    .validation
-                    .sequences
-                    .iter()
-                    .map(|s| s.name.as_str())
-                    .collect::<Vec<_>>()
-                    .join(", "),
-            }),
-        }
+        Ok(row.report.mean.t_rel.zip(row.report.mean.r_rel))
     }
 
     /// The end of an epoch (or of the time budget): validate, record, checkpoint, log.
@@ -361,9 +406,15 @@ impl Training<'_> {
         let (config, t) = (self.config, &self.config.training);
         let epoch = self.state.epoch;
         let last_epoch = epoch + 1 == t.epochs || self.state.stopped_by_time;
-        let validation = ((epoch + 1).is_multiple_of(config.validation.every_epochs) || last_epoch)
-            .then(|| self.validate())
-            .transpose()?;
+        let evaluated = Instant::now();
+        let validates = (epoch + 1).is_multiple_of(config.validation.every_epochs) || last_epoch;
+        let validation = validates.then(|| self.validate()).transpose()?;
+        let fit = if validates {
+            self.score(&self.setup.fit)?
+        } else {
+            None
+        };
+        let eval_seconds = evaluated.elapsed().as_secs_f64();
         let state = &mut self.state;
         let sums = std::mem::take(&mut state.running);
         let (w_t, w_q) = self.model.loss_weight_values();
@@ -372,6 +423,7 @@ impl Training<'_> {
         let row = EpochRow {
             epoch: epoch + 1,
             step: state.global_step,
+            pairs: state.pairs_seen,
             loss: sums.loss / steps,
             loss_t: sums.translation / steps,
             loss_q: sums.rotation / steps,
@@ -380,8 +432,11 @@ impl Training<'_> {
             w_q: f64::from(w_q),
             val_t_rel: validation.as_ref().map(|b| b.t_rel),
             val_r_rel: validation.as_ref().map(|b| b.r_rel),
+            fit_t_rel: fit.map(|f| f.0),
+            fit_r_rel: fit.map(|f| f.1),
             pairs_per_s: sums.pairs as f64 / busy,
             data_fraction: sums.data_seconds / busy,
+            eval_seconds,
             seconds: epoch_started.elapsed().as_secs_f64(),
         };
         let improved = match (&validation, &state.best) {
@@ -408,7 +463,10 @@ impl Training<'_> {
             validation
                 .as_ref()
                 .map(|v| format!(", val t_rel {:.4} m/m, r_rel {:.4} deg/m", v.t_rel, v.r_rel))
-                .unwrap_or_default(),
+                .unwrap_or_default()
+                + &fit
+                    .map(|(t, r)| format!(", fit {t:.4} / {r:.4}"))
+                    .unwrap_or_default(),
             if improved { " (best)" } else { "" }
         );
         state.history.push(row);
@@ -416,6 +474,9 @@ impl Training<'_> {
         state.step_in_epoch = 0;
         self.run.write_last(&self.model, &self.optim, state)?;
         self.run.write_metrics(&state.history)?;
+        if validates {
+            crate::curves::write_run(&self.run)?;
+        }
         self.run.log(&line)?;
         let Bars {
             multi,
@@ -475,5 +536,82 @@ impl Training<'_> {
             state,
             peak_rss_mib: peak,
         })
+    }
+}
+
+/// The sequence names of `data`, comma-separated.
+fn names(data: &ronet_data::Dataset) -> String {
+    data.sequences
+        .iter()
+        .map(|s| s.name.as_str())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The model config a warm start trains: the run's, with the checkpoint's input scaling (the
+/// weights were learnt with it). Refuses a checkpoint whose network differs, naming the first key.
+fn init_compatible(
+    ckpt: &Path,
+    theirs: &ronet_model::ModelConfig,
+    ours: &ronet_model::ModelConfig,
+) -> Result<ronet_model::ModelConfig> {
+    let refuse = |key: String, detail: String| TrainError::IncompatibleInit {
+        ckpt: ckpt.into(),
+        key,
+        detail,
+    };
+    match (&theirs.feature_scaling, &ours.feature_scaling) {
+        (Some(_), None) => {
+            return Err(refuse(
+                "feature_scaling".into(),
+                "the checkpoint's inputs are scaled and this run's are not (set training.normalize_features = true)".into(),
+            ));
+        }
+        (None, Some(_)) => {
+            return Err(refuse(
+                "feature_scaling".into(),
+                "this run scales its inputs and the checkpoint's were not (set training.normalize_features = false)".into(),
+            ));
+        }
+        _ => {}
+    }
+    let mut merged = ours.clone();
+    merged.feature_scaling = theirs.feature_scaling.clone();
+    let table = |c: &ronet_model::ModelConfig| -> toml::Value {
+        toml::Value::Table(toml::from_str(&c.to_toml()).expect("a model config parses"))
+    };
+    if let Some((key, a, b)) = first_difference("", &table(theirs), &table(&merged)) {
+        return Err(refuse(key, format!("the checkpoint has {a}, this run {b}")));
+    }
+    Ok(merged)
+}
+
+/// The first key path where two TOML values differ, with both values (`-` for absent).
+fn first_difference(
+    path: &str,
+    a: &toml::Value,
+    b: &toml::Value,
+) -> Option<(String, String, String)> {
+    let join = |k: &str| {
+        if path.is_empty() {
+            k.to_owned()
+        } else {
+            format!("{path}.{k}")
+        }
+    };
+    match (a, b) {
+        (toml::Value::Table(x), toml::Value::Table(y)) => {
+            let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
+            keys.into_iter().find_map(|k| match (x.get(k), y.get(k)) {
+                (Some(u), Some(v)) => first_difference(&join(k), u, v),
+                (u, v) => Some((
+                    join(k),
+                    u.map_or("-".into(), |u| u.to_string()),
+                    v.map_or("-".into(), |v| v.to_string()),
+                )),
+            })
+        }
+        _ if a == b => None,
+        _ => Some((path.to_owned(), a.to_string(), b.to_string())),
     }
 }

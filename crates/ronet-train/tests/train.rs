@@ -76,12 +76,12 @@ fn weights(path: &Path) -> Vec<u32> {
     collect.0
 }
 
-/// metrics.csv without the timing columns (pairs/s, data fraction, seconds).
+/// metrics.csv without the timing columns (pairs/s, data fraction, eval seconds, seconds).
 fn metrics_without_timing(run: &Path) -> Vec<String> {
     std::fs::read_to_string(run.join("metrics.csv"))
         .unwrap()
         .lines()
-        .map(|l| l.split(',').take(10).collect::<Vec<_>>().join(","))
+        .map(|l| l.split(',').take(13).collect::<Vec<_>>().join(","))
         .collect()
 }
 
@@ -99,6 +99,9 @@ fn tiny_run_writes_a_complete_run_directory() {
         "model.bpk",
         "model.toml",
         "metrics.csv",
+        "levels.csv",
+        "curves.svg",
+        "curves.png",
         "train.log",
         "last/model.bpk",
         "last/model.toml",
@@ -109,7 +112,35 @@ fn tiny_run_writes_a_complete_run_directory() {
     }
     let metrics = metrics_without_timing(&run);
     assert_eq!(metrics.len(), 3, "header + one row per epoch: {metrics:?}");
-    assert!(metrics[0].starts_with("epoch,step,loss,loss_t,loss_q,lr,w_t,w_q,val_t_rel"));
+    assert!(metrics[0].starts_with(
+        "epoch,step,pairs,loss,loss_t,loss_q,lr,w_t,w_q,val_t_rel,val_r_rel,fit_t_rel,fit_r_rel"
+    ));
+    // Every epoch validates (tiny: every_epochs = 1): pairs seen grow by the epoch's 4 steps of
+    // `batch_clips` clips, and the fit columns are filled.
+    let pairs_per_epoch = 4 * config.training.batch_clips * config.training.clip_len;
+    for (i, row) in metrics[1..].iter().enumerate() {
+        let cols: Vec<&str> = row.split(',').collect();
+        assert_eq!(cols[2], ((i + 1) * pairs_per_epoch).to_string(), "{row}");
+        assert!(cols[11].parse::<f64>().unwrap().is_finite(), "{row}");
+        assert!(cols[12].parse::<f64>().unwrap().is_finite(), "{row}");
+    }
+    // The classical levels: icp-po2po, kiss, doppler-icp on validation and fit.
+    let levels = std::fs::read_to_string(run.join("levels.csv")).unwrap();
+    for line in [
+        "validation,icp-po2po,",
+        "validation,kiss,",
+        "validation,doppler-icp,",
+        "fit,icp-po2po,",
+    ] {
+        assert!(levels.contains(line), "{line} missing from {levels}");
+    }
+    let curves = ronet_train::curves::read_run(&run, "tiny").unwrap();
+    assert_eq!(curves.curve.validation.len(), 2);
+    assert_eq!(curves.curve.fit.len(), 2);
+    assert_eq!(curves.levels.len(), 6);
+    let overlay = dir.path().join("overlay");
+    ronet_train::curves::write(&overlay, &[curves.clone(), curves]).unwrap();
+    assert!(overlay.with_extension("svg").is_file() && overlay.with_extension("png").is_file());
     let best = outcome.state.best.unwrap();
     assert!(best.t_rel.is_finite() && best.r_rel.is_finite());
     // The best checkpoint loads and is the model the validation row reports.
@@ -140,6 +171,81 @@ fn tiny_run_writes_a_complete_run_directory() {
     )
     .unwrap_err();
     assert!(err.to_string().contains("optimizer.lr"), "{err}");
+}
+
+#[test]
+fn init_from_starts_from_the_checkpoints_weights_and_refuses_another_network() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let first = dir.path().join("first");
+    let (config, path) = tiny(|c| c.training.normalize_features = true);
+    train(&config, &path, &options(&first)).unwrap();
+    let ckpt = first.join("model.bpk");
+
+    // A rate of 1e-30 leaves the weights where they start: they are the checkpoint's, not a fresh
+    // initialisation of this run's seed (which would differ almost everywhere). Only the
+    // BatchNorm running statistics move, with the training batches (under 1 % of the values).
+    let second = dir.path().join("second");
+    let (warm, _) = tiny(|c| {
+        c.seed = 7;
+        c.training.normalize_features = true;
+        c.training.epochs = 1;
+        c.optimizer.lr = 1e-30;
+        c.training.init_from = Some(ckpt.clone());
+        c.training.init_pairs_seen = 1000;
+    });
+    let outcome = train(&warm, &path, &options(&second)).unwrap();
+    let (a, b) = (weights(&ckpt), weights(&second.join("last/model.bpk")));
+    assert_eq!(a.len(), b.len());
+    let far = a
+        .iter()
+        .zip(&b)
+        .filter(|(x, y)| (f32::from_bits(**x) - f32::from_bits(**y)).abs() > 1e-20)
+        .count();
+    assert!(far * 100 < a.len(), "{far} of {} values moved", a.len());
+    // Pairs seen start at init_pairs_seen; the run's config records where it started.
+    let per_step = config.training.batch_clips * config.training.clip_len;
+    assert_eq!(outcome.state.pairs_seen, 1000 + 4 * per_step);
+    let recorded = std::fs::read_to_string(second.join("config.toml")).unwrap();
+    assert!(recorded.contains("init_from") && recorded.contains("init_pairs_seen = 1000"));
+    let log = std::fs::read_to_string(second.join("train.log")).unwrap();
+    assert!(log.contains("weights from"), "{log}");
+    // The checkpoint's input scaling is kept, not recomputed.
+    let theirs = ronet_model::checkpoint::load(&ckpt, &Device::flex()).unwrap();
+    let ours = ronet_model::checkpoint::load(&second.join("model.bpk"), &Device::flex()).unwrap();
+    assert_eq!(theirs.config(), ours.config());
+
+    // Another network, or inputs scaled differently: refused before a run directory exists.
+    for (edit, key) in [
+        (
+            Box::new(|c: &mut TrainConfig| {
+                c.model
+                    .overrides
+                    .insert("norm".into(), toml::Value::String("group".into()));
+            }) as Box<dyn Fn(&mut TrainConfig)>,
+            "norm",
+        ),
+        (
+            Box::new(|c: &mut TrainConfig| c.training.normalize_features = false),
+            "feature_scaling",
+        ),
+    ] {
+        let refused = dir.path().join(format!("refused-{key}"));
+        let (other, _) = tiny(|c| {
+            c.training.normalize_features = true;
+            c.training.init_from = Some(ckpt.clone());
+            edit(c);
+        });
+        let err = train(&other, &path, &options(&refused)).unwrap_err();
+        assert!(
+            matches!(err, TrainError::IncompatibleInit { .. }) && err.to_string().contains(key),
+            "{err}"
+        );
+        assert!(
+            !refused.exists(),
+            "a refused warm start created {refused:?}"
+        );
+    }
 }
 
 #[test]

@@ -1,5 +1,6 @@
-//! `ronet-train --config configs/X.toml [--set KEY=VALUE ...] [--run-dir DIR] [--backend flex|ndarray|wgpu] [--resume]`
-//! and `ronet-train --config FILE --summary [--json]`.
+//! `ronet-train --config configs/X.toml [--set KEY=VALUE ...] [--run-dir DIR] [--backend flex|ndarray|wgpu]
+//! [--init-from CKPT] [--resume]`, `ronet-train --config FILE --summary [--json]` and
+//! `ronet-train curves RUN [RUN ...] --out STEM`.
 
 use std::io::IsTerminal as _;
 use std::path::PathBuf;
@@ -18,12 +19,21 @@ static ALLOCATOR: ronet_model::alloc::Allocator = ronet_model::alloc::Allocator;
 #[command(
     name = "ronet-train",
     version,
-    about = "Train CAO-RONet from an experiment config"
+    about = "Train CAO-RONet from an experiment config",
+    args_conflicts_with_subcommands = true,
+    subcommand_negates_reqs = true
 )]
 struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
     /// The experiment config (configs/*.toml).
-    #[arg(long)]
-    config: PathBuf,
+    #[arg(long, required = true)]
+    config: Option<PathBuf>,
+    /// Start from this checkpoint's weights (e.g. models/ronet-small-synth/model.bpk) with a fresh
+    /// optimizer and schedule; the same as `--set training.init_from=CKPT`. Its network must be the
+    /// run's; its input scaling is kept. `--set training.init_pairs_seen=N` starts the curves at N.
+    #[arg(long, value_name = "CKPT", conflicts_with = "resume")]
+    init_from: Option<PathBuf>,
     /// Change one key of the config, e.g. `--set optimizer.schedule=cosine` or
     /// `--set model.overrides.norm=group` (repeatable; the value in TOML syntax, a bare word is a
     /// string). The run's config.toml records the result; --resume needs the same changes.
@@ -51,6 +61,47 @@ struct Cli {
     stop_after_steps: Option<usize>,
 }
 
+#[derive(clap::Subcommand, Debug)]
+enum Command {
+    /// Overlay the learning curves of runs (their metrics.csv and levels.csv) into STEM.svg and
+    /// STEM.png.
+    Curves {
+        /// Run directories.
+        #[arg(required = true)]
+        runs: Vec<PathBuf>,
+        /// Output path without extension: writes STEM.svg and STEM.png.
+        #[arg(long)]
+        out: PathBuf,
+        /// Replace STEM.svg / STEM.png when they exist.
+        #[arg(long)]
+        force: bool,
+    },
+}
+
+fn curves(runs: &[PathBuf], out: &std::path::Path, force: bool) -> anyhow::Result<()> {
+    let targets = [out.with_extension("svg"), out.with_extension("png")];
+    if !force && let Some(existing) = targets.iter().find(|p| p.exists()) {
+        anyhow::bail!(
+            "{} exists; choose another --out or pass --force to replace it",
+            existing.display()
+        );
+    }
+    let read: Vec<_> = runs
+        .iter()
+        .map(|dir| {
+            let label = dir
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_else(|| dir.display().to_string());
+            ronet_train::curves::read_run(dir, &label)
+        })
+        .collect::<Result<_, _>>()?;
+    for path in ronet_train::curves::write(out, &read)? {
+        print_stdout(&format!("wrote {}\n", path.display()))?;
+    }
+    Ok(())
+}
+
 fn summary_json(summary: &Summary) -> serde_json::Value {
     serde_json::json!({
         "preset": summary.preset,
@@ -67,9 +118,18 @@ fn summary_json(summary: &Summary) -> serde_json::Value {
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
-    let config = TrainConfig::read_with(&cli.config, &cli.set)?;
+    if let Some(Command::Curves { runs, out, force }) = &cli.command {
+        return curves(runs, out, *force);
+    }
+    let config_path = cli.config.clone().expect("clap requires --config");
+    let mut set = cli.set.clone();
+    if let Some(ckpt) = &cli.init_from {
+        let text = toml::Value::String(ckpt.display().to_string()).to_string();
+        set.push(format!("training.init_from={text}"));
+    }
+    let config = TrainConfig::read_with(&config_path, &set)?;
     if cli.summary {
-        let model = config.model_config(&cli.config)?.init(&Device::flex());
+        let model = config.model_config(&config_path)?.init(&Device::flex());
         let summary = Summary::of(&model);
         if cli.json {
             print_stdout(&format!(
@@ -82,8 +142,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         return Ok(());
     }
     let run_dir = cli.run_dir.clone().unwrap_or_else(|| {
-        let stem = cli
-            .config
+        let stem = config_path
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_else(|| "run".into());
@@ -97,7 +156,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         progress: std::io::stderr().is_terminal(),
         stop_after_steps: cli.stop_after_steps,
     };
-    let outcome = train(&config, &cli.config, &options)?;
+    let outcome = train(&config, &config_path, &options)?;
     if let Some(best) = &outcome.state.best {
         print_stdout(&format!(
             "best checkpoint: {} (epoch {}, validation t_rel {:.4} m/m, r_rel {:.4} deg/m)\n",
