@@ -144,6 +144,19 @@ fn import_then_forward_from_the_command_line() {
     let (ok, text) = run(&import);
     assert!(!ok && text.contains("not replacing"), "{text}");
     assert_eq!(std::fs::read(model.join("model.bpk")).unwrap(), written);
+    // Nor a model.toml that someone else wrote, alone in the folder.
+    let foreign = dir.path().join("foreign");
+    std::fs::create_dir(&foreign).unwrap();
+    std::fs::write(foreign.join("model.toml"), "# my notes\n").unwrap();
+    let mut into_foreign = import;
+    into_foreign[4] = foreign.as_os_str();
+    let (ok, text) = run(&into_foreign);
+    assert!(!ok && text.contains("model.toml exists"), "{text}");
+    assert_eq!(
+        std::fs::read_to_string(foreign.join("model.toml")).unwrap(),
+        "# my notes\n"
+    );
+    assert!(!foreign.join("model.bpk").exists());
 
     let inputs = weights.parent().unwrap();
     let out = dir.path().join("out");

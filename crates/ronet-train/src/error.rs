@@ -28,6 +28,11 @@ pub enum TrainError {
     RunExists { run_dir: PathBuf, epoch: usize },
 
     #[error(
+        "{run_dir} holds a run's files ({files}) but no resumable checkpoint (last/state.toml); pass --overwrite to replace them, or choose another --run-dir"
+    )]
+    RunWithoutCheckpoint { run_dir: PathBuf, files: String },
+
+    #[error(
         "{run_dir} is in use by another ronet-train (run.lock holds process {holder}); wait for it, or choose another --run-dir"
     )]
     RunLocked { run_dir: PathBuf, holder: String },

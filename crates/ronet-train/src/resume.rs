@@ -19,6 +19,8 @@ pub(crate) fn open_run(
 ) -> Result<(RunDir, Option<RunLock>, TrainState, Option<PathBuf>)> {
     let run = RunDir::new(&options.run_dir);
     // Held until the run ends: a second ronet-train into this directory is refused meanwhile.
+    // A folder that is not a run directory is never written into (nor locked).
+    run.check_is_run()?;
     let lock = if run.path.is_dir() {
         Some(run.lock()?)
     } else {
@@ -55,7 +57,18 @@ pub(crate) fn open_run(
                 epoch: state.epoch,
             });
         }
-        (false, None) => (TrainState::default(), None),
+        (false, None) => {
+            // A run's files without a resumable checkpoint (a run killed in its first epoch, or a
+            // `last/` deleted by hand) still hold a best model: never replaced without --overwrite.
+            let files = run.run_files()?;
+            if !files.is_empty() {
+                return Err(TrainError::RunWithoutCheckpoint {
+                    run_dir: run.path.clone(),
+                    files: files.join(", "),
+                });
+            }
+            (TrainState::default(), None)
+        }
     };
     Ok((run, lock, state, resume_from))
 }

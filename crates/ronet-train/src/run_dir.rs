@@ -18,7 +18,7 @@ use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 use burn::optim::ModuleOptimizer;
-use ronet_data::output::{OutputKind, StagedDir, write_atomic};
+use ronet_data::output::{MARKER, OutputKind, StagedDir, check_replaceable, write_atomic};
 
 use ronet_model::{CaoRonet, checkpoint};
 use serde::{Deserialize, Serialize};
@@ -39,6 +39,41 @@ const LAST_CHECKPOINT: OutputKind = OutputKind {
         STATE_FILE,
     ],
 };
+
+/// Everything ronet-train writes into a run directory (and `eval/`, the quickstart's report).
+const RUN_ENTRIES: &[&str] = &[
+    ronet_data::experiment::RUN_CONFIG_FILE,
+    checkpoint::WEIGHTS_FILE,
+    "model.toml",
+    "last",
+    ".last.old",
+    ".last.partial",
+    "metrics.csv",
+    "levels.csv",
+    "curves.svg",
+    "curves.png",
+    "train.log",
+    "run.lock",
+    "eval",
+];
+
+/// A run directory: marked when created; an unmarked one holding only run entries is an earlier
+/// ronet-train's.
+pub const RUN_DIR: OutputKind = OutputKind {
+    name: "ronet-train run",
+    unmarked_entries: RUN_ENTRIES,
+};
+
+/// Whether `name` is something ronet-train writes into a run directory: an entry, the marker, or a
+/// temporary file of an atomic write (`.<entry>.tmp-<pid>`).
+fn is_run_entry(name: &str) -> bool {
+    RUN_ENTRIES.contains(&name)
+        || name == MARKER
+        || name.strip_prefix('.').is_some_and(|rest| {
+            rest.split_once(".tmp-")
+                .is_some_and(|(entry, _)| RUN_ENTRIES.contains(&entry))
+        })
+}
 
 /// A held run directory lock; dropping it removes `run.lock`.
 #[derive(Debug)]
@@ -261,9 +296,50 @@ impl RunDir {
         })
     }
 
+    /// Creates the folder (if needed) and marks it as a run directory.
     pub fn create(&self) -> Result<()> {
         std::fs::create_dir_all(&self.path)
-            .map_err(|error| TrainError::io(self.path.clone(), error))
+            .map_err(|error| TrainError::io(self.path.clone(), error))?;
+        let marker = self.path.join(MARKER);
+        if !marker.is_file() {
+            let text = format!(
+                "{}\nWritten by ronet-train, which replaces what it wrote here only with --overwrite.\n",
+                RUN_DIR.name
+            );
+            write_atomic(&marker, text.as_bytes())?;
+        }
+        Ok(())
+    }
+
+    /// Refuses a folder that is not a run directory: one that holds something and is neither
+    /// marked as a run nor holding only what a run writes.
+    pub fn check_is_run(&self) -> Result<()> {
+        Ok(check_replaceable(&self.path, RUN_DIR)?)
+    }
+
+    /// The entries of the folder, by name (none when it does not exist).
+    fn entries(&self) -> Result<Vec<String>> {
+        let io = |error| TrainError::io(self.path.clone(), error);
+        match std::fs::read_dir(&self.path) {
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(Vec::new()),
+            Err(e) => Err(io(e)),
+            Ok(dir) => dir
+                .map(|e| {
+                    e.map(|e| e.file_name().to_string_lossy().into_owned())
+                        .map_err(io)
+                })
+                .collect(),
+        }
+    }
+
+    /// What a run wrote here besides its lock and marker (a run's files without a resumable
+    /// checkpoint still hold a best model and its config).
+    pub fn run_files(&self) -> Result<Vec<String>> {
+        Ok(self
+            .entries()?
+            .into_iter()
+            .filter(|n| is_run_entry(n) && n != "run.lock" && n != MARKER)
+            .collect())
     }
 
     /// The folder holding the latest complete `last/` checkpoint, if any.
@@ -350,24 +426,28 @@ impl RunDir {
         Ok(write_atomic(&self.config(), text.as_bytes())?)
     }
 
-    /// `--overwrite`: empties a run directory (one with a `config.toml`; anything else is refused)
-    /// except the lock this process holds.
+    /// `--overwrite`: removes what ronet-train wrote here (not the lock this process holds, not the
+    /// marker). A folder that is not a run directory, or a run directory holding anything else (a
+    /// file of the user's), is refused before anything is removed, naming what is in the way.
     pub fn clear(&self) -> Result<()> {
-        if !self.config().is_file() {
+        self.check_is_run()?;
+        let foreign: Vec<String> = self
+            .entries()?
+            .into_iter()
+            .filter(|n| !is_run_entry(n))
+            .collect();
+        if !foreign.is_empty() {
             return Err(TrainError::Config {
                 path: self.path.clone(),
-                message:
-                    "--overwrite only replaces a run directory (this folder has no config.toml)"
-                        .into(),
+                message: format!(
+                    "--overwrite removes only what ronet-train wrote, and this run directory also holds {}; move them out or choose another --run-dir",
+                    foreign.join(", ")
+                ),
             });
         }
-        let io = |error| TrainError::io(self.path.clone(), error);
-        for entry in std::fs::read_dir(&self.path).map_err(io)? {
-            let path = entry.map_err(io)?.path();
-            if path == self.lock_file() {
-                continue;
-            }
-            let removed = if path.is_dir() {
+        for name in self.run_files()? {
+            let path = self.path.join(&name);
+            let removed = if path.is_dir() && !path.is_symlink() {
                 std::fs::remove_dir_all(&path)
             } else {
                 std::fs::remove_file(&path)

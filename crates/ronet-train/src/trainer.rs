@@ -31,7 +31,7 @@ pub struct TrainOptions {
     pub run_dir: PathBuf,
     pub backend: Backend,
     pub resume: bool,
-    /// Delete an existing run in `run_dir` first (only a folder that holds a run `config.toml`).
+    /// Remove what an earlier run wrote into `run_dir` first ([`RunDir::clear`]).
     pub overwrite: bool,
     /// Draw progress bars on stderr; without them (not a terminal) a progress line is printed
     /// every tenth of an epoch.

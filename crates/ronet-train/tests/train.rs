@@ -150,7 +150,7 @@ fn tiny_run_writes_a_complete_run_directory() {
     let leftovers: Vec<_> = std::fs::read_dir(&run)
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .filter(|n| n.starts_with('.'))
+        .filter(|n| n.starts_with('.') && n != ".ronet-output")
         .collect();
     assert!(leftovers.is_empty(), "{leftovers:?}");
 
@@ -479,4 +479,59 @@ fn two_runs_with_one_seed_are_bitwise_identical() {
     );
     let diff = wa.iter().zip(&wb).filter(|(x, y)| x != y).count();
     assert_eq!(diff, 0, "{diff} of {} weights differ", wa.len());
+}
+
+#[test]
+fn overwrite_removes_only_what_a_run_wrote_and_never_a_foreign_folder() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let (config, path) = tiny(|c| c.training.epochs = 1);
+    let overwrite = |run: &Path| TrainOptions {
+        overwrite: true,
+        ..options(run)
+    };
+    // A folder that is not a run directory: a config.toml beside someone's files (a project
+    // folder, the working directory). Refused, nothing removed.
+    let project = dir.path().join("project");
+    std::fs::create_dir_all(project.join("src")).unwrap();
+    std::fs::write(project.join("config.toml"), "[package]\n").unwrap();
+    std::fs::write(project.join("thesis.tex"), "chapter 1").unwrap();
+    std::fs::write(project.join("src/main.rs"), "fn main() {}").unwrap();
+    let err = train(&config, &path, &overwrite(&project)).unwrap_err();
+    assert!(err.to_string().contains("did not write"), "{err}");
+    for file in ["config.toml", "thesis.tex", "src/main.rs"] {
+        assert!(project.join(file).is_file(), "{file} was removed");
+    }
+    // A run directory with a file of the user's put into it: refused, naming it.
+    let run = dir.path().join("run");
+    train(&config, &path, &options(&run)).unwrap();
+    std::fs::write(run.join("notes.md"), "my notes").unwrap();
+    let before = std::fs::read(run.join("model.bpk")).unwrap();
+    let err = train(&config, &path, &overwrite(&run)).unwrap_err();
+    assert!(err.to_string().contains("notes.md"), "{err}");
+    assert_eq!(std::fs::read(run.join("model.bpk")).unwrap(), before);
+    assert!(run.join("notes.md").is_file());
+    // Without it, --overwrite replaces the run.
+    std::fs::remove_file(run.join("notes.md")).unwrap();
+    train(&config, &path, &overwrite(&run)).unwrap();
+    assert!(run.join(".ronet-output").is_file() && run.join("last/state.toml").is_file());
+}
+
+#[test]
+fn a_run_without_its_resumable_checkpoint_is_not_replaced_silently() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let (config, path) = tiny(|c| c.training.epochs = 1);
+    train(&config, &path, &options(&run)).unwrap();
+    std::fs::remove_dir_all(run.join("last")).unwrap();
+    let before = std::fs::read(run.join("model.bpk")).unwrap();
+    let err = train(&config, &path, &options(&run)).unwrap_err();
+    assert!(
+        matches!(err, TrainError::RunWithoutCheckpoint { .. })
+            && err.to_string().contains("model.bpk")
+            && err.to_string().contains("--overwrite"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(run.join("model.bpk")).unwrap(), before);
 }

@@ -105,8 +105,14 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Import { pytorch, out } => {
             let model = import::import_pytorch(&pytorch, &Device::flex())?;
             let weights = out.join(checkpoint::WEIGHTS_FILE);
-            if weights.exists() {
-                anyhow::bail!("{} exists; not replacing it", weights.display());
+            // An import never replaces a file: neither a checkpoint nor a model.toml of anyone's.
+            for file in [weights.clone(), checkpoint::config_path(&weights)] {
+                if std::fs::symlink_metadata(&file).is_ok() {
+                    anyhow::bail!(
+                        "{} exists; not replacing it (choose another --out)",
+                        file.display()
+                    );
+                }
             }
             std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
             checkpoint::save(&model, &weights)?;

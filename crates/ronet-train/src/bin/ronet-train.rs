@@ -47,7 +47,8 @@ struct Cli {
     /// Continue the run in --run-dir from its last checkpoint.
     #[arg(long, conflicts_with = "overwrite")]
     resume: bool,
-    /// Replace an existing run in --run-dir (a folder holding a run's config.toml).
+    /// Replace the run in --run-dir: removes what ronet-train wrote there; a folder that is not a
+    /// run directory, or one holding files of anyone else's, is refused with them named.
     #[arg(long)]
     overwrite: bool,
     /// Print the model summary (parameters per module, GFLOP per frame pair) and exit.
