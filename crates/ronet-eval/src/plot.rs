@@ -393,13 +393,26 @@ impl CurveFigure {
         let (x0, x1) = min_max(&xs, 100.0, 1e5);
         let (y0, y1) = min_max(&ys, 0.01, 1.0);
         let x_range = (x0 / 1.3)..(x1.max(x0 * 2.0) * 1.3);
-        let y_range = (y0 / 1.5)..(y1 * 1.5);
+        let y_range = (y0 / 1.3)..(y1 * 1.5);
+        // Labels at 1, 2 and 5 of each decade (plotters' own skip the decade below the first
+        // power of ten in range).
+        let ticks = |r: &std::ops::Range<f64>| -> Vec<f64> {
+            let first = r.start.log10().floor() as i32;
+            let last = r.end.log10().ceil() as i32;
+            (first..=last)
+                .flat_map(|e| [1.0, 2.0, 5.0].map(|m| m * 10f64.powi(e)))
+                .filter(|v| r.contains(v))
+                .collect()
+        };
         let mut chart = ChartBuilder::on(area)
             .caption(title, (FONT, 22))
             .margin(15)
             .x_label_area_size(45)
             .y_label_area_size(75)
-            .build_cartesian_2d(x_range.clone().log_scale(), y_range.log_scale())
+            .build_cartesian_2d(
+                x_range.clone().log_scale().with_key_points(ticks(&x_range)),
+                y_range.clone().log_scale().with_key_points(ticks(&y_range)),
+            )
             .map_err(text)?;
         chart
             .configure_mesh()
@@ -408,7 +421,6 @@ impl CurveFigure {
             .x_label_formatter(&|x| format!("{x:.0}"))
             .y_label_formatter(&|y| format!("{y:.3}"))
             .light_line_style(WHITE)
-            .y_labels(12)
             .label_style((FONT, 15))
             .draw()
             .map_err(text)?;
