@@ -8,9 +8,9 @@ use rayon::prelude::*;
 use ronet_data::samples::{ClipRef, clip_refs, clip_rotation_deg};
 use ronet_data::sequence::is_part_of;
 use ronet_data::{Dataset, Field, Sequence, SplitSelection, load_sequences};
-use ronet_eval::Protocol;
 use ronet_eval::baselines::run::evaluate_methods;
 use ronet_eval::baselines::{BaselineConfig, Method};
+use ronet_eval::{EvalOptions, Protocol, SequenceInput, evaluate};
 use ronet_model::ModelConfig;
 use ronet_model::config::FeatureScaling;
 
@@ -62,6 +62,28 @@ pub(crate) fn setup(config: &TrainConfig, config_path: &Path) -> Result<Setup> {
             .collect()
     });
     let fit = fit_sequences(&train, config.validation.fit.as_deref(), &config.data.root)?;
+    let protocol = Protocol::preset(config.validation.protocol);
+    // Checked now, not after the first epoch: the metric needs segments of its shortest length.
+    for (key, sequences) in [("data.validation", &validation), ("validation.fit", &fit)] {
+        if !sequences.is_empty() && !has_segments(sequences, &protocol)? {
+            return Err(TrainError::Config {
+                path: config_path.into(),
+                message: format!(
+                    "{key}: {} shorter than the protocol's shortest segment ({} m), so the metric has nothing to score; choose longer sequences",
+                    sequences
+                        .iter()
+                        .map(|s| s.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                    protocol
+                        .segment_lengths_m
+                        .iter()
+                        .copied()
+                        .fold(f64::INFINITY, f64::min)
+                ),
+            });
+        }
+    }
     let train = Dataset::new(train, preprocess.clone())?;
     if config.training.normalize_features {
         model_config.feature_scaling = Some(feature_scaling(&train, config)?);
@@ -73,9 +95,23 @@ pub(crate) fn setup(config: &TrainConfig, config_path: &Path) -> Result<Setup> {
         validation: Dataset::new(validation, preprocess.clone())?,
         fit: Dataset::new(fit, preprocess)?,
         clips,
-        protocol: Protocol::preset(config.validation.protocol),
+        protocol,
         cuts,
     })
+}
+
+/// Whether the protocol finds a segment in `sequences` (their ground truth scored against itself).
+fn has_segments(sequences: &[Sequence], protocol: &Protocol) -> Result<bool> {
+    let inputs: Vec<SequenceInput<'_>> = sequences
+        .iter()
+        .map(|s| SequenceInput {
+            name: &s.name,
+            gt: &s.poses,
+            est: &s.poses,
+        })
+        .collect();
+    let report = evaluate(&inputs, protocol, &EvalOptions::default())?;
+    Ok(report.mean.t_rel.is_some())
 }
 
 /// `validation.fit`: the named training sequences (every part of one split at a gap counts), or the

@@ -535,3 +535,24 @@ fn a_run_without_its_resumable_checkpoint_is_not_replaced_silently() {
     );
     assert_eq!(std::fs::read(run.join("model.bpk")).unwrap(), before);
 }
+
+#[test]
+fn a_validation_sequence_too_short_for_the_metric_is_refused_before_training() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    // 12 frames: a few metres, under the vod protocol's shortest segment (20 m).
+    let root = dir.path().join("short");
+    generate(&root, &SynthOptions::vod_like(5, 12, 3), false).unwrap();
+    let (config, path) = tiny(|c| c.data.root = root.clone());
+    let run = dir.path().join("run");
+    let err = train(&config, &path, &options(&run)).unwrap_err();
+    let text = err.to_string();
+    assert!(
+        matches!(err, TrainError::Config { .. })
+            && text.contains("data.validation")
+            && text.contains("synth_03")
+            && text.contains("20 m"),
+        "{text}"
+    );
+    assert!(!run.exists(), "the run started: {run:?}");
+}
