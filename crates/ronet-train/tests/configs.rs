@@ -80,7 +80,13 @@ fn shipped_experiments_are_what_they_say() {
     assert_eq!(vod.optimizer.lr_decay, 0.9);
     let synth = TrainConfig::read(&root.join("synth.toml")).unwrap();
     assert_eq!(synth.model.preset, "small");
-    assert!(synth.training.max_minutes <= 120.0);
+    // The shipped model's run: 100,000 training pairs, not bounded by time.
+    let t = &synth.training;
+    assert_eq!(
+        t.epochs * t.max_steps_per_epoch * t.batch_clips * t.clip_len,
+        100_000
+    );
+    assert_eq!(t.max_minutes, 0.0);
     let real = TrainConfig::read(&root.join("vod-real-xyz.toml")).unwrap();
     let model = real.model_config(&root.join("vod-real-xyz.toml")).unwrap();
     assert!(model.features.is_empty(), "the real clips are xyz only");
