@@ -13,6 +13,37 @@ pub fn merge(base: &mut toml::Table, over: &toml::Table) {
     }
 }
 
+/// The first key path (`a.b.c`, keys in sorted order) where two tables differ, with the value on
+/// each side (`-` where the key is absent).
+pub fn first_difference(a: &toml::Table, b: &toml::Table) -> Option<(String, String, String)> {
+    difference_under("", a, b)
+}
+
+fn difference_under(
+    path: &str,
+    a: &toml::Table,
+    b: &toml::Table,
+) -> Option<(String, String, String)> {
+    let keys: std::collections::BTreeSet<&String> = a.keys().chain(b.keys()).collect();
+    keys.into_iter().find_map(|k| {
+        let key = if path.is_empty() {
+            k.to_owned()
+        } else {
+            format!("{path}.{k}")
+        };
+        match (a.get(k), b.get(k)) {
+            (Some(toml::Value::Table(x)), Some(toml::Value::Table(y))) => {
+                difference_under(&key, x, y)
+            }
+            (Some(x), Some(y)) if x == y => None,
+            (x, y) => {
+                let shown = |v: Option<&toml::Value>| v.map_or("-".into(), |v| v.to_string());
+                Some((key, shown(x), shown(y)))
+            }
+        }
+    })
+}
+
 #[cfg(test)]
 mod tests {
     #[test]

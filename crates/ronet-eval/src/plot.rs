@@ -54,6 +54,16 @@ fn text<E: std::fmt::Display>(e: E) -> String {
     e.to_string()
 }
 
+/// A white figure split into a left and a right panel (translation, rotation).
+type Panels<DB> = (DrawingArea<DB, Shift>, DrawingArea<DB, Shift>);
+
+fn two_panels<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+) -> std::result::Result<Panels<DB>, String> {
+    root.fill(&WHITE).map_err(text)?;
+    Ok(root.split_horizontally(root.dim_in_pixel().0 / 2))
+}
+
 /// The series labels of a chart in a framed, nearly opaque box.
 fn legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>(
     chart: &mut ChartContext<'a, DB, CT>,
@@ -301,8 +311,7 @@ impl Figure for ErrorFigure {
         &self,
         root: &DrawingArea<DB, Shift>,
     ) -> std::result::Result<(), String> {
-        root.fill(&WHITE).map_err(text)?;
-        let (left, right) = root.split_horizontally(root.dim_in_pixel().0 / 2);
+        let (left, right) = two_panels(root)?;
         self.panel(&left, "translation error", "t_rel (m/m)", |l| l.t_rel)?;
         self.panel(&right, "rotation error", "r_rel (deg/m)", |l| l.r_rel)
     }
@@ -496,8 +505,7 @@ impl Figure for CurveFigure {
         &self,
         root: &DrawingArea<DB, Shift>,
     ) -> std::result::Result<(), String> {
-        root.fill(&WHITE).map_err(text)?;
-        let (left, right) = root.split_horizontally(root.dim_in_pixel().0 / 2);
+        let (left, right) = two_panels(root)?;
         self.panel(
             &left,
             "translation drift",

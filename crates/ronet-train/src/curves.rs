@@ -51,9 +51,14 @@ fn number(row: &HashMap<String, String>, key: &str, path: &Path) -> Result<Optio
     }
 }
 
-/// Reads `metrics.csv` and `levels.csv` (optional) of the run in `dir`, labelled `label`.
-pub fn read_run(dir: &Path, label: &str) -> Result<RunCurves> {
+/// Reads `metrics.csv` and `levels.csv` (optional) of the run in `dir`, labelled with the
+/// folder's name.
+pub fn read_run(dir: &Path) -> Result<RunCurves> {
     let run = RunDir::new(dir);
+    let label = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| dir.display().to_string());
     let metrics = run.metrics();
     let rows = read_csv(&metrics)?;
     if rows.first().is_some_and(|r| !r.contains_key("pairs")) {
@@ -63,7 +68,7 @@ pub fn read_run(dir: &Path, label: &str) -> Result<RunCurves> {
         });
     }
     let mut curve = Curve {
-        label: label.to_owned(),
+        label,
         ..Curve::default()
     };
     for row in &rows {
@@ -115,12 +120,6 @@ pub fn write(stem: &Path, runs: &[RunCurves]) -> Result<Vec<PathBuf>> {
 
 /// The run's own `curves.svg` / `.png` from its files.
 pub fn write_run(run: &RunDir) -> Result<()> {
-    let label = run
-        .path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "run".into());
-    let curves = read_run(&run.path, &label)?;
-    write(&run.curves(), &[curves])?;
+    write(&run.curves(), &[read_run(&run.path)?])?;
     Ok(())
 }

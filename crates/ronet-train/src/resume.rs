@@ -73,29 +73,10 @@ pub(crate) fn open_run(
     Ok((run, lock, state, resume_from))
 }
 
-/// The first top-level key (or `section.key`) where two configs differ.
+/// The first key path where two configs differ.
 fn first_difference(a: &TrainConfig, b: &TrainConfig) -> Option<String> {
-    let (a, b): (toml::Table, toml::Table) = (
-        toml::from_str(&a.to_toml()).expect("parses"),
-        toml::from_str(&b.to_toml()).expect("parses"),
-    );
-    for (section, value) in &a {
-        match (value, b.get(section)) {
-            (toml::Value::Table(x), Some(toml::Value::Table(y))) => {
-                for (key, v) in x {
-                    if y.get(key) != Some(v) {
-                        return Some(format!("{section}.{key}"));
-                    }
-                }
-                if let Some(key) = y.keys().find(|k| !x.contains_key(*k)) {
-                    return Some(format!("{section}.{key}"));
-                }
-            }
-            (v, other) if other != Some(v) => return Some(section.clone()),
-            _ => {}
-        }
-    }
-    b.keys().find(|k| !a.contains_key(*k)).cloned()
+    let table = |c: &TrainConfig| -> toml::Table { toml::from_str(&c.to_toml()).expect("parses") };
+    ronet_data::toml_merge::first_difference(&table(a), &table(b)).map(|(key, ..)| key)
 }
 
 /// Keys a resumed run may change: how long to train.

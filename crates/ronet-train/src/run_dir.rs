@@ -75,6 +75,16 @@ fn is_run_entry(name: &str) -> bool {
         })
 }
 
+/// A CSV file of a header and rows, written atomically.
+fn write_csv(path: &Path, header: &str, rows: impl Iterator<Item = String>) -> Result<()> {
+    let mut text = format!("{header}\n");
+    for row in rows {
+        text.push_str(&row);
+        text.push('\n');
+    }
+    Ok(write_atomic(path, text.as_bytes())?)
+}
+
 /// A held run directory lock; dropping it removes `run.lock`.
 #[derive(Debug)]
 pub struct RunLock {
@@ -462,23 +472,20 @@ impl RunDir {
     }
 
     pub fn write_metrics(&self, rows: &[EpochRow]) -> Result<()> {
-        let mut text = String::from(EpochRow::CSV_HEADER);
-        text.push('\n');
-        for row in rows {
-            text.push_str(&row.csv());
-            text.push('\n');
-        }
-        Ok(write_atomic(&self.metrics(), text.as_bytes())?)
+        write_csv(
+            &self.metrics(),
+            EpochRow::CSV_HEADER,
+            rows.iter().map(EpochRow::csv),
+        )
     }
 
     pub fn write_levels(&self, levels: &[crate::setup::Level]) -> Result<()> {
-        let mut text = String::from(crate::setup::Level::CSV_HEADER);
-        text.push('\n');
-        for level in levels {
-            text.push_str(&level.csv());
-            text.push('\n');
-        }
-        Ok(write_atomic(&self.levels(), text.as_bytes())?)
+        use crate::setup::Level;
+        write_csv(
+            &self.levels(),
+            Level::CSV_HEADER,
+            levels.iter().map(Level::csv),
+        )
     }
 
     /// Appends one line to `train.log`.

@@ -14,6 +14,7 @@ use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::prelude::Device;
 use rayon::prelude::*;
 use ronet_data::samples::{ClipSample, clip_rng, epoch_order, weighted_epoch_order};
+use ronet_data::toml_merge::first_difference;
 use ronet_eval::learned::evaluate_odometer;
 use ronet_model::loss::PoseTargets;
 use ronet_model::{Backend, CaoRonet, Odometer, PairBatch};
@@ -577,41 +578,11 @@ fn init_compatible(
     }
     let mut merged = ours.clone();
     merged.feature_scaling = theirs.feature_scaling.clone();
-    let table = |c: &ronet_model::ModelConfig| -> toml::Value {
-        toml::Value::Table(toml::from_str(&c.to_toml()).expect("a model config parses"))
+    let table = |c: &ronet_model::ModelConfig| -> toml::Table {
+        toml::from_str(&c.to_toml()).expect("a model config parses")
     };
-    if let Some((key, a, b)) = first_difference("", &table(theirs), &table(&merged)) {
+    if let Some((key, a, b)) = first_difference(&table(theirs), &table(&merged)) {
         return Err(refuse(key, format!("the checkpoint has {a}, this run {b}")));
     }
     Ok(merged)
-}
-
-/// The first key path where two TOML values differ, with both values (`-` for absent).
-fn first_difference(
-    path: &str,
-    a: &toml::Value,
-    b: &toml::Value,
-) -> Option<(String, String, String)> {
-    let join = |k: &str| {
-        if path.is_empty() {
-            k.to_owned()
-        } else {
-            format!("{path}.{k}")
-        }
-    };
-    match (a, b) {
-        (toml::Value::Table(x), toml::Value::Table(y)) => {
-            let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
-            keys.into_iter().find_map(|k| match (x.get(k), y.get(k)) {
-                (Some(u), Some(v)) => first_difference(&join(k), u, v),
-                (u, v) => Some((
-                    join(k),
-                    u.map_or("-".into(), |u| u.to_string()),
-                    v.map_or("-".into(), |v| v.to_string()),
-                )),
-            })
-        }
-        _ if a == b => None,
-        _ => Some((path.to_owned(), a.to_string(), b.to_string())),
-    }
 }

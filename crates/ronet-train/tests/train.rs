@@ -134,7 +134,7 @@ fn tiny_run_writes_a_complete_run_directory() {
     ] {
         assert!(levels.contains(line), "{line} missing from {levels}");
     }
-    let curves = ronet_train::curves::read_run(&run, "tiny").unwrap();
+    let curves = ronet_train::curves::read_run(&run).unwrap();
     assert_eq!(curves.curve.validation.len(), 2);
     assert_eq!(curves.curve.fit.len(), 2);
     assert_eq!(curves.levels.len(), 6);

@@ -89,13 +89,7 @@ fn curves(runs: &[PathBuf], out: &std::path::Path, force: bool) -> anyhow::Resul
     }
     let read: Vec<_> = runs
         .iter()
-        .map(|dir| {
-            let label = dir
-                .file_name()
-                .map(|n| n.to_string_lossy().into_owned())
-                .unwrap_or_else(|| dir.display().to_string());
-            ronet_train::curves::read_run(dir, &label)
-        })
+        .map(|dir| ronet_train::curves::read_run(dir))
         .collect::<Result<_, _>>()?;
     for path in ronet_train::curves::write(out, &read)? {
         print_stdout(&format!("wrote {}\n", path.display()))?;
