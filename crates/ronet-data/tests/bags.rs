@@ -579,3 +579,163 @@ fn a_corrupt_message_is_named() {
         "the staging folder is removed"
     );
 }
+
+/// The MCAP records after the magic: (offset, opcode, length) up to the first chunk's end.
+fn mcap_records(bytes: &[u8]) -> Vec<(usize, u8, u64)> {
+    let mut out = Vec::new();
+    let mut at = 8;
+    while at + 9 <= bytes.len() {
+        let len = u64::from_le_bytes(bytes[at + 1..at + 9].try_into().unwrap());
+        out.push((at, bytes[at], len));
+        if bytes[at] == 0x06 {
+            break;
+        }
+        at += 9 + len as usize;
+    }
+    out
+}
+
+/// An MCAP drive that converts, its bytes, and the options converting it.
+fn mcap_drive(dir: &Path) -> (Vec<u8>, BagOptions) {
+    let whole = dir.join("whole.mcap");
+    drive_bag(
+        &whole,
+        BagFormat::Mcap,
+        10,
+        &(0..10).collect::<Vec<_>>(),
+        false,
+    );
+    let options = BagOptions {
+        gt_topic: Some("/odom".into()),
+        ..Default::default()
+    };
+    convert(&whole, &options, &dir.join("whole")).unwrap();
+    (std::fs::read(&whole).unwrap(), options)
+}
+
+/// A record length of 2^62 in an MCAP file (in the header record or a chunk) is refused, naming
+/// the file, before anything is allocated (the process aborted allocating 4.6e18 bytes).
+#[test]
+fn mcap_lengths_beyond_the_file_are_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (bytes, options) = mcap_drive(tmp.path());
+    let records = mcap_records(&bytes);
+    let chunk = records.iter().find(|r| r.1 == 0x06).expect("a chunk").0;
+    for (name, at) in [("header", records[0].0), ("chunk", chunk)] {
+        let mut damaged = bytes.clone();
+        damaged[at + 1..at + 9].copy_from_slice(&(1u64 << 62).to_le_bytes());
+        let path = tmp.path().join(format!("long-{name}.mcap"));
+        std::fs::write(&path, &damaged).unwrap();
+        let out = tmp.path().join(format!("out-long-{name}"));
+        let err = convert(&path, &options, &out).unwrap_err().to_string();
+        assert!(
+            err.contains(&format!("long-{name}.mcap")) && err.contains("exceeds limit"),
+            "{name}: {err}"
+        );
+        assert!(!out.exists());
+    }
+}
+
+/// An MCAP chunk whose bytes were changed under its CRC (the first scan's first x moved by 8 m) is
+/// refused by convert and inspect before any of its scans is converted.
+#[test]
+fn a_changed_mcap_chunk_fails_its_crc() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (bytes, options) = mcap_drive(tmp.path());
+    let x = scan_points(0)[0][0];
+    let mut points = le_bytes(&scan_points(0));
+    let at = bytes
+        .windows(points.len())
+        .position(|w| w == points.as_slice())
+        .expect("scan 0 stored uncompressed");
+    points[..4].copy_from_slice(&(x + 8.0).to_le_bytes());
+    let mut damaged = bytes.clone();
+    damaged[at..at + points.len()].copy_from_slice(&points);
+    let path = tmp.path().join("bad-crc.mcap");
+    std::fs::write(&path, &damaged).unwrap();
+    let out = tmp.path().join("out-bad-crc");
+    let err = convert(&path, &options, &out).unwrap_err().to_string();
+    assert!(
+        err.contains("bad-crc.mcap") && err.contains("CRC failed"),
+        "{err}"
+    );
+    assert!(!out.exists());
+    let err = inspect(&path).unwrap_err().to_string();
+    assert!(err.contains("CRC failed"), "{err}");
+}
+
+/// A PointCloud2 of width 0 and four billion rows is an empty scan, read at once (visiting every
+/// row took seconds per message: a bag of them would not finish).
+#[test]
+fn an_empty_cloud_of_billions_of_rows_is_read_at_once() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("tall.bag");
+    let mut bag = TestBag::new(
+        &path,
+        BagFormat::Ros1,
+        &[
+            ("/radar", "sensor_msgs/PointCloud2"),
+            ("/odom", "nav_msgs/Odometry"),
+        ],
+    );
+    let enc = bag.encoding();
+    let fields: Vec<PointFieldMsg> = ["x", "y", "z"]
+        .iter()
+        .enumerate()
+        .map(|(i, n)| PointFieldMsg {
+            name: (*n).into(),
+            offset: 4 * i as u32,
+            datatype: pointcloud2::FLOAT32,
+            count: 1,
+        })
+        .collect();
+    for k in 0..200i64 {
+        let msg = encode::point_cloud2(
+            enc,
+            &PointCloud2Msg {
+                header: Header {
+                    stamp_ns: k * SEC / 10,
+                    frame_id: "radar".into(),
+                },
+                height: 4_000_000_000,
+                width: 0,
+                fields: fields.clone(),
+                is_bigendian: false,
+                point_step: 12,
+                row_step: 0,
+                data: &[],
+                is_dense: true,
+            },
+        );
+        bag.put(0, k * SEC / 10, &msg);
+    }
+    bag.finish();
+    let report = inspect(&path).unwrap().to_text();
+    assert!(report.contains("/radar"), "{report}");
+    let out = tmp.path().join("out");
+    let converted = convert(&path, &BagOptions::default(), &out).unwrap();
+    assert_eq!(converted.frames, 200);
+    let seq = RadarSequenceDir::open(&out).unwrap();
+    assert!((0..200).all(|k| std::fs::read(seq.frame_path(k)).unwrap().is_empty()));
+}
+
+/// A bag path that cannot be read is named with the reason, by convert as by inspect.
+#[test]
+fn a_missing_bag_is_named_as_missing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let nope = tmp.path().join("nope.bag");
+    let options = BagOptions::default();
+    for err in [
+        convert(&nope, &options, &tmp.path().join("out"))
+            .unwrap_err()
+            .to_string(),
+        inspect(&nope).unwrap_err().to_string(),
+    ] {
+        assert!(
+            err.contains("nope.bag") && err.contains("No such file") && !err.contains("MCAP"),
+            "{err}"
+        );
+    }
+    let err = inspect(tmp.path()).unwrap_err().to_string();
+    assert!(err.contains("not a ROS 1 bag"), "{err}");
+}

@@ -73,7 +73,7 @@ pub struct BagSummary {
 
 /// Lists the topics of a bag in one pass.
 pub fn inspect(path: &Path) -> Result<BagSummary> {
-    let format = BagFormat::detect(path).ok_or_else(|| reader::not_a_bag(path))?;
+    let format = BagFormat::of(path)?;
     let mut topics: BTreeMap<String, TopicSummary> = BTreeMap::new();
     let truncation = for_each_message(path, |m| {
         let entry = topics

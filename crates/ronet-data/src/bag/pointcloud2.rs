@@ -133,6 +133,8 @@ pub fn decode_cloud(
     fields: &[(Field, &PointFieldMsg)],
 ) -> Result<DecodedCloud, String> {
     let (height, width) = (msg.height as usize, msg.width as usize);
+    // Rows of no points hold nothing to read, however many the header claims.
+    let height = if width == 0 { 0 } else { height };
     let (step, row_step) = (msg.point_step as usize, msg.row_step as usize);
     if width > 0 && row_step < width.saturating_mul(step) {
         return Err(format!(

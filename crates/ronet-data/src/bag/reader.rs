@@ -23,17 +23,27 @@ pub enum BagFormat {
 }
 
 impl BagFormat {
-    /// The format of `path` from its first bytes, `None` for anything else (or a folder).
+    /// The format of `path` from its first bytes, `None` for anything else (a folder, a file that
+    /// cannot be read).
     pub fn detect(path: &Path) -> Option<BagFormat> {
+        BagFormat::of(path).ok()
+    }
+
+    /// The format of the file at `path`; a file that cannot be read is named with the reason (no
+    /// such file, a folder, …), any other file as not a bag.
+    pub fn of(path: &Path) -> Result<BagFormat> {
+        let mut file = std::fs::File::open(path).map_err(|e| DataError::io(path, e))?;
+        if file.metadata().is_ok_and(|m| m.is_dir()) {
+            return Err(not_a_bag(path));
+        }
         let mut head = [0u8; 13];
-        let mut file = std::fs::File::open(path).ok()?;
-        let n = file.read(&mut head).ok()?;
+        let n = file.read(&mut head).map_err(|e| DataError::io(path, e))?;
         if head[..n].starts_with(ROS1_MAGIC) {
-            Some(BagFormat::Ros1)
+            Ok(BagFormat::Ros1)
         } else if head[..n].starts_with(MCAP_MAGIC) {
-            Some(BagFormat::Mcap)
+            Ok(BagFormat::Mcap)
         } else {
-            None
+            Err(not_a_bag(path))
         }
     }
 
@@ -73,10 +83,9 @@ pub fn for_each_message(
     path: &Path,
     visit: impl FnMut(BagMessage<'_>) -> Result<()>,
 ) -> Result<Option<Truncation>> {
-    match BagFormat::detect(path) {
-        Some(BagFormat::Ros1) => ros1_messages(path, MAP_BYTES, visit),
-        Some(BagFormat::Mcap) => mcap_messages(path, visit),
-        None => Err(not_a_bag(path)),
+    match BagFormat::of(path)? {
+        BagFormat::Ros1 => ros1_messages(path, MAP_BYTES, visit),
+        BagFormat::Mcap => mcap_messages(path, visit),
     }
 }
 
@@ -393,17 +402,38 @@ impl<R: Read> Read for Counted<R> {
     }
 }
 
+/// The largest record or decompressed chunk an MCAP file may hold: the file's size (no stored record
+/// is larger), at least [`MCAP_MIN_RECORD_LIMIT`] so that a small file with one well-compressed
+/// chunk is read. A length field beyond it is damage, refused before anything is allocated.
+const MCAP_MIN_RECORD_LIMIT: u64 = 64 << 20;
+
+/// Every CRC the file carries is checked (a chunk's before any of its messages is visited, the data
+/// and summary sections' at their ends; a stored CRC of 0 means none was written), and every length
+/// is bounded by [`mcap_record_limit`].
+fn mcap_options(file_len: u64) -> mcap::sans_io::LinearReaderOptions {
+    mcap::sans_io::LinearReaderOptions::default()
+        .with_prevalidate_chunk_crcs(true)
+        .with_validate_data_section_crc(true)
+        .with_validate_summary_section_crc(true)
+        .with_record_length_limit(mcap_record_limit(file_len))
+}
+
+fn mcap_record_limit(file_len: u64) -> usize {
+    usize::try_from(file_len.max(MCAP_MIN_RECORD_LIMIT)).unwrap_or(usize::MAX)
+}
+
 fn mcap_messages(
     path: &Path,
     mut visit: impl FnMut(BagMessage<'_>) -> Result<()>,
 ) -> Result<Option<Truncation>> {
     let file = std::fs::File::open(path).map_err(|e| DataError::io(path, e))?;
+    let len = file.metadata().map_err(|e| DataError::io(path, e))?.len();
     let taken = Rc::new(Cell::new(0));
     let source = Counted {
         inner: std::io::BufReader::with_capacity(1 << 20, file),
         taken: taken.clone(),
     };
-    for message in mcap::io::MessageReader::new(source) {
+    for message in mcap::io::MessageReader::new_with_options(source, mcap_options(len)) {
         let message = match message {
             Ok(m) => m,
             Err(mcap::McapError::UnexpectedEof) => {
