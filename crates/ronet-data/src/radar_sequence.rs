@@ -143,12 +143,18 @@ impl RadarSequenceDir {
             path: path.clone(),
             message,
         };
+        let lines: Vec<(usize, &str)> = (text.lines().map(str::trim).enumerate())
+            .filter(|(_, line)| !line.is_empty())
+            .collect();
+        if lines.len() != self.meta.frames {
+            return Err(bad(format!(
+                "{} times for the {} frames of sequence.toml",
+                lines.len(),
+                self.meta.frames
+            )));
+        }
         let mut times = Vec::with_capacity(self.meta.frames);
-        for (i, line) in text.lines().enumerate() {
-            let line = line.trim();
-            if line.is_empty() {
-                continue;
-            }
+        for (i, line) in lines {
             let t: f64 = line
                 .parse()
                 .ok()
@@ -163,13 +169,6 @@ impl RadarSequenceDir {
                 )));
             }
             times.push(t);
-        }
-        if times.len() != self.meta.frames {
-            return Err(bad(format!(
-                "{} times for the {} frames of sequence.toml",
-                times.len(),
-                self.meta.frames
-            )));
         }
         Ok(times)
     }

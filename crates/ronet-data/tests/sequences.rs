@@ -341,6 +341,7 @@ fn malformed_timestamps_name_the_file_and_line() {
         ("0.0\n0.2\n0.1\n", "line 3"),
         ("0.0\ninf\n0.2\n", "line 2"),
         ("0.0\n0.1\n", "2 times for the 3 frames"),
+        ("0.0\n0.1\n0.2\n0.05\n", "4 times for the 3 frames"),
     ] {
         let dir = folder_with_edit("poses.txt", |t| t.to_owned());
         std::fs::write(dir.path().join("timestamps.txt"), text).unwrap();
@@ -355,6 +356,41 @@ fn malformed_timestamps_name_the_file_and_line() {
             "{text:?}: {said}"
         );
     }
+}
+
+/// Two folders of one sequence name (a copy, or a link to the folder) are refused, naming both:
+/// each was evaluated and the mean counted the sequence twice.
+#[test]
+fn a_sequence_name_twice_in_a_root_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let frames = vec![vec![[5.0f32, 0.0, 0.0]]; 3];
+    write_folder(
+        &dir.path().join("a"),
+        "s",
+        &straight_poses(3, 0.25),
+        &frames,
+    );
+    std::os::unix::fs::symlink(dir.path().join("a"), dir.path().join("b")).unwrap();
+    let err = load_sequences(dir.path()).unwrap_err().to_string();
+    assert!(
+        err.contains("b/sequence.toml") && err.contains("sequence `s` again") && err.contains("/a"),
+        "{err}"
+    );
+}
+
+/// A `frames/` that cannot be listed (here a link loop) is an error naming it; the sequence was
+/// dropped as if every frame were missing ("0 sequences").
+#[test]
+fn unreadable_frames_folder_is_named() {
+    let dir = folder_with_edit("poses.txt", |t| t.to_owned());
+    let frames = dir.path().join("frames");
+    std::fs::remove_dir_all(&frames).unwrap();
+    std::os::unix::fs::symlink(&frames, &frames).unwrap();
+    let err = load_sequences(dir.path()).unwrap_err().to_string();
+    assert!(
+        err.contains("frames") && err.contains("symbolic links"),
+        "{err}"
+    );
 }
 
 /// A three-frame radar-sequence folder whose `file` is rewritten by `edit`.

@@ -2,6 +2,7 @@
 //! (docs/architecture.md §2.1–2.2) or from radar-sequence folders (§2.3), with gap/jump detection
 //! that splits a sequence and reports it.
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -174,6 +175,10 @@ pub fn vod_sequences(root: &VodRoot, table: &ClipTable) -> Result<SequenceSet> {
 
 /// Builds the sequences of one radar-sequence folder (§2.3).
 pub fn folder_sequences(dir: &RadarSequenceDir, set: &mut SequenceSet) -> Result<()> {
+    // Each frame absent from `frames/` splits the sequence; a `frames/` that cannot be listed (a
+    // link loop, no permission) is an error, not a sequence of missing frames.
+    let frames_dir = dir.dir.join("frames");
+    std::fs::read_dir(&frames_dir).map_err(|e| DataError::io(&frames_dir, e))?;
     let poses = dir.read_poses()?;
     let times = dir.read_times()?;
     let calib = dir.read_calib()?.map(Arc::new);
@@ -247,8 +252,22 @@ impl DataRoot {
             DataRoot::Vod(root) => vod_sequences(root, &ClipTable::for_root(&root.root)?),
             DataRoot::Folders(dirs) => {
                 let mut set = SequenceSet::default();
+                let mut names: HashMap<String, &PathBuf> = HashMap::new();
                 for dir in dirs {
-                    folder_sequences(&RadarSequenceDir::open(dir)?, &mut set)?;
+                    let seq = RadarSequenceDir::open(dir)?;
+                    // A copy or a link of a folder would be scored, and averaged, twice.
+                    if let Some(first) = names.insert(seq.meta.name.clone(), dir) {
+                        return Err(DataError::InvalidArgument {
+                            path: dir.join("sequence.toml"),
+                            message: format!(
+                                "sequence `{}` again (also in {}); each sequence of a root needs \
+                                 its own name: remove the copy or rename one",
+                                seq.meta.name,
+                                first.display()
+                            ),
+                        });
+                    }
+                    folder_sequences(&seq, &mut set)?;
                 }
                 Ok(set)
             }
