@@ -537,6 +537,25 @@ fn truncated_bags() {
             assert!(t.message.contains("not closed"), "{t:?}");
         }
     }
+    // Cut inside the first chunk: nothing to convert, and the error says why.
+    for (format, cut_at) in [(BagFormat::Ros1, 4200), (BagFormat::Mcap, 120)] {
+        let bytes = std::fs::read(tmp.path().join(format!("whole-{format:?}"))).unwrap();
+        let cut = tmp.path().join(format!("first-chunk-{format:?}"));
+        std::fs::write(&cut, &bytes[..cut_at]).unwrap();
+        for topic in [None, Some("/radar".to_owned())] {
+            let options = BagOptions {
+                topic: topic.clone(),
+                ..Default::default()
+            };
+            let out = tmp.path().join("out-first-chunk");
+            let err = convert(&cut, &options, &out).unwrap_err().to_string();
+            assert!(
+                err.contains("PointCloud2") && err.contains("the bag is truncated at byte"),
+                "{format:?} {topic:?}: {err}"
+            );
+            assert!(!out.exists());
+        }
+    }
     // Not a bag at all.
     let junk = tmp.path().join("junk.bag");
     std::fs::write(&junk, b"hello").unwrap();

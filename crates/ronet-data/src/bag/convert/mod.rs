@@ -70,7 +70,10 @@ pub fn convert(path: &Path, options: &BagOptions, out: &Path) -> Result<ConvertR
     let Some((fields, frame_id)) = pass.layout.clone() else {
         return Err(DataError::InvalidArgument {
             path: path.to_owned(),
-            message: format!("no PointCloud2 scan on topic `{topic}`"),
+            message: format!(
+                "no PointCloud2 scan on topic `{topic}`{}",
+                cut_short(&pass.truncation)
+            ),
         });
     };
     // Without a ground-truth topic the folder gets no poses.txt: odometry runs, nothing is scored.
@@ -416,7 +419,10 @@ fn only_point_cloud_topic(path: &Path) -> Result<String> {
         [one] => Ok(one.to_owned()),
         [] => Err(DataError::InvalidArgument {
             path: path.to_owned(),
-            message: "the bag has no sensor_msgs/PointCloud2 topic".into(),
+            message: format!(
+                "the bag has no sensor_msgs/PointCloud2 topic{}",
+                cut_short(&summary.truncation)
+            ),
         }),
         _ => Err(DataError::InvalidArgument {
             path: path.to_owned(),
@@ -427,6 +433,16 @@ fn only_point_cloud_topic(path: &Path) -> Result<String> {
             ),
         }),
     }
+}
+
+/// Why a bag may lack what was asked for: "; the bag is truncated at byte N (…)", or nothing.
+fn cut_short(truncation: &Option<Truncation>) -> String {
+    truncation.as_ref().map_or_else(String::new, |t| {
+        format!(
+            "; the bag is truncated at byte {} ({}), and nothing before it holds one",
+            t.offset, t.message
+        )
+    })
 }
 
 /// A bag converted into a temporary radar-sequence folder (deleted when dropped), for commands
