@@ -66,6 +66,12 @@ impl Field {
         }
     }
 
+    /// Whether a reader accepts `v` for this field: finite and within ±[`Field::max_abs`]. Every
+    /// reader of points checks it (frame files, bags, the `.npy` inputs of `ronet-model forward`).
+    pub fn admits(self, v: f32) -> bool {
+        v.is_finite() && v.abs() <= self.max_abs()
+    }
+
     pub fn parse(name: &str) -> Result<Field> {
         Field::VOD
             .into_iter()
@@ -197,11 +203,10 @@ impl PointCloud {
             .chunks_exact(4)
             .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
             .collect();
-        let limits: Vec<f32> = fields.iter().map(|f| f.max_abs()).collect();
         let bad = values
             .iter()
-            .zip(limits.iter().cycle())
-            .position(|(v, &limit)| v.is_nan() || v.abs() > limit);
+            .zip(fields.iter().cycle())
+            .position(|(&v, field)| !field.admits(v));
         if let Some(i) = bad {
             let (point, field, value) = (i / fields.len(), fields[i % fields.len()], values[i]);
             return Err(if value.is_finite() {

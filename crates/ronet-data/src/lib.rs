@@ -22,6 +22,7 @@ pub mod error;
 pub mod experiment;
 pub mod geometry;
 pub mod inspect;
+pub mod interrupt;
 
 pub mod kitti_poses;
 pub mod neighbors;

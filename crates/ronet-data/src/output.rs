@@ -4,6 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use crate::error::{DataError, Result};
+use crate::interrupt::{RemoveOnInterrupt, remove_on_interrupt};
 
 /// Writes `bytes` to `path` through a temporary file in the same folder and a rename.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
@@ -51,6 +52,7 @@ pub struct StagedDir {
     staging: PathBuf,
     target: PathBuf,
     kind: OutputKind,
+    _interrupt: RemoveOnInterrupt,
 }
 
 /// Whether `path` may be replaced by an output of `kind`: absent, an empty folder, or a folder
@@ -159,6 +161,7 @@ impl StagedDir {
             check_replaceable(&staging, kind)?;
             std::fs::remove_dir_all(&staging).map_err(|e| DataError::io(&staging, e))?;
         }
+        let interrupt = remove_on_interrupt(&staging, true);
         std::fs::create_dir_all(&staging).map_err(|e| DataError::io(&staging, e))?;
         write_atomic(
             &staging.join(MARKER),
@@ -172,6 +175,7 @@ impl StagedDir {
             staging,
             target: target.to_owned(),
             kind,
+            _interrupt: interrupt,
         })
     }
 

@@ -446,3 +446,19 @@ fn unknown_layout_is_a_clear_error() {
     let err = load_sequences(&dir.path().join("nope")).unwrap_err();
     assert!(err.to_string().contains("no such file"), "{err}");
 }
+
+/// A relative data root that is not there says where it was looked for and how to fix it (a
+/// config's `data.root` is taken from the working directory, not from the config's folder).
+#[test]
+fn a_missing_relative_root_says_where_it_looked() {
+    let err = load_sequences(std::path::Path::new("no/such/root"))
+        .unwrap_err()
+        .to_string();
+    let looked = std::env::current_dir().unwrap().join("no/such/root");
+    assert!(
+        err.contains(&format!("looked for {}", looked.display()))
+            && err.contains("working directory")
+            && err.contains("absolute path"),
+        "{err}"
+    );
+}

@@ -36,6 +36,18 @@ pub enum EvalError {
     },
 
     #[error(
+        "sequence `{sequence}`: the {timed} has timestamps (TUM) and the {untimed} none (KITTI), so \
+         their poses cannot be paired by time, and pairing them by line would score poses of \
+         different times against each other; give both as TUM, or both as KITTI with one pose per \
+         line for the same frames"
+    )]
+    MixedTimestamps {
+        sequence: String,
+        timed: &'static str,
+        untimed: &'static str,
+    },
+
+    #[error(
         "sequence `{sequence}`: no estimate pose lies within {max_dt_s} s of a ground-truth pose \
          (the estimate's times run {est_first}..{est_last} s, the ground truth's {gt_first}..{gt_last} s; \
          --max-time-diff widens the tolerance)"

@@ -3,6 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
+use ronet_data::radar_sequence::RadarSequenceDir;
+
 use crate::error::{EvalError, Result};
 use crate::trajectory::{Trajectory, TrajectoryFormat};
 
@@ -12,6 +14,22 @@ pub struct NamedTrajectory {
     pub name: String,
     pub path: PathBuf,
     pub trajectory: Trajectory,
+    /// A radar-sequence folder's frame times (`timestamps.txt`, else k / frame_rate_hz): its
+    /// `poses.txt` pairs by time with a TUM estimate, by line with a KITTI one.
+    pub frame_times: Option<Vec<f64>>,
+}
+
+impl NamedTrajectory {
+    /// Gives a radar-sequence folder's poses its frame times when `other` has timestamps, so
+    /// that the two pair by time.
+    pub fn times_like(&mut self, other: &NamedTrajectory) {
+        if other.trajectory.timestamps.is_some()
+            && self.trajectory.timestamps.is_none()
+            && let Some(times) = &self.frame_times
+        {
+            self.trajectory.timestamps = Some(times.clone());
+        }
+    }
 }
 
 /// Orders `delft_4` before `delft_12`.
@@ -60,7 +78,17 @@ pub fn read_collection(
             name,
             path: file,
             trajectory,
+            frame_times: None,
         })
+    };
+    // `poses.txt` of a radar-sequence folder, with the folder's frame times when it has them.
+    let read_folder = |folder: &Path| -> Result<NamedTrajectory> {
+        let mut named = read(folder_name(folder), folder.join("poses.txt"))?;
+        if RadarSequenceDir::detect(folder) {
+            let times = RadarSequenceDir::open(folder).and_then(|dir| dir.read_times());
+            named.frame_times = Some(times?);
+        }
+        Ok(named)
     };
     if path.is_file() {
         return Ok(vec![read(stem(path), path.to_owned())?]);
@@ -72,7 +100,7 @@ pub fn read_collection(
         ));
     }
     if path.join("poses.txt").is_file() {
-        return Ok(vec![read(folder_name(path), path.join("poses.txt"))?]);
+        return Ok(vec![read_folder(path)?]);
     }
     let mut entries: Vec<PathBuf> = std::fs::read_dir(path)
         .map_err(|e| EvalError::io(path, e))?
@@ -90,7 +118,7 @@ pub fn read_collection(
         if is_trajectory_file(&entry) {
             out.push(read(stem(&entry), entry)?);
         } else if entry.join("poses.txt").is_file() {
-            out.push(read(folder_name(&entry), entry.join("poses.txt"))?);
+            out.push(read_folder(&entry)?);
         }
     }
     if out.is_empty() {

@@ -166,15 +166,24 @@ fn parse_tum(path: &Path, text: &str) -> Result<Trajectory> {
 /// ground-truth pose with the estimate pose nearest in time, if that is within `max_dt_s` and no
 /// nearer ground-truth pose claims it. Times are strictly increasing (checked on reading), so the
 /// pairs keep their order. Returns the paired `(gt, est)` and what was paired, or `None` when
-/// either trajectory has no timestamps (then poses pair by their order).
+/// neither trajectory has timestamps (then poses pair by their order); one with timestamps and one
+/// without is an error.
 pub fn associate_by_time(
     sequence: &str,
     gt: &Trajectory,
     est: &Trajectory,
     max_dt_s: f64,
 ) -> Result<Option<(Trajectory, Trajectory, String)>> {
-    let (Some(gt_t), Some(est_t)) = (&gt.timestamps, &est.timestamps) else {
-        return Ok(None);
+    let mixed = |timed, untimed| EvalError::MixedTimestamps {
+        sequence: sequence.to_owned(),
+        timed,
+        untimed,
+    };
+    let (gt_t, est_t) = match (&gt.timestamps, &est.timestamps) {
+        (Some(g), Some(e)) => (g, e),
+        (None, None) => return Ok(None),
+        (Some(_), None) => return Err(mixed("ground truth", "estimate")),
+        (None, Some(_)) => return Err(mixed("estimate", "ground truth")),
     };
     // For each estimate time, the nearest ground-truth index (both sorted: one merge pass).
     let nearest = |times: &[f64], t: f64, from: usize| {
@@ -313,9 +322,24 @@ mod tests {
         let est = timed(&[100.0, 100.1]);
         let err = associate_by_time("s", &gt, &est, 0.02).unwrap_err();
         assert!(err.to_string().contains("100..100.1"), "{err}");
-        // Without timestamps on one side, poses pair by order.
+        // Without timestamps on both sides, poses pair by order; on one side only, nothing pairs
+        // (paired by line, a TUM estimate against a KITTI ground truth scored t_rel 0.545 for 0.048).
         let plain = Trajectory::from_poses(gt.poses.clone());
-        assert!(associate_by_time("s", &gt, &plain, 0.02).unwrap().is_none());
+        assert!(
+            associate_by_time("s", &plain, &plain, 0.02)
+                .unwrap()
+                .is_none()
+        );
+        for (g, e, timed) in [
+            (&gt, &plain, "the ground truth has"),
+            (&plain, &gt, "the estimate has"),
+        ] {
+            let err = associate_by_time("s", g, e, 0.02).unwrap_err().to_string();
+            assert!(
+                err.contains(timed) && err.contains("cannot be paired"),
+                "{err}"
+            );
+        }
     }
 
     #[test]

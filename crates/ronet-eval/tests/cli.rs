@@ -725,3 +725,116 @@ fn assert_close(got: &serde_json::Value, want: &serde_json::Value, what: &str) {
         _ => assert_eq!(got, want, "{what}"),
     }
 }
+
+/// A TUM estimate against a KITTI ground-truth file is refused (paired by line it scored t_rel
+/// 0.545 for 0.048, and a shift of the stamps by 1000 s went unnoticed); against a radar-sequence
+/// folder it pairs by the folder's frame times, and a KITTI estimate by line.
+#[test]
+fn tum_against_kitti_is_refused_and_a_folder_pairs_by_its_frame_times() {
+    let dir = tempfile::tempdir().unwrap();
+    let poses = curve(400, 0.002);
+    let gt_file = dir.path().join("gt.txt");
+    write_traj(&gt_file, &poses);
+    let folder = dir.path().join("seq");
+    std::fs::create_dir_all(folder.join("frames")).unwrap();
+    std::fs::write(
+        folder.join("sequence.toml"),
+        "name = \"seq\"\nfields = [\"x\", \"y\", \"z\"]\nframes = 400\nframe_rate_hz = 10.0\n",
+    )
+    .unwrap();
+    write_traj(&folder.join("poses.txt"), &poses);
+    let tum = |shift_s: f64, path: &Path| {
+        let times = (0..poses.len())
+            .map(|k| k as f64 / 10.0 + shift_s)
+            .collect();
+        let traj = Trajectory {
+            poses: poses.clone(),
+            timestamps: Some(times),
+        };
+        std::fs::write(path, traj.to_tum(10.0)).unwrap();
+    };
+    let (est_tum, est_shifted) = (dir.path().join("est.tum"), dir.path().join("late.tum"));
+    tum(0.0, &est_tum);
+    tum(1000.0, &est_shifted);
+    let args = |est: &Path, gt: &Path| -> Vec<std::ffi::OsString> {
+        vec![
+            "--est".into(),
+            est.into(),
+            "--gt".into(),
+            gt.into(),
+            "--rotation-form".into(),
+            "rigid".into(),
+            "--json".into(),
+        ]
+    };
+    let run = |est: &Path, gt: &Path| {
+        let a = args(est, gt);
+        eval(&a.iter().map(|s| s.as_os_str()).collect::<Vec<_>>())
+    };
+    for (est, gt, timed) in [
+        (&est_tum, &gt_file, "the estimate has"),
+        (&gt_file, &est_tum, "the ground truth has"),
+    ] {
+        let a = args(est, gt);
+        fails_with(
+            &a.iter().map(|s| s.as_os_str()).collect::<Vec<_>>(),
+            &format!("{timed} timestamps (TUM)"),
+        );
+    }
+    for est in [&est_tum, &gt_file] {
+        let v = json(&run(est, &folder));
+        assert!(v["mean"]["t_rel"].as_f64().unwrap() < 1e-9, "{v}");
+    }
+    let a = args(&est_shifted, &folder);
+    fails_with(
+        &a.iter().map(|s| s.as_os_str()).collect::<Vec<_>>(),
+        "no estimate pose lies within",
+    );
+}
+
+/// SIGTERM while `ronet-eval --data BAG` runs removes the bag's converted copy from the temp
+/// folder and exits with 128 + 15 (the copy, 92 MB for a real bag, was left behind).
+#[test]
+fn an_interrupted_bag_evaluation_leaves_no_copy_behind() {
+    use ronet_data::bag::write::{ExportOptions, export};
+    use ronet_data::synth::{SynthOptions, generate};
+    let tmp = tempfile::tempdir().unwrap();
+    let tree = tmp.path().join("synth");
+    generate(&tree, &SynthOptions::vod_like(1, 80, 5), false).unwrap();
+    let drive = &ronet_data::load_sequences(&tree).unwrap().sequences[0];
+    let bag = tmp.path().join("long.mcap");
+    let options = ExportOptions {
+        repeat: 40,
+        ..Default::default()
+    };
+    export(drive, &bag, &options).unwrap();
+    let temp = tmp.path().join("temp");
+    std::fs::create_dir(&temp).unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ronet-eval"))
+        .args(["--data".as_ref(), bag.as_os_str()])
+        .args(["--gt-topic", "/odom", "--method", "kiss"])
+        .env("TMPDIR", &temp)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let started = std::time::Instant::now();
+    while std::fs::read_dir(&temp).unwrap().next().is_none() {
+        assert!(started.elapsed().as_secs() < 60, "no copy appeared");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(200));
+    let killed = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let status = child.wait().unwrap();
+    assert_eq!(
+        status.code(),
+        Some(143),
+        "{status:?}: ended before the signal?"
+    );
+    let left: Vec<_> = std::fs::read_dir(&temp).unwrap().collect();
+    assert!(left.is_empty(), "{left:?}");
+}

@@ -193,4 +193,31 @@ fn import_then_forward_from_the_command_line() {
         out.as_os_str(),
     ]);
     assert!(!ok && text.contains("pc1.npy"), "{text}");
+    // A point at x = 1e20 is refused as the radar readers refuse it (it panicked inside Burn).
+    let far = dir.path().join("far");
+    std::fs::create_dir(&far).unwrap();
+    for name in ["pc2.npy", "ft1.npy", "ft2.npy"] {
+        std::fs::copy(inputs.join(name), far.join(name)).unwrap();
+    }
+    let mut pc1 = ronet_model::npy::Array::read(&inputs.join("pc1.npy")).unwrap();
+    pc1.values[7] = 1e20;
+    std::fs::write(
+        far.join("pc1.npy"),
+        ronet_model::npy::to_bytes(&pc1.shape, &pc1.values),
+    )
+    .unwrap();
+    let (ok, text) = run(&[
+        "forward".as_ref(),
+        "--ckpt".as_ref(),
+        model.as_os_str(),
+        "--inputs".as_ref(),
+        far.as_os_str(),
+        "--out".as_ref(),
+        dir.path().join("out-far").as_os_str(),
+    ]);
+    assert!(
+        !ok && text.contains("pc1.npy: channel 0 (x) of point 7 is 100000000000000000000")
+            && !text.contains("panicked"),
+        "{text}"
+    );
 }

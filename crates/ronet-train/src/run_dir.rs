@@ -14,7 +14,7 @@
 //! in whole, so an interruption at any moment leaves either the previous or the new checkpoint, never
 //! a mix. (Between the two renames of the swap the previous one is `.last.old`, which resume accepts.)
 
-use std::io::Write as _;
+use std::io::{Read as _, Seek as _, Write as _};
 use std::path::{Path, PathBuf};
 
 use burn::optim::ModuleOptimizer;
@@ -85,10 +85,12 @@ fn write_csv(path: &Path, header: &str, rows: impl Iterator<Item = String>) -> R
     Ok(write_atomic(path, text.as_bytes())?)
 }
 
-/// A held run directory lock; dropping it removes `run.lock`.
+/// A held run directory lock: `run.lock`, locked by the operating system for as long as its file
+/// is open; dropping it removes the file and releases the lock.
 #[derive(Debug)]
 pub struct RunLock {
     path: PathBuf,
+    _file: std::fs::File,
 }
 
 impl Drop for RunLock {
@@ -97,11 +99,19 @@ impl Drop for RunLock {
     }
 }
 
-/// Whether process `pid` runs (Linux: `/proc/PID` exists; elsewhere assumed).
-fn process_alive(pid: u32) -> bool {
-    if cfg!(target_os = "linux") {
-        Path::new(&format!("/proc/{pid}")).exists()
-    } else {
+/// Whether `file` is still the file at `path` (not removed or replaced since it was opened).
+fn still_at(file: &std::fs::File, path: &Path) -> bool {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        match (file.metadata(), std::fs::metadata(path)) {
+            (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
+            _ => false,
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = (file, path);
         true
     }
 }
@@ -260,50 +270,52 @@ impl RunDir {
         self.path.join("run.lock")
     }
 
-    /// Locks the run directory for this process: `run.lock` created exclusively, holding the pid,
-    /// removed when the [`RunLock`] drops. A second run into the same directory is refused while
-    /// the first lives; a lock left by a process that no longer runs (a kill) is reported and
-    /// taken over. (Liveness is read from `/proc`; elsewhere every lock counts as live.)
+    /// Locks the run directory for this process: an exclusive lock of the operating system on
+    /// `run.lock` (which holds the pid, for the message), held while the [`RunLock`] lives. A second
+    /// run into the same directory is refused while the first lives; the system releases the lock
+    /// of a process that ends however it ends, so a `run.lock` left by a kill — whatever it holds,
+    /// an empty file or a pid that another process now has — is taken over, with a note.
     pub fn lock(&self) -> Result<RunLock> {
         let path = self.lock_file();
-        for _ in 0..2 {
-            match std::fs::OpenOptions::new()
+        let io = |error| TrainError::io(path.clone(), error);
+        loop {
+            let mut file = std::fs::OpenOptions::new()
+                .read(true)
                 .write(true)
-                .create_new(true)
+                .create(true)
+                .truncate(false)
                 .open(&path)
-            {
-                Ok(mut file) => {
-                    writeln!(file, "{}", std::process::id())
-                        .map_err(|error| TrainError::io(path.clone(), error))?;
-                    return Ok(RunLock { path });
-                }
-                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                .map_err(io)?;
+            match file.try_lock() {
+                Ok(()) => {}
+                Err(std::fs::TryLockError::WouldBlock) => {
                     let text = std::fs::read_to_string(&path).unwrap_or_default();
-                    let pid = text.trim().parse::<u32>().ok();
-                    match pid {
-                        Some(pid) if !process_alive(pid) => {
-                            eprintln!(
-                                "{}: stale lock of process {pid}, which no longer runs: taking it over",
-                                path.display()
-                            );
-                            std::fs::remove_file(&path)
-                                .map_err(|error| TrainError::io(path.clone(), error))?;
-                        }
-                        _ => {
-                            return Err(TrainError::RunLocked {
-                                run_dir: self.path.clone(),
-                                holder: text.trim().to_string(),
-                            });
-                        }
-                    }
+                    return Err(TrainError::RunLocked {
+                        run_dir: self.path.clone(),
+                        holder: text.trim().to_string(),
+                    });
                 }
-                Err(error) => return Err(TrainError::io(path, error)),
+                Err(std::fs::TryLockError::Error(error)) => return Err(io(error)),
             }
+            // The run before may have removed its lock file between the open and the lock: this
+            // lock is then on a removed file, and the path is opened anew.
+            if !still_at(&file, &path) {
+                continue;
+            }
+            let mut left = String::new();
+            let _ = file.read_to_string(&mut left);
+            if !left.trim().is_empty() {
+                eprintln!(
+                    "{}: left by process {}, which no longer holds it (a run that was killed): taking it over",
+                    path.display(),
+                    left.trim()
+                );
+            }
+            file.set_len(0).map_err(io)?;
+            file.seek(std::io::SeekFrom::Start(0)).map_err(io)?;
+            writeln!(file, "{}", std::process::id()).map_err(io)?;
+            return Ok(RunLock { path, _file: file });
         }
-        Err(TrainError::RunLocked {
-            run_dir: self.path.clone(),
-            holder: "another process, just now".into(),
-        })
     }
 
     /// Creates the folder (if needed) and marks it as a run directory.
@@ -521,17 +533,25 @@ mod tests {
         drop(run.lock().unwrap());
     }
 
+    /// A `run.lock` that no process holds is taken over whatever it says: the pid of a process
+    /// that has gone, an empty file (a disk full when it was written), or a pid that a live process
+    /// has now (here this test's own; both of those were refused forever).
     #[test]
-    fn a_stale_lock_of_a_dead_process_is_taken_over() {
-        let dir = tempfile::tempdir().unwrap();
-        let run = RunDir::new(dir.path());
+    fn a_lock_no_process_holds_is_taken_over() {
         // Above Linux's pid_max (4194304): no process has it.
-        std::fs::write(run.lock_file(), "99999999\n").unwrap();
-        let lock = run.lock().unwrap();
-        assert_eq!(
-            std::fs::read_to_string(run.lock_file()).unwrap().trim(),
-            std::process::id().to_string()
-        );
-        drop(lock);
+        for left in ["99999999\n", "", &format!("{}\n", std::process::id())] {
+            let dir = tempfile::tempdir().unwrap();
+            let run = RunDir::new(dir.path());
+            std::fs::write(run.lock_file(), left).unwrap();
+            let lock = run.lock().unwrap();
+            assert_eq!(
+                std::fs::read_to_string(run.lock_file()).unwrap().trim(),
+                std::process::id().to_string(),
+                "{left:?}"
+            );
+            assert!(run.lock().is_err(), "{left:?}: held now");
+            drop(lock);
+            assert!(!run.lock_file().exists());
+        }
     }
 }

@@ -180,7 +180,7 @@ pub fn decode_cloud(
             let bad = point
                 .iter()
                 .zip(fields)
-                .position(|(v, (field, _))| !v.is_finite() || v.abs() > field.max_abs());
+                .position(|(&v, (field, _))| !field.admits(v));
             if let Some(i) = bad {
                 return Err(format!(
                     "point {} has `{}` = {}, not a finite value within ±{:e}",

@@ -221,9 +221,18 @@ impl DataRoot {
     /// Detects the layout: a VoD root, a radar-sequence folder, or a folder of them.
     pub fn open(path: &Path) -> Result<DataRoot> {
         if !path.exists() {
+            let message = match std::env::current_dir() {
+                Ok(cwd) if path.is_relative() => format!(
+                    "no such file or directory (looked for {}: a relative data root is taken from \
+                     the working directory; run from the folder it is relative to, or give it as \
+                     an absolute path)",
+                    cwd.join(path).display()
+                ),
+                _ => "no such file or directory".into(),
+            };
             return Err(DataError::Missing {
                 path: path.to_owned(),
-                message: "no such file or directory".into(),
+                message,
             });
         }
         if VodRoot::detect(path) {

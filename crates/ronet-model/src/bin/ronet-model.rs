@@ -10,6 +10,7 @@ use std::process::ExitCode;
 use anyhow::Context;
 use burn::prelude::*;
 use clap::{Parser, Subcommand};
+use ronet_data::Field;
 use ronet_data::output::print_stdout;
 use ronet_model::config::Compat;
 use ronet_model::npy::{self, Array};
@@ -173,11 +174,13 @@ fn forward(ckpt: &Path, inputs: &Path, out: &Path, backend: Backend) -> anyhow::
     let device = backend.device()?.without_autodiff();
     let model = checkpoint::load(&weights, &device)?;
     let config = model.config().clone();
-    let (n, f) = (config.num_points, config.features.len());
-    // Channel-first [1, C, N] as ronet's [1, N, C], the shape checked.
-    let read = |name: &str, channels: usize| -> anyhow::Result<Tensor<3>> {
+    let n = config.num_points;
+    // Channel-first [1, C, N] as ronet's [1, N, C], the shape checked and each channel's values
+    // within the range of its field, as the radar readers check them.
+    let read = |name: &str, fields: &[Field]| -> anyhow::Result<Tensor<3>> {
         let path = inputs.join(name);
         let array = Array::read(&path)?;
+        let channels = fields.len();
         if array.shape != [1, channels, n] {
             anyhow::bail!(
                 "{}: shape {:?}, expected [1, {channels}, {n}] (channel-first, the model's {n} points)",
@@ -185,16 +188,25 @@ fn forward(ckpt: &Path, inputs: &Path, out: &Path, backend: Backend) -> anyhow::
                 array.shape
             );
         }
-        if let Some(bad) = array.values.iter().position(|v| !v.is_finite()) {
-            anyhow::bail!("{}: value {bad} is not finite", path.display());
+        for (c, (field, values)) in fields.iter().zip(array.values.chunks(n)).enumerate() {
+            if let Some(point) = values.iter().position(|&v| !field.admits(v)) {
+                anyhow::bail!(
+                    "{}: channel {c} ({}) of point {point} is {}, not a finite value within ±{:e}",
+                    path.display(),
+                    field.name(),
+                    values[point],
+                    field.max_abs()
+                );
+            }
         }
         Ok(array.tensor::<3>(&device).swap_dims(1, 2))
     };
+    let xyz = [Field::X, Field::Y, Field::Z];
     let batch = PairBatch {
-        source_xyz: read("pc1.npy", 3)?,
-        target_xyz: read("pc2.npy", 3)?,
-        source_features: read("ft1.npy", f)?,
-        target_features: read("ft2.npy", f)?,
+        source_xyz: read("pc1.npy", &xyz)?,
+        target_xyz: read("pc2.npy", &xyz)?,
+        source_features: read("ft1.npy", &config.features)?,
+        target_features: read("ft2.npy", &config.features)?,
         source_valid: Tensor::ones([1, n], &device),
     };
     let output = model.forward_clips(&batch, 1);

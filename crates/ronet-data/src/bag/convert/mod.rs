@@ -11,6 +11,7 @@ use super::{BagOptions, TF_STATIC_TOPIC, TF_TOPIC, Truncation, for_each_message,
 use crate::cloud::{Field, field_list};
 use crate::error::{DataError, Result};
 use crate::geometry::{Pose, inverse};
+use crate::interrupt::{RemoveOnInterrupt, remove_on_interrupt};
 use crate::kitti_poses::format_kitti_poses;
 use crate::output::{OutputKind, StagedDir, write_atomic};
 use crate::radar_sequence::{RadarSequenceDir, SequenceMeta};
@@ -449,6 +450,7 @@ fn cut_short(truncation: &Option<Truncation>) -> String {
 /// that take a data root.
 #[derive(Debug)]
 pub struct ConvertedBag {
+    _interrupt: RemoveOnInterrupt,
     _dir: tempfile::TempDir,
     /// The radar-sequence folder.
     pub root: PathBuf,
@@ -462,12 +464,14 @@ pub fn convert_to_temp(path: &Path, options: &BagOptions) -> Result<ConvertedBag
         .prefix("ronet-bag-")
         .tempdir()
         .map_err(|e| DataError::io(std::env::temp_dir(), e))?;
+    let interrupt = remove_on_interrupt(dir.path(), false);
     let name = path
         .file_stem()
         .map_or_else(|| "bag".into(), |s| s.to_string_lossy().into_owned());
     let root = dir.path().join(name);
     let report = convert(path, options, &root)?;
     Ok(ConvertedBag {
+        _interrupt: interrupt,
         _dir: dir,
         root,
         report,

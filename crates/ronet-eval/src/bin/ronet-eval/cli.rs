@@ -36,7 +36,9 @@ pub struct Cli {
     #[arg(long)]
     pub allow_longer: bool,
     /// TUM estimate and ground truth are paired by timestamp: each ground-truth pose with the
-    /// estimate pose nearest in time, when within this many seconds (KITTI files pair by line).
+    /// estimate pose nearest in time, when within this many seconds. KITTI files pair by line; a
+    /// radar-sequence folder's poses by time with a TUM file (its frame times), by line with a
+    /// KITTI one; a TUM file against a KITTI file is refused.
     #[arg(long, default_value_t = 0.02, value_name = "SECONDS")]
     pub max_time_diff: f64,
     /// Write results.md/.csv/.json, protocol.toml, trajectories and plots to this folder, which may

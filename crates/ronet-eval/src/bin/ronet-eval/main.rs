@@ -66,6 +66,8 @@ fn from_files(
     let pairs: Vec<_> = pair_by_name(est, gt)?
         .into_iter()
         .map(|(mut g, mut e)| {
+            g.times_like(&e);
+            e.times_like(&g);
             if let Some((gt, est, note)) =
                 associate_by_time(&g.name, &g.trajectory, &e.trajectory, cli.max_time_diff)?
             {
