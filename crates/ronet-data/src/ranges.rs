@@ -39,7 +39,22 @@ impl Ranges {
     pub fn within(&mut self, key: &str, v: f64, lo: f64, hi: f64, hi_inclusive: bool) {
         let ok = v >= lo && if hi_inclusive { v <= hi } else { v < hi };
         let bracket = if hi_inclusive { "]" } else { ")" };
-        self.require(ok, key, v, &format!("in [{lo}, {hi}{bracket}"));
+        self.require(
+            ok,
+            key,
+            v,
+            &format!("in [{}, {}{bracket}", bound(lo), bound(hi)),
+        );
+    }
+
+    /// In `(0, hi]`.
+    pub fn above_zero_up_to(&mut self, key: &str, v: f64, hi: f64) {
+        self.require(
+            v > 0.0 && v <= hi,
+            key,
+            v,
+            &format!("in (0, {}]", bound(hi)),
+        );
     }
 
     /// An integer at least `min`.
@@ -61,6 +76,15 @@ impl Ranges {
         } else {
             Err(self.problems.join("; "))
         }
+    }
+}
+
+/// A bound as people write it: `1e-300`, not its 300 decimal digits.
+fn bound(v: f64) -> String {
+    if v != 0.0 && !(1e-4..1e6).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        v.to_string()
     }
 }
 
@@ -91,5 +115,19 @@ mod tests {
             "`a.x` = NaN: must be a finite number > 0; `b` = 1.5: must be in [0, 1); `d` = 0: must be at least 1"
         );
         assert!(Ranges::new().finish().is_ok());
+    }
+
+    /// Bounds print as people write them (`optimizer.lr_decay = -0.5` printed its lower bound,
+    /// f64::MIN_POSITIVE, as a 330-digit decimal).
+    #[test]
+    fn bounds_print_short() {
+        let mut r = Ranges::new();
+        r.above_zero_up_to("optimizer.lr_decay", -0.5, 1.0);
+        r.within("e", 2.0, 1e-300, 1.0, true);
+        r.above_zero_up_to("f", 0.5, 1.0);
+        assert_eq!(
+            r.finish().unwrap_err(),
+            "`optimizer.lr_decay` = -0.5: must be in (0, 1]; `e` = 2: must be in [1e-300, 1]"
+        );
     }
 }

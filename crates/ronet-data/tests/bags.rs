@@ -758,3 +758,56 @@ fn a_missing_bag_is_named_as_missing() {
     let err = inspect(tmp.path()).unwrap_err().to_string();
     assert!(err.contains("not a ROS 1 bag"), "{err}");
 }
+
+/// An export the format cannot hold (zstd in a ROS 1 bag, bz2 in an MCAP, no lap at all) is
+/// refused naming the bag asked for, and leaves nothing beside it (the error named the temporary
+/// file, which stayed).
+#[test]
+fn an_impossible_export_is_refused_and_leaves_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let tree = tmp.path().join("synth");
+    generate(&tree, &SynthOptions::vod_like(1, 10, 3), false).unwrap();
+    let drive = &load_sequences(&tree).unwrap().sequences[0];
+    for (name, format, compression, repeat, says) in [
+        (
+            "x.bag",
+            BagFormat::Ros1,
+            BagCompression::Zstd,
+            1,
+            "no zstd chunks",
+        ),
+        (
+            "x.mcap",
+            BagFormat::Mcap,
+            BagCompression::Bz2,
+            1,
+            "no bz2 chunks",
+        ),
+        (
+            "y.bag",
+            BagFormat::Ros1,
+            BagCompression::None,
+            0,
+            "--repeat 0",
+        ),
+    ] {
+        let path = tmp.path().join(name);
+        let options = ExportOptions {
+            format,
+            compression,
+            repeat,
+            ..Default::default()
+        };
+        let err = export(drive, &path, &options).unwrap_err().to_string();
+        assert!(
+            err.starts_with(&path.display().to_string()) && err.contains(says),
+            "{err}"
+        );
+        let left: Vec<_> = std::fs::read_dir(tmp.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .filter(|n| n != "synth")
+            .collect();
+        assert!(left.is_empty(), "{left:?}");
+    }
+}

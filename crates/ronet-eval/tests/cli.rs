@@ -790,6 +790,25 @@ fn tum_against_kitti_is_refused_and_a_folder_pairs_by_its_frame_times() {
         &a.iter().map(|s| s.as_os_str()).collect::<Vec<_>>(),
         "no estimate pose lies within",
     );
+    // --split selects sequences of --data or --ckpt: with --est / --gt it was silently ignored.
+    let mut a = args(&gt_file, &folder);
+    a.extend(["--split".into(), "train".into()]);
+    fails_with(
+        &a.iter().map(|s| s.as_os_str()).collect::<Vec<_>>(),
+        "--split train: selects sequences of --data or --ckpt",
+    );
+    // A batch of no pairs was accepted.
+    let out = eval(&[
+        "--ckpt".as_ref(),
+        gt_file.as_os_str(),
+        "--batch".as_ref(),
+        "0".as_ref(),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("--batch") && err.contains("at least 1"),
+        "{err}"
+    );
 }
 
 /// SIGTERM while `ronet-eval --data BAG` runs removes the bag's converted copy from the temp

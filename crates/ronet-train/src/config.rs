@@ -234,13 +234,7 @@ impl TrainConfig {
         self.crop.check_ranges("crop", &mut r);
         self.augment.check_ranges("augment", &mut r);
         r.positive("optimizer.lr", o.lr);
-        r.within(
-            "optimizer.lr_decay",
-            o.lr_decay,
-            f64::MIN_POSITIVE,
-            1.0,
-            true,
-        );
+        r.above_zero_up_to("optimizer.lr_decay", o.lr_decay, 1.0);
         r.non_negative("optimizer.weight_decay", o.weight_decay);
         r.within("optimizer.beta_1", o.beta_1, 0.0, 1.0, false);
         r.within("optimizer.beta_2", o.beta_2, 0.0, 1.0, false);

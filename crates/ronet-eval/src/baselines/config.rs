@@ -172,7 +172,7 @@ impl BaselineConfig {
         let gicp = &self.gicp;
         gicp.iteration.check_ranges("gicp.iteration", &mut r);
         r.at_least("gicp.covariance_neighbors", gicp.covariance_neighbors, 3);
-        r.within("gicp.epsilon", gicp.epsilon, f64::MIN_POSITIVE, 1.0, true);
+        r.above_zero_up_to("gicp.epsilon", gicp.epsilon, 1.0);
         r.non_negative("gicp.range_noise_m", gicp.range_noise_m);
         r.non_negative("gicp.angle_noise_deg", gicp.angle_noise_deg);
         let ndt = &self.ndt;

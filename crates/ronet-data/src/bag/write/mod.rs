@@ -44,6 +44,19 @@ impl BagCompression {
             )),
         }
     }
+
+    /// Whether `format` has chunks of this compression.
+    pub fn check(self, format: BagFormat) -> std::result::Result<(), String> {
+        match (format, self) {
+            (BagFormat::Ros1, BagCompression::Zstd) => {
+                Err("ROS 1 bags have no zstd chunks (none, lz4, bz2)".into())
+            }
+            (BagFormat::Mcap, BagCompression::Bz2) => {
+                Err("MCAP has no bz2 chunks (none, lz4, zstd)".into())
+            }
+            _ => Ok(()),
+        }
+    }
 }
 
 /// A bag of either format being written: channels by topic and ROS 1 type name (`pkg/Type`; an
@@ -80,6 +93,12 @@ impl BagWriter {
         chunk_bytes: Option<usize>,
     ) -> Result<BagWriter> {
         let io = |e: std::io::Error| DataError::io(path, e);
+        compression
+            .check(format)
+            .map_err(|message| DataError::InvalidArgument {
+                path: path.to_owned(),
+                message,
+            })?;
         let file = std::io::BufWriter::new(std::fs::File::create(path).map_err(io)?);
         let inner = match format {
             BagFormat::Ros1 => {
@@ -94,12 +113,7 @@ impl BagWriter {
                     BagCompression::None => None,
                     BagCompression::Lz4 => Some(mcap::Compression::Lz4),
                     BagCompression::Zstd => Some(mcap::Compression::Zstd),
-                    BagCompression::Bz2 => {
-                        return Err(DataError::InvalidArgument {
-                            path: path.to_owned(),
-                            message: "MCAP has no bz2 chunks (none, lz4, zstd)".into(),
-                        });
-                    }
+                    BagCompression::Bz2 => unreachable!("refused by check"),
                 };
                 let mut options = mcap::WriteOptions::new()
                     .compression(compression)
@@ -218,27 +232,45 @@ impl Default for ExportOptions {
 /// time, the ground truth as `nav_msgs/Odometry` of the body at the same stamps, the mounting on
 /// `/tf_static`. Written to a temporary name and renamed, so `path` is whole or absent.
 pub fn export(seq: &Sequence, path: &Path, options: &ExportOptions) -> Result<()> {
+    let invalid = |message: String| DataError::InvalidArgument {
+        path: path.to_owned(),
+        message,
+    };
+    options.compression.check(options.format).map_err(invalid)?;
+    if options.repeat == 0 {
+        return Err(invalid(
+            "--repeat 0: a bag holds the drive at least once".into(),
+        ));
+    }
+    let n = seq.len();
+    if n < 2 {
+        return Err(invalid(format!(
+            "sequence {} has {n} frames; a bag needs at least 2",
+            seq.name
+        )));
+    }
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
     let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
-    let mut writer = BagWriter::create(&tmp, options.format, options.compression, None)?;
+    let written = write_drive(seq, &tmp, options);
+    if written.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    written?;
+    std::fs::rename(&tmp, path).map_err(|e| DataError::io(path, e))
+}
+
+/// The bag of [`export`], written to `path`.
+fn write_drive(seq: &Sequence, path: &Path, options: &ExportOptions) -> Result<()> {
+    let mut writer = BagWriter::create(path, options.format, options.compression, None)?;
     let encoding = writer.encoding();
     let mut channel = |topic: &str, datatype: &str| writer.channel(topic, datatype);
     let radar = channel(&options.topic, "sensor_msgs/PointCloud2")?;
     let gt = channel(&options.gt_topic, "nav_msgs/Odometry")?;
     let tf = channel(TF_STATIC_TOPIC, "tf2_msgs/TFMessage")?;
     let n = seq.len();
-    if n < 2 {
-        return Err(DataError::InvalidArgument {
-            path: path.to_owned(),
-            message: format!(
-                "sequence {} has {n} frames; a bag needs at least 2",
-                seq.name
-            ),
-        });
-    }
     let time_ns = |k: usize| (seq.frames[k].time_s * 1e9).round() as i64;
     // Lap r: stamps shifted by r laps of (last − first + one frame spacing), poses by L^r with
     // L = P_{n−1} · (last step), so a lap starts one ordinary step after the previous one ends.
@@ -257,7 +289,7 @@ pub fn export(seq: &Sequence, path: &Path, options: &ExportOptions) -> Result<()
     writer.write(tf, time_ns(0).max(0) as u64, &tf_static)?;
     let radar_from_body = inverse(&options.body_from_radar);
     let mut lap_start = Pose::identity();
-    for lap in 0..options.repeat.max(1) {
+    for lap in 0..options.repeat {
         for k in 0..n {
             let cloud = seq.read_frame(k)?;
             let (fields, bytes) = float32_layout(&cloud);
@@ -294,6 +326,5 @@ pub fn export(seq: &Sequence, path: &Path, options: &ExportOptions) -> Result<()
         }
         lap_start *= lap_pose;
     }
-    writer.finish()?;
-    std::fs::rename(&tmp, path).map_err(|e| DataError::io(path, e))
+    writer.finish()
 }

@@ -79,11 +79,9 @@ pub struct Ros1Writer<W: Write + Seek> {
 
 impl<W: Write + Seek> Ros1Writer<W> {
     pub fn new(mut out: W, compression: BagCompression) -> std::io::Result<Self> {
-        if compression == BagCompression::Zstd {
-            return Err(std::io::Error::other(
-                "ROS 1 bags have no zstd chunks (none, lz4, bz2)",
-            ));
-        }
+        compression
+            .check(super::BagFormat::Ros1)
+            .map_err(std::io::Error::other)?;
         out.write_all(b"#ROSBAG V2.0\n")?;
         out.write_all(&Self::bag_header(0, 0, 0))?;
         Ok(Ros1Writer {

@@ -60,8 +60,8 @@ pub struct Cli {
     /// Where the checkpoint runs.
     #[arg(long, value_enum, default_value = "flex")]
     pub backend: Backend,
-    /// Pairs per forward batch of the checkpoint.
-    #[arg(long, default_value_t = 16)]
+    /// Pairs per forward batch of the checkpoint (at least 1).
+    #[arg(long, default_value_t = 16, value_parser = at_least_one)]
     pub batch: usize,
     /// Data for --method/--ckpt: a VoD root, a synthetic VoD tree, a folder of radar-sequence
     /// folders, or a ROS 1 bag / MCAP file (with --topic, --gt-topic; converted in one pass into
@@ -125,4 +125,13 @@ pub fn mode_conflict(
         return "--data needs --method NAME[,NAME...] or --ckpt (what to run on it)".into();
     }
     "nothing to evaluate: pass --est EST and --gt GT, --method NAME[,NAME...] and --data ROOT, or --ckpt runs/NAME/model.bpk".into()
+}
+
+/// A count of at least 1.
+fn at_least_one(text: &str) -> Result<usize, String> {
+    match text.parse::<usize>() {
+        Ok(0) => Err("must be at least 1".into()),
+        Ok(n) => Ok(n),
+        Err(e) => Err(e.to_string()),
+    }
 }

@@ -368,6 +368,13 @@ fn run() -> anyhow::Result<()> {
     }
     let evaluated = match (&cli.est, &cli.gt, &cli.data, &cli.ckpt) {
         (Some(est), Some(gt), None, None) if cli.method.is_empty() => {
+            if let Some(split) = cli.split {
+                bail!(
+                    "--split {}: selects sequences of --data or --ckpt; with --est and --gt every \
+                     trajectory given is scored (pass folders holding only those to score)",
+                    split.selection().name()
+                );
+            }
             from_files(&cli, est, gt, &protocol)?
         }
         (None, None, _, Some(ckpt)) => from_checkpoint(&cli, ckpt, &protocol)?,
