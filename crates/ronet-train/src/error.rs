@@ -41,6 +41,11 @@ pub enum TrainError {
     NothingToResume { run_dir: PathBuf },
 
     #[error(
+        "{run_dir}/config.toml was changed after the run wrote it (its values are not those its epochs were trained with); restore it, or start a new run"
+    )]
+    RunConfigEdited { run_dir: PathBuf },
+
+    #[error(
         "{run_dir}/config.toml differs from {config} in `{key}`; resume with the run's own config (or start a new run)"
     )]
     ResumeConfigMismatch {

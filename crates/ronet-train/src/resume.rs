@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use crate::config::TrainConfig;
 use crate::error::{Result, TrainError};
-use crate::run_dir::{RunDir, RunLock, TrainState};
+use crate::run_dir::{RunDir, RunLock, TrainState, config_crc32};
 use crate::trainer::TrainOptions;
 
 /// Locks an existing run directory, clears it for `--overwrite`, and decides where training
@@ -31,7 +31,15 @@ pub(crate) fn open_run(
     }
     let (state, resume_from) = match (options.resume, run.read_state()?) {
         (true, Some((mut state, dir))) => {
-            let recorded = with_resumable_keys(&run.read_config()?, config);
+            let recorded = run.read_config()?;
+            if let Some(crc) = &state.config_crc32
+                && *crc != config_crc32(&recorded)
+            {
+                return Err(TrainError::RunConfigEdited {
+                    run_dir: run.path.clone(),
+                });
+            }
+            let recorded = with_resumable_keys(&recorded, config);
             if let Some(key) = first_difference(&recorded, config) {
                 return Err(TrainError::ResumeConfigMismatch {
                     run_dir: run.path.clone(),

@@ -223,6 +223,15 @@ pub struct TrainState {
     pub running: EpochSums,
     pub best: Option<Best>,
     pub history: Vec<EpochRow>,
+    /// CRC-32 of the values of the run's `config.toml` as this run wrote it ([`config_crc32`]):
+    /// `--resume` refuses a record edited since, whose epochs would then not be what trained them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub config_crc32: Option<String>,
+}
+
+/// The CRC-32 of a config's values (its canonical TOML: comments and layout do not count).
+pub fn config_crc32(config: &TrainConfig) -> String {
+    format!("{:08x}", crc32fast::hash(config.to_toml().as_bytes()))
 }
 
 #[derive(Debug, Clone)]

@@ -95,6 +95,7 @@ fn train_run(
     };
     *started = true;
     run.write_config(config, config_path)?;
+    state.config_crc32 = Some(crate::run_dir::config_crc32(config));
 
     device.seed(config.seed);
     let (model, optim) = match (&resume_from, init) {

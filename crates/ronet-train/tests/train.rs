@@ -271,6 +271,24 @@ fn resume_after_a_crash_gives_the_same_result_as_an_uninterrupted_run() {
     assert_eq!(crashed.state.global_step, 5);
     let (state, _) = RunDir::new(&broken).read_state().unwrap().unwrap();
     assert_eq!(state.global_step, 4, "epoch 1 ended at step 4");
+    // The run's record edited by hand, and resumed with the same edit: refused (it was accepted,
+    // and the record then said the first epochs ran with the edited value).
+    let record = broken.join("config.toml");
+    let original = std::fs::read_to_string(&record).unwrap();
+    let mut edited = config.clone();
+    edited.optimizer.weight_decay *= 2.0;
+    std::fs::write(&record, edited.to_toml()).unwrap();
+    let err = train(
+        &edited,
+        &path,
+        &TrainOptions {
+            resume: true,
+            ..options(&broken)
+        },
+    )
+    .unwrap_err();
+    assert!(matches!(err, TrainError::RunConfigEdited { .. }), "{err}");
+    std::fs::write(&record, format!("# a note of mine\n{original}")).unwrap();
     let resumed = train(
         &config,
         &path,
@@ -375,7 +393,8 @@ fn non_finite_loss_stops_and_keeps_the_last_good_checkpoint() {
     train(&config, &path, &options(&run)).unwrap();
     let good = std::fs::read(run.join("last/model.bpk")).unwrap();
     // Continue with an absurd learning rate (epochs may change on resume; lr may not, so edit
-    // the recorded config as a user would to provoke it).
+    // the recorded config to provoke it, in a run recorded before config.toml had a checksum:
+    // without the checksum's line in its state, as those runs still resume).
     let (mut bad, _) = tiny(|c| {
         c.training.epochs = 6;
         c.training.max_steps_per_epoch = 2;
@@ -383,6 +402,15 @@ fn non_finite_loss_stops_and_keeps_the_last_good_checkpoint() {
     });
     bad.optimizer.lr = 1e30;
     std::fs::write(run.join("config.toml"), bad.to_toml()).unwrap();
+    let state = run.join("last/state.toml");
+    let text = std::fs::read_to_string(&state).unwrap();
+    assert!(text.contains("config_crc32"), "{text}");
+    let without: String = text
+        .lines()
+        .filter(|l| !l.starts_with("config_crc32"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    std::fs::write(&state, without).unwrap();
     let err = train(
         &bad,
         &path,
