@@ -8,11 +8,12 @@
 //! (exit status 128 + the signal's number).
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Mutex, Once};
 
 /// Registered folders by id; a staging folder is removed only while it holds ronet's marker.
 static FOLDERS: Mutex<Vec<(u64, PathBuf, bool)>> = Mutex::new(Vec::new());
-static NEXT_ID: Mutex<u64> = Mutex::new(0);
+static NEXT_ID: AtomicU64 = AtomicU64::new(0);
 static WATCH: Once = Once::new();
 
 /// A folder removed if the process is interrupted while this lives; dropping it unregisters the
@@ -34,11 +35,7 @@ impl Drop for RemoveOnInterrupt {
 /// it holds ronet's [`crate::output::MARKER`] then.
 pub fn remove_on_interrupt(folder: &Path, only_if_marked: bool) -> RemoveOnInterrupt {
     WATCH.call_once(watch);
-    let id = {
-        let mut next = NEXT_ID.lock().unwrap_or_else(|e| e.into_inner());
-        *next += 1;
-        *next
-    };
+    let id = NEXT_ID.fetch_add(1, Ordering::Relaxed);
     FOLDERS
         .lock()
         .unwrap_or_else(|e| e.into_inner())

@@ -39,10 +39,9 @@ impl TestBag {
     }
 }
 
-/// A float32 cloud of `points` `[x, y, z, rcs, v_r]` as a PointCloud2 message.
-fn cloud_msg(encoding: Encoding, stamp: i64, frame: &str, points: &[[f32; 5]]) -> Vec<u8> {
-    let names = ["x", "y", "z", "rcs", "v_r"];
-    let fields: Vec<PointFieldMsg> = names
+/// The field table of packed float32 points with these fields, in this order.
+fn float32_fields(names: &[&str]) -> Vec<PointFieldMsg> {
+    names
         .iter()
         .enumerate()
         .map(|(i, n)| PointFieldMsg {
@@ -51,7 +50,12 @@ fn cloud_msg(encoding: Encoding, stamp: i64, frame: &str, points: &[[f32; 5]]) -
             datatype: pointcloud2::FLOAT32,
             count: 1,
         })
-        .collect();
+        .collect()
+}
+
+/// A float32 cloud of `points` `[x, y, z, rcs, v_r]` as a PointCloud2 message.
+fn cloud_msg(encoding: Encoding, stamp: i64, frame: &str, points: &[[f32; 5]]) -> Vec<u8> {
+    let fields = float32_fields(&["x", "y", "z", "rcs", "v_r"]);
     let bytes = le_bytes(points);
     let n = points.len() as u32;
     encode::point_cloud2(
@@ -319,16 +323,7 @@ fn point_cloud2_is_decoded_from_its_field_table() {
 
 #[test]
 fn a_missing_field_is_named() {
-    let fields: Vec<PointFieldMsg> = ["x", "y", "intensity"]
-        .iter()
-        .enumerate()
-        .map(|(i, n)| PointFieldMsg {
-            name: (*n).into(),
-            offset: 4 * i as u32,
-            datatype: pointcloud2::FLOAT32,
-            count: 1,
-        })
-        .collect();
+    let fields = float32_fields(&["x", "y", "intensity"]);
     let err = FieldMap::default().resolve(&fields).unwrap_err();
     assert!(
         err.contains("no `z` field") && err.contains("x, y, intensity"),
@@ -698,16 +693,7 @@ fn an_empty_cloud_of_billions_of_rows_is_read_at_once() {
         ],
     );
     let enc = bag.encoding();
-    let fields: Vec<PointFieldMsg> = ["x", "y", "z"]
-        .iter()
-        .enumerate()
-        .map(|(i, n)| PointFieldMsg {
-            name: (*n).into(),
-            offset: 4 * i as u32,
-            datatype: pointcloud2::FLOAT32,
-            count: 1,
-        })
-        .collect();
+    let fields = float32_fields(&["x", "y", "z"]);
     for k in 0..200i64 {
         let msg = encode::point_cloud2(
             enc,
