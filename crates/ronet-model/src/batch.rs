@@ -123,6 +123,19 @@ impl PairBatch {
         }
     }
 
+    /// The pairs at `rows`, in that order.
+    pub fn select(&self, rows: &[usize]) -> PairBatch {
+        let index = row_index(rows, &self.source_xyz.device());
+        let pick3 = |t: &Tensor<3>| t.clone().select(0, index.clone());
+        PairBatch {
+            source_xyz: pick3(&self.source_xyz),
+            source_features: pick3(&self.source_features),
+            target_xyz: pick3(&self.target_xyz),
+            target_features: pick3(&self.target_features),
+            source_valid: self.source_valid.clone().select(0, index.clone()),
+        }
+    }
+
     pub fn len(&self) -> usize {
         self.source_xyz.dims()[0]
     }
@@ -130,4 +143,11 @@ impl PairBatch {
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
+}
+
+/// `rows` as an index tensor for `Tensor::select`.
+pub(crate) fn row_index(rows: &[usize], device: &Device) -> Tensor<1, Int> {
+    let rows: Vec<i64> = rows.iter().map(|&r| r as i64).collect();
+    let n = rows.len();
+    Tensor::from_data(TensorData::new(rows, [n]), device)
 }

@@ -74,6 +74,7 @@ impl Compat {
             com_skips_first_state: on,
             com_keeps_refined: on,
             fps_skips_origin: on,
+            norm_per_frame_side: on,
         }
     }
 }
@@ -95,11 +96,15 @@ pub struct CodeQuirks {
     /// The network's FPS (LCM anchors, large-scale points) never picks a point at the origin
     /// (pointnet2's CUDA op).
     pub fps_skips_origin: bool,
+    /// In training, the backbone's BatchNorm takes its statistics over the first frames of the
+    /// pairs and over the second frames apart (the code runs it once per frame), not over both
+    /// together. Inference uses the running statistics either way.
+    pub norm_per_frame_side: bool,
 }
 
 impl CodeQuirks {
     /// Each switch by name, for tables.
-    pub fn switches(&mut self) -> [(&'static str, &mut bool); 6] {
+    pub fn switches(&mut self) -> [(&'static str, &mut bool); 7] {
         [
             ("LCM value layout", &mut self.lcm_value_layout),
             (
@@ -119,6 +124,10 @@ impl CodeQuirks {
                 &mut self.com_keeps_refined,
             ),
             ("FPS skips points at the origin", &mut self.fps_skips_origin),
+            (
+                "training: BatchNorm statistics per frame side",
+                &mut self.norm_per_frame_side,
+            ),
         ]
     }
 }

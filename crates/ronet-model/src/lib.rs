@@ -14,7 +14,10 @@
 //! * [`import`]: the authors' PyTorch `state_dict` into a ronet network; [`parity`]: its outputs
 //!   against the parity fixture of the authors' model, module by module;
 //! * [`odometer`]: streaming and per-sequence inference with the clip window;
-//! * [`summary`]: parameters and FLOPs per module.
+//! * [`summary`]: parameters and FLOPs per module;
+//! * [`train_step`]: the authors' training step and clip loop on their network, their names out;
+//! * [`training`]: optimizer steps, ronet's loop and the authors', and the parameters and
+//!   gradients by name.
 //!
 //! Model code has no backend type parameter: the backend is the runtime [`Device`](burn::prelude::Device)
 //! (`Device::flex()`, `Device::ndarray()`, `.autodiff()` for training).
@@ -36,6 +39,8 @@ pub mod ops;
 pub mod parity;
 pub mod pose;
 pub mod summary;
+pub mod train_step;
+pub mod training;
 
 pub use backend::Backend;
 pub use batch::PairBatch;

@@ -63,6 +63,17 @@ impl PoseTargets {
     }
 }
 
+impl PoseTargets {
+    /// The targets at `rows`, in that order.
+    pub fn select(&self, rows: &[usize]) -> PoseTargets {
+        let index = crate::batch::row_index(rows, &self.rotation.device());
+        PoseTargets {
+            rotation: self.rotation.clone().select(0, index.clone()),
+            translation: self.translation.clone().select(0, index),
+        }
+    }
+}
+
 /// Loss and its parts (all `[1]`).
 #[derive(Debug, Clone)]
 pub struct LossParts {

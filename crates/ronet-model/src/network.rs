@@ -9,7 +9,7 @@
 use burn::prelude::*;
 
 use crate::batch::PairBatch;
-use crate::config::{ClipWindowMode, CodeQuirks, ModelConfig};
+use crate::config::{ClipWindowMode, CodeQuirks, ModelConfig, WindowKind};
 use crate::loss::{LossParts, LossWeights, PoseTargets, TranslationNorm};
 use crate::modules::aggregation::Aggregation;
 use crate::modules::clip_window::ClipWindowOptimiser;
@@ -18,7 +18,6 @@ use crate::modules::pose_head::PoseHead;
 use crate::modules::propagation::Propagation;
 use crate::modules::registration::Registration;
 use crate::modules::set_abstraction::SetAbstraction;
-use crate::odometer::window_start;
 use crate::ops::{farthest_point_sample, farthest_point_sample_skipping_origin, gather_points};
 use crate::pose::PoseOutput;
 
@@ -111,7 +110,62 @@ struct EncodedFrame {
     large: Option<(Tensor<3>, Tensor<3>)>,
 }
 
+impl EncodedFrame {
+    /// Two batches of frames as one, `a`'s first.
+    fn cat(a: EncodedFrame, b: EncodedFrame) -> EncodedFrame {
+        let cat = |x: Tensor<3>, y: Tensor<3>| Tensor::cat(vec![x, y], 0);
+        EncodedFrame {
+            dense_xyz: cat(a.dense_xyz, b.dense_xyz),
+            dense_f: cat(a.dense_f, b.dense_f),
+            large: match (a.large, b.large) {
+                (Some((ax, af)), Some((bx, bf))) => Some((cat(ax, bx), cat(af, bf))),
+                _ => None,
+            },
+        }
+    }
+}
+
+/// Pair `p`'s window in a sequence: states `start..=p`.
+pub fn window_start(kind: WindowKind, length: usize, p: usize) -> usize {
+    match kind {
+        WindowKind::Clip => p - p % length,
+        WindowKind::Sliding => (p + 1).saturating_sub(length),
+    }
+}
+
+/// The clip window of a batch of sequences as it moves along them: what it keeps of each earlier
+/// state of the current window (chronological, each `[B, D_s]`) and the pairs since the start.
+#[derive(Debug, Clone, Default)]
+pub struct Window {
+    kept: Vec<Tensor<2>>,
+    pairs: usize,
+}
+
+impl Window {
+    /// The kept states cut from the autodiff graph: the next pairs see them as constants (the
+    /// authors' loop detaches its history between optimizer steps).
+    pub fn detach(&mut self) {
+        for state in &mut self.kept {
+            *state = state.clone().detach();
+        }
+    }
+}
+
 impl CaoRonet {
+    /// ĝ of the next pair of each sequence from its raw state `[B, D_s]`; the window moves on (it
+    /// empties where a new window starts, [`window_start`]).
+    pub fn advance_window(&self, window: &mut Window, state: Tensor<2>) -> Tensor<2> {
+        let c = &self.config.clip_window;
+        let keep = window.pairs - window_start(c.window, c.length, window.pairs);
+        let drop = window.kept.len().saturating_sub(keep);
+        window.kept.drain(..drop);
+        window.kept.push(state);
+        window.pairs += 1;
+        let (refined, kept) = self.refine_newest(Tensor::stack::<3>(window.kept.clone(), 1));
+        *window.kept.last_mut().expect("just pushed") = kept;
+        refined
+    }
+
     /// The learnable loss log-variances `(w_t, w_q)` as numbers.
     pub fn loss_weight_values(&self) -> (f32, f32) {
         let w = &self.loss_weights;
@@ -159,7 +213,16 @@ impl CaoRonet {
             n, self.config.num_points,
             "pair batch has {n} points per frame"
         );
-        let frames = self.encode_frames(xyz, features);
+        let frames = if self.quirks.norm_per_frame_side && xyz.device().is_autodiff() {
+            let side = |t: &Tensor<3>, first: usize| t.clone().narrow(0, first, b);
+            let (first, second) = (
+                self.encode_frames(side(&xyz, 0), side(&features, 0)),
+                self.encode_frames(side(&xyz, b), side(&features, b)),
+            );
+            EncodedFrame::cat(first, second)
+        } else {
+            self.encode_frames(xyz, features)
+        };
         let split = |t: Tensor<3>| (t.clone().narrow(0, 0, b), t.narrow(0, b, b));
         let (xyz1, xyz2) = split(frames.dense_xyz);
         let (f1, f2) = split(frames.dense_f);
@@ -314,20 +377,13 @@ impl CaoRonet {
         );
         let clips = rows / clip_len;
         let states = encoding.state.reshape([clips, clip_len, d]);
-        let (kind, length) = (
-            self.config.clip_window.window,
-            self.config.clip_window.length,
-        );
-        let mut kept: Vec<Tensor<2>> = Vec::new(); // [clips, D] per pair of the current window
-        let mut refined = Vec::with_capacity(clip_len);
-        for t in 0..clip_len {
-            let earlier = t - window_start(kind, length, t);
-            kept.drain(..kept.len() - earlier);
-            kept.push(states.clone().narrow(1, t, 1).reshape([clips, d]));
-            let (now, keep) = self.refine_newest(Tensor::stack::<3>(kept.clone(), 1));
-            *kept.last_mut().expect("just pushed") = keep;
-            refined.push(now);
-        }
+        let mut window = Window::default();
+        let refined: Vec<Tensor<2>> = (0..clip_len)
+            .map(|t| {
+                let state = states.clone().narrow(1, t, 1).reshape([clips, d]);
+                self.advance_window(&mut window, state)
+            })
+            .collect();
         let refined = Tensor::stack::<3>(refined, 1).reshape([rows, d]);
         self.predict(encoding.pooled, refined)
     }

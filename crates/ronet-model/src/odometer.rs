@@ -11,9 +11,8 @@ use ronet_data::geometry::Pose;
 use ronet_data::preprocess::SampledFrame;
 
 use crate::batch::{PairBatch, check_frame};
-use crate::config::WindowKind;
 use crate::error::Result;
-use crate::network::CaoRonet;
+use crate::network::{CaoRonet, Window, window_start};
 use crate::pose::output_poses;
 
 #[derive(Debug)]
@@ -21,18 +20,7 @@ pub struct Odometer {
     model: CaoRonet,
     device: Device,
     previous: Option<SampledFrame>,
-    /// The kept states of the current window, chronological, each `[1, D_s]`.
-    window: Vec<Tensor<2>>,
-    /// Pairs since the sequence start.
-    pairs: usize,
-}
-
-/// Pair `p`'s window in a sequence: states `start..=p`.
-pub fn window_start(kind: WindowKind, length: usize, p: usize) -> usize {
-    match kind {
-        WindowKind::Clip => p - p % length,
-        WindowKind::Sliding => (p + 1).saturating_sub(length),
-    }
+    window: Window,
 }
 
 impl Odometer {
@@ -44,8 +32,7 @@ impl Odometer {
             model: model.valid().to_device(&device),
             device,
             previous: None,
-            window: Vec::new(),
-            pairs: 0,
+            window: Window::default(),
         }
     }
 
@@ -56,8 +43,7 @@ impl Odometer {
     /// Starts a new sequence: forgets the previous frame and the window.
     pub fn reset(&mut self) {
         self.previous = None;
-        self.window.clear();
-        self.pairs = 0;
+        self.window = Window::default();
     }
 
     /// Feeds the next frame of the sequence. Returns `T = frame_k+1_from_frame_k` from the second
@@ -71,15 +57,7 @@ impl Odometer {
         let config = self.model.config();
         let batch = PairBatch::from_frames([(&previous, current)], config, &self.device)?;
         let encoding = self.model.encode_pairs(&batch);
-        let (kind, length) = (config.clip_window.window, config.clip_window.length);
-        let keep = self.pairs - window_start(kind, length, self.pairs);
-        let drop = self.window.len().saturating_sub(keep);
-        self.window.drain(..drop);
-        self.window.push(encoding.state);
-        self.pairs += 1;
-        let window = Tensor::stack::<3>(self.window.clone(), 1); // [1, T, D]
-        let (refined, kept) = self.model.refine_newest(window);
-        *self.window.last_mut().expect("just pushed") = kept;
+        let refined = self.model.advance_window(&mut self.window, encoding.state);
         let output = self.model.predict(encoding.pooled, refined);
         Ok(output_poses(&output).pop())
     }

@@ -117,6 +117,13 @@ pub struct TrainingConfig {
     pub batch_clips: usize,
     /// Pairs per clip (L).
     pub clip_len: usize,
+    /// How a batch of clips trains (absent: `clip-window`).
+    #[serde(
+        default,
+        rename = "loop",
+        skip_serializing_if = "TrainingLoop::is_clip_window"
+    )]
+    pub training_loop: TrainingLoop,
     pub translation_norm: TranslationNorm,
     /// Stop after this many steps per epoch (0 = every clip).
     pub max_steps_per_epoch: usize,
@@ -145,6 +152,39 @@ pub struct TrainingConfig {
     /// starts there); 0 without a warm start.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub init_pairs_seen: usize,
+}
+
+/// `training.loop`: what one step of a batch of clips is (docs/training.md, "Two training loops").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TrainingLoop {
+    /// ronet's: one optimizer step on the loss of every pair of the clips, the gradient flowing
+    /// through each clip's window into the states of its earlier pairs.
+    #[default]
+    ClipWindow,
+    /// The authors' (`clip_util_odm.train_one_epoch_seq`): `clip_len` optimizer steps, step j on
+    /// pair j of every clip, the window's earlier states held as constants (detached).
+    Authors,
+}
+
+impl TrainingLoop {
+    fn is_clip_window(&self) -> bool {
+        *self == TrainingLoop::ClipWindow
+    }
+
+    /// One line for the plan and `--summary`.
+    pub fn describe(self, t: &TrainingConfig) -> String {
+        match self {
+            TrainingLoop::ClipWindow => format!(
+                "clip-window loop: 1 optimizer step per batch of {} clips of {} pairs, the gradient through each clip's window",
+                t.batch_clips, t.clip_len
+            ),
+            TrainingLoop::Authors => format!(
+                "authors' loop: {} optimizer steps per batch of {} clips, step j on pair j of every clip, the window's earlier states detached",
+                t.clip_len, t.batch_clips
+            ),
+        }
+    }
 }
 
 fn is_zero(n: &usize) -> bool {
@@ -346,10 +386,19 @@ impl TrainConfig {
         (0..steps).map(move |g| self.learning_rate(g / steps_per_epoch.max(1), g, steps_per_epoch))
     }
 
-    /// Their sum: what a schedule has to spend (compare runs on it; more steps on a spent schedule
-    /// add nothing).
+    /// Optimizer steps per step of a batch of clips: `clip_len` with the authors' loop, else 1.
+    pub fn optimizer_steps_per_batch(&self) -> usize {
+        match self.training.training_loop {
+            TrainingLoop::ClipWindow => 1,
+            TrainingLoop::Authors => self.training.clip_len,
+        }
+    }
+
+    /// Their sum over every optimizer step (the authors' loop takes `clip_len` at each rate): what
+    /// a schedule has to spend (compare runs on it; more steps on a spent schedule add nothing).
     pub fn summed_learning_rate(&self, steps: usize, steps_per_epoch: usize) -> f64 {
-        self.learning_rates(steps, steps_per_epoch).sum()
+        let per_batch = self.optimizer_steps_per_batch() as f64;
+        per_batch * self.learning_rates(steps, steps_per_epoch).sum::<f64>()
     }
 }
 

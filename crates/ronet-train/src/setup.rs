@@ -286,14 +286,15 @@ impl Plan {
         };
         let planned = config.planned_steps(steps_per_epoch);
         let rates: Vec<f64> = config.learning_rates(planned, steps_per_epoch).collect();
-        let summed_lr: f64 = rates.iter().sum();
+        let total: f64 = rates.iter().sum();
+        let summed_lr = config.optimizer_steps_per_batch() as f64 * total;
         let half_spent = rates
             .iter()
             .scan(0.0, |spent, rate| {
                 *spent += rate;
                 Some(*spent)
             })
-            .position(|spent| spent >= 0.5 * summed_lr)
+            .position(|spent| spent >= 0.5 * total)
             .map_or(planned, |step| step + 1);
         Plan {
             steps_per_epoch,
@@ -315,10 +316,11 @@ impl Plan {
             String::new()
         };
         format!(
-            "plan: {} steps ({} epochs of {}), {} schedule from lr {:.2e}{}, summed lr {:.4} (half of it spent by step {}), {} weight decay {}{}",
+            "plan: {} steps ({} epochs of {}), {}; {} schedule from lr {:.2e}{}, summed lr {:.4} (half of it spent by step {}), {} weight decay {}{}",
             self.planned,
             t.epochs,
             self.steps_per_epoch,
+            t.training_loop.describe(t),
             o.schedule,
             o.lr,
             warmup,

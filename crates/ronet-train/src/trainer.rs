@@ -10,16 +10,17 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use burn::optim::{GradientsParams, ModuleOptimizer};
+use burn::optim::ModuleOptimizer;
 use burn::prelude::Device;
 use rayon::prelude::*;
 use ronet_data::samples::{ClipSample, clip_rng, epoch_order, weighted_epoch_order};
 use ronet_data::toml_merge::first_difference;
 use ronet_eval::learned::evaluate_odometer;
 use ronet_model::loss::PoseTargets;
+use ronet_model::training::{StepLoss, authors_clip_steps, optimizer_step};
 use ronet_model::{Backend, CaoRonet, Odometer, PairBatch};
 
-use crate::config::TrainConfig;
+use crate::config::{TrainConfig, TrainingLoop};
 use crate::error::{Result, TrainError};
 use crate::progress::{Bars, bars, peak_rss_mib};
 use crate::resume::open_run;
@@ -285,27 +286,44 @@ impl Training<'_> {
         let targets = PoseTargets::from_poses(&poses, &self.device);
         let data_seconds = started.elapsed().as_secs_f64();
 
-        let output = self.model.forward_clips(&batch, t.clip_len);
-        let parts = self.model.loss(&output, &targets, t.translation_norm);
-        let loss: f32 = parts.total.clone().into_scalar();
-        if !loss.is_finite() {
-            return Err(TrainError::NonFiniteLoss {
-                value: loss,
-                epoch: epoch + 1,
-                step: step + 1,
-                kept: self.run.last_complete(),
-            });
-        }
-        let loss_t: f32 = parts.translation.clone().into_scalar();
-        let loss_q: f32 = parts.rotation.clone().into_scalar();
-        let grads = GradientsParams::from_grads(parts.total.backward(), &self.model);
-        self.model = self.optim.step(lr, self.model.clone(), grads);
+        let non_finite = |value: f32| TrainError::NonFiniteLoss {
+            value,
+            epoch: epoch + 1,
+            step: step + 1,
+            kept: self.run.last_complete(),
+        };
+        let loss = match t.training_loop {
+            TrainingLoop::ClipWindow => {
+                let output = self.model.forward_clips(&batch, t.clip_len);
+                let parts = self.model.loss(&output, &targets, t.translation_norm);
+                let loss = StepLoss::of(&parts);
+                if !loss.total.is_finite() {
+                    return Err(non_finite(loss.total));
+                }
+                self.model = optimizer_step(self.model.clone(), &mut self.optim, lr, &parts);
+                loss
+            }
+            TrainingLoop::Authors => {
+                let (model, losses) = authors_clip_steps(
+                    self.model.clone(),
+                    &mut self.optim,
+                    lr,
+                    &batch,
+                    &targets,
+                    t.clip_len,
+                    t.translation_norm,
+                )
+                .map_err(|e| non_finite(e.loss))?;
+                self.model = model;
+                mean_loss(&losses)
+            }
+        };
         Ok(StepRecord {
             lr,
             pairs: pairs.len(),
-            loss,
-            loss_t,
-            loss_q,
+            loss: loss.total,
+            loss_t: loss.translation,
+            loss_q: loss.rotation,
             data_seconds,
             seconds: started.elapsed().as_secs_f64(),
         })
@@ -538,6 +556,17 @@ impl Training<'_> {
             state,
             peak_rss_mib: peak,
         })
+    }
+}
+
+/// The mean of the steps' losses (the authors' loop's record of a batch).
+fn mean_loss(losses: &[StepLoss]) -> StepLoss {
+    let n = losses.len().max(1) as f32;
+    let mean = |f: fn(&StepLoss) -> f32| losses.iter().map(f).sum::<f32>() / n;
+    StepLoss {
+        total: mean(|s| s.total),
+        translation: mean(|s| s.translation),
+        rotation: mean(|s| s.rotation),
     }
 }
 

@@ -380,6 +380,59 @@ fn resume_from_a_mid_epoch_checkpoint_is_exact() {
     );
 }
 
+/// `training.loop = "authors"`: L optimizer steps per batch (the plan's summed rate counts them),
+/// a different model from the clip-window loop's, and a mid-epoch resume as exact as that loop's.
+#[test]
+fn the_authors_loop_resumes_exactly() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let (config, path) = tiny(|c| {
+        c.training.epochs = 1;
+        c.training.max_steps_per_epoch = 5;
+        c.training.checkpoint_every_steps = 2;
+        c.training.training_loop = ronet_train::config::TrainingLoop::Authors;
+    });
+    let plain = {
+        let mut c = config.clone();
+        c.training.training_loop = ronet_train::config::TrainingLoop::ClipWindow;
+        c
+    };
+    assert_eq!(config.optimizer_steps_per_batch(), config.training.clip_len);
+    let ratio = config.summed_learning_rate(5, 5) / plain.summed_learning_rate(5, 5);
+    assert!(
+        (ratio - config.training.clip_len as f64).abs() < 1e-9,
+        "{ratio}"
+    );
+
+    let whole = dir.path().join("whole");
+    train(&config, &path, &options(&whole)).unwrap();
+    let log = std::fs::read_to_string(whole.join("train.log")).unwrap();
+    assert!(
+        log.contains("authors' loop: 5 optimizer steps per batch"),
+        "{log}"
+    );
+    let clip_window = dir.path().join("clip-window");
+    train(&plain, &path, &options(&clip_window)).unwrap();
+    assert!(weights(&whole.join("last/model.bpk")) != weights(&clip_window.join("last/model.bpk")));
+
+    let broken = dir.path().join("broken");
+    let stop = TrainOptions {
+        stop_after_steps: Some(3),
+        ..options(&broken)
+    };
+    train(&config, &path, &stop).unwrap();
+    let resume = TrainOptions {
+        resume: true,
+        ..options(&broken)
+    };
+    train(&config, &path, &resume).unwrap();
+    assert!(weights(&whole.join("last/model.bpk")) == weights(&broken.join("last/model.bpk")));
+    assert_eq!(
+        metrics_without_timing(&whole),
+        metrics_without_timing(&broken)
+    );
+}
+
 #[test]
 fn non_finite_loss_stops_and_keeps_the_last_good_checkpoint() {
     let _serial = serial();

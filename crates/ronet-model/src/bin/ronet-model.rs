@@ -2,7 +2,8 @@
 //! `ronet-model config --preset small`: a preset's complete config TOML;
 //! `ronet-model import --pytorch weights.pth --out DIR`: the authors' weights as a ronet checkpoint;
 //! `ronet-model forward --ckpt DIR --inputs IN --out OUT`: one frame pair from `.npy` files;
-//! `ronet-model parity --fixture DIR`: the imported fixture weights against the authors' outputs.
+//! `ronet-model parity --fixture DIR`: the imported fixture weights against the authors' outputs;
+//! `ronet-model train-step --ckpt DIR --inputs IN --out OUT [--clip]`: the authors' training step.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -69,6 +70,31 @@ enum Command {
         #[arg(long, value_enum, default_value_t)]
         backend: Backend,
     },
+    /// Run the authors' training on a checkpoint of their network (from `import --pytorch`) and
+    /// write what it computes under their tensor names and layouts (float32 .npy).
+    ///
+    /// Pair mode: IN holds pc1.npy, pc2.npy, ft1.npy, ft2.npy (1, 3, 256) and gt_trans.npy
+    /// (1, 4, 4; frame 2 from frame 1); one step of their loop (train-mode BatchNorm, their loss,
+    /// Adam lr 1e-3 with weight decay 1e-4 added to the gradient). OUT gets loss.npy, loss_q.npy,
+    /// loss_x.npy, grads/<name>.npy and after/<name>.npy (the parameters after the step).
+    /// With --clip: IN holds frames_pc.npy, frames_ft.npy (6, 3, 256) and gt_trans.npy (5, 4, 4);
+    /// their five steps over the clip, the history detached between them, from a fresh optimizer.
+    /// OUT gets steps.json and after/.
+    TrainStep {
+        /// A checkpoint directory (with model.bpk) or its model.bpk.
+        #[arg(long)]
+        ckpt: PathBuf,
+        #[arg(long)]
+        inputs: PathBuf,
+        /// Output directory (created; refused when it holds anything).
+        #[arg(long)]
+        out: PathBuf,
+        /// The 5-pair clip loop instead of one pair step.
+        #[arg(long)]
+        clip: bool,
+        #[arg(long, value_enum, default_value_t)]
+        backend: Backend,
+    },
     /// Import the parity fixture's weights and compare every submodule and output with the
     /// authors' (exit status 1 when one differs by more than --tolerance of its largest value).
     Parity {
@@ -130,6 +156,27 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             out,
             backend,
         } => forward(&ckpt, &inputs, &out, backend)?,
+        Command::TrainStep {
+            ckpt,
+            inputs,
+            out,
+            clip,
+            backend,
+        } => {
+            let device = backend.device()?.without_autodiff();
+            let report = ronet_model::train_step::run(&ckpt, &inputs, &out, clip, &device)?;
+            for (j, s) in report.steps.iter().enumerate() {
+                print_stdout(&format!(
+                    "step {j}: loss {:.7} (loss_q {:.7}, loss_x {:.7})\n",
+                    s.total, s.rotation, s.translation
+                ))?;
+            }
+            print_stdout(&format!(
+                "wrote {} files under {}\n",
+                report.files,
+                out.display()
+            ))?;
+        }
         Command::Parity {
             fixture,
             backend,

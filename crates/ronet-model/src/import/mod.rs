@@ -21,6 +21,7 @@ use burn::store::pytorch_reader::{DType as TorchDType, PytorchReader};
 
 use crate::config::ModelConfig;
 use crate::network::CaoRonet;
+use crate::npy::Array;
 use crate::ops::scan::transpose;
 
 mod weight_map;
@@ -76,8 +77,9 @@ pub enum ImportError {
 pub enum Rule {
     /// The same values and layout.
     Copy(String),
-    /// A 1×1 convolution or `nn.Linear` weight `[out, in, 1…]` → linear `[in, out]`.
-    Linear(String),
+    /// A 1×1 convolution or `nn.Linear` weight `[out, in]` with this many kernel axes of size 1
+    /// after (2 for a `Conv2d`, 1 for a `Conv1d`, 0 for an `nn.Linear`) → linear `[in, out]`.
+    Linear(String, usize),
     /// A depthwise `Conv1d` weight `[E, 1, K]` → `[K, E]` (tap 0 = oldest in both).
     Depthwise(String),
     /// `[1, 1, 1, C]` → `[C]`.
@@ -93,13 +95,82 @@ impl Rule {
     pub fn sources(&self) -> Vec<&str> {
         match self {
             Rule::Copy(s)
-            | Rule::Linear(s)
+            | Rule::Linear(s, _)
             | Rule::Depthwise(s)
             | Rule::Flatten(s)
             | Rule::OneMinus(s) => vec![s],
             Rule::MeanMinusBias { mean, bias } => vec![mean, bias],
         }
     }
+}
+
+/// What [`to_authors`] converts: a parameter's values or its gradient.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Quantity {
+    Value,
+    Gradient,
+}
+
+/// ronet's tensors by parameter path (`ours`: the parameters of a network of `config`, or their
+/// gradients) under the authors' names and in their layouts: the import's map inverted. The
+/// gradient of `alph` is minus the sum of both scales' β gradients (its value is 1 − β, the same
+/// for both, [`crate::training::tie_shared`]). The `Conv1d` bias the import moved into a running
+/// mean gets the gradient 0 — a BatchNorm with batch statistics removes any constant — and no
+/// value (ronet does not hold it). Tensors absent from `ours` are left out.
+pub fn to_authors(
+    config: &ModelConfig,
+    ours: &BTreeMap<String, Array>,
+    quantity: Quantity,
+) -> BTreeMap<String, Array> {
+    let mut out: BTreeMap<String, Array> = BTreeMap::new();
+    for (path, rule) in weight_map(config) {
+        if let Rule::MeanMinusBias { bias, .. } = &rule {
+            let gamma = path.replace(".running_mean", ".gamma");
+            if let (Quantity::Gradient, Some(g)) = (quantity, ours.get(&gamma)) {
+                let zeros = Array {
+                    shape: g.shape.clone(),
+                    values: vec![0.0; g.values.len()],
+                };
+                out.insert(bias.clone(), zeros);
+            }
+            continue;
+        }
+        let Some(a) = ours.get(&path) else {
+            continue;
+        };
+        let (name, array) = match &rule {
+            Rule::Copy(name) => (name, a.clone()),
+            Rule::Linear(name, kernel) => {
+                let [d_in, d_out] = [a.shape[0], a.shape[1]];
+                let mut shape = vec![d_out, d_in];
+                shape.extend(std::iter::repeat_n(1, *kernel));
+                let values = transpose(&a.values, d_in, d_out);
+                (name, Array { shape, values })
+            }
+            Rule::Depthwise(name) => {
+                let [k, e] = [a.shape[0], a.shape[1]];
+                let values = transpose(&a.values, k, e);
+                let shape = vec![e, 1, k];
+                (name, Array { shape, values })
+            }
+            Rule::Flatten(name) => {
+                let shape = vec![1, 1, 1, a.values.len()];
+                let values = a.values.clone();
+                (name, Array { shape, values })
+            }
+            Rule::OneMinus(name) => {
+                let values = match quantity {
+                    Quantity::Value => a.values.iter().map(|v| 1.0 - v).collect(),
+                    Quantity::Gradient => a.values.iter().map(|g| -g).collect(),
+                };
+                let shape = a.shape.clone();
+                (name, Array { shape, values })
+            }
+            Rule::MeanMinusBias { .. } => unreachable!("handled above"),
+        };
+        out.insert(name.clone(), array);
+    }
+    out
 }
 
 /// A float tensor of the checkpoint: shape and row-major values.
@@ -293,7 +364,7 @@ fn convert(
             }
             Ok(s.values.clone())
         }
-        Rule::Linear(name) => {
+        Rule::Linear(name, _) => {
             let s = source(name);
             let [d_in, d_out] = [expected[0], expected[1]];
             let ok = s.shape.len() >= 2

@@ -79,10 +79,11 @@ impl WeightMap {
         self.put(format!("{ours}.beta"), Rule::Copy(format!("{theirs}.bias")));
     }
 
-    fn linear(&mut self, ours: &str, theirs: &str, bias: bool) {
+    /// A linear layer from a weight of `kernel` trailing axes ([`Rule::Linear`]).
+    fn linear(&mut self, ours: &str, theirs: &str, kernel: usize, bias: bool) {
         self.put(
             format!("{ours}.weight"),
-            Rule::Linear(format!("{theirs}.weight")),
+            Rule::Linear(format!("{theirs}.weight"), kernel),
         );
         if bias {
             self.put(format!("{ours}.bias"), Rule::Copy(format!("{theirs}.bias")));
@@ -95,6 +96,7 @@ impl WeightMap {
             self.linear(
                 &format!("{ours}.linears.{l}"),
                 &format!("{convs}.{l}"),
+                2,
                 false,
             );
             self.norm(&format!("{ours}.norms.{l}"), &format!("{bns}.{l}"), None);
@@ -106,6 +108,7 @@ impl WeightMap {
             self.linear(
                 &format!("{ours}.linears.{l}"),
                 &format!("{theirs}.{l}"),
+                2,
                 true,
             );
         }
@@ -115,6 +118,7 @@ impl WeightMap {
         self.linear(
             &format!("{ours}.in_proj"),
             &format!("{theirs}.in_proj"),
+            0,
             false,
         );
         self.put(
@@ -128,11 +132,13 @@ impl WeightMap {
         self.linear(
             &format!("{ours}.x_proj"),
             &format!("{theirs}.x_proj"),
+            0,
             false,
         );
         self.linear(
             &format!("{ours}.dt_proj"),
             &format!("{theirs}.dt_proj"),
+            0,
             true,
         );
         self.put(
@@ -143,6 +149,7 @@ impl WeightMap {
         self.linear(
             &format!("{ours}.out_proj"),
             &format!("{theirs}.out_proj"),
+            0,
             false,
         );
     }
@@ -176,8 +183,8 @@ impl WeightMap {
     fn completion(&mut self) {
         self.layer_norm("completion.norm_q", "encoder.norm_q");
         self.layer_norm("completion.norm_k", "encoder.norm_k");
-        self.linear("completion.w_q", "encoder.attn.q_map", false);
-        self.linear("completion.w_k", "encoder.attn.k_map", false);
+        self.linear("completion.w_q", "encoder.attn.q_map", 0, false);
+        self.linear("completion.w_k", "encoder.attn.k_map", 0, false);
     }
 
     /// CAM: Q1 → Q2 (the code's point-to-patch volume) and R1 → R2 (keypoint-to-keypoint), each
@@ -244,6 +251,7 @@ impl WeightMap {
             self.linear(
                 &format!("{agg}.mlp.linears.0"),
                 &format!("{prop}.mlp_convs.0"),
+                1,
                 false,
             );
             let bias = format!("{prop}.mlp_convs.0.bias");
@@ -261,8 +269,8 @@ impl WeightMap {
             self.layer_norm(&format!("{o}.norm"), &format!("{t}.attn.norm"));
             self.mamba(&format!("{o}.ssm"), &format!("{t}.attn.mamba"));
             self.layer_norm(&format!("{o}.ffn.norm"), &format!("{t}.norm2"));
-            self.linear(&format!("{o}.ffn.up"), &format!("{t}.mlp.fc1"), true);
-            self.linear(&format!("{o}.ffn.down"), &format!("{t}.mlp.fc2"), true);
+            self.linear(&format!("{o}.ffn.up"), &format!("{t}.mlp.fc1"), 0, true);
+            self.linear(&format!("{o}.ffn.down"), &format!("{t}.mlp.fc2"), 0, true);
         }
     }
 
@@ -273,6 +281,7 @@ impl WeightMap {
                 self.linear(
                     &format!("head.{ours}.linears.{l}"),
                     &format!("{theirs}.{l}.composed_module.0"),
+                    1,
                     true,
                 );
             }

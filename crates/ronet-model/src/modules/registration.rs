@@ -81,6 +81,13 @@ impl RegistrationConfig {
 }
 
 impl Registration {
+    /// The id of β (the CAM's feature-term weight), where the registration has one.
+    pub(crate) fn beta_id(&self) -> Option<burn::module::ParamId> {
+        self.beta.as_ref().map(|p| p.id)
+    }
+}
+
+impl Registration {
     /// # Shapes
     /// - `source_xyz [B, P1, 3]`, `source_f [B, P1, 2C]`, `target_xyz [B, P2, 3]`, `target_f [B, P2, 2C]`
     /// - output `e`: `[B, P1, D_e]`

@@ -126,13 +126,19 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     if cli.summary {
         let model = config.model_config(&config_path)?.init(&Device::flex());
         let summary = Summary::of(&model);
+        let t = &config.training;
         if cli.json {
-            print_stdout(&format!(
-                "{}\n",
-                serde_json::to_string_pretty(&summary_json(&summary))?
-            ))?;
+            let mut json = summary_json(&summary);
+            json["training"] = serde_json::json!({
+                "loop": t.training_loop,
+                "batch_clips": t.batch_clips,
+                "clip_len": t.clip_len,
+                "optimizer_steps_per_batch": config.optimizer_steps_per_batch(),
+            });
+            print_stdout(&format!("{}\n", serde_json::to_string_pretty(&json)?))?;
         } else {
             print_stdout(&summary.to_string())?;
+            print_stdout(&format!("\ntraining: {}\n", t.training_loop.describe(t)))?;
         }
         return Ok(());
     }
