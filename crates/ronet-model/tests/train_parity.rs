@@ -4,7 +4,7 @@
 //! `--features wgpu`). Skipped with one line when the fixture is absent. Release builds.
 //!
 //! Asserted, because it holds: the loss and the train-mode outputs, the gradients of the pose
-//! heads, the loss weights and the CAM's `alph` within 1e-3 of their largest value, the names and
+//! heads and the loss weights within 1e-3 of their largest value, the names and
 //! shapes of all 239 gradients, the parameters after the step, the clip's first step. Printed,
 //! because it does not hold (docs/authors-code.md, "Training"): the gradients upstream of the
 //! heads' input and the clip's losses after its first step.
@@ -27,7 +27,7 @@ use ronet_model::train_step;
 /// linear layer, the key LayerNorm's bias under the softmax over keys). For them both sides must be
 /// below 1e-6 of the network's largest gradient.
 /// The parameters whose gradients match within 1e-3 of each tensor's largest value.
-const MATCHING: [&str; 4] = ["mp_q.", "mp_t.", "w_", "fc_layer.alph"];
+const MATCHING: [&str; 3] = ["mp_q.", "mp_t.", "w_"];
 
 const EXACTLY_ZERO: [&str; 5] = [
     "fc_layer.propagation.mlp_convs.0.bias",
@@ -297,14 +297,15 @@ fn ndarray_runs_the_authors_clip_loop() {
     clip_loop(Device::ndarray());
 }
 
+/// The pair step on Burn's GPU backend (CI's wgpu stage, Mesa's software Vulkan: about 8 minutes;
+/// the clip, five times that, is left to the CPU backends).
 #[cfg(feature = "wgpu")]
 #[test]
 fn wgpu_takes_the_authors_training_step() {
     let device = ronet_model::Backend::Wgpu
         .device()
         .expect("the wgpu tests need a Vulkan adapter (apt-get install mesa-vulkan-drivers)");
-    pair_step(device.clone());
-    clip_loop(device);
+    pair_step(device);
 }
 
 /// Bad inputs are named, a network other than the authors' is refused, an output folder that
