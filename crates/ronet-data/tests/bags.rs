@@ -797,3 +797,99 @@ fn an_impossible_export_is_refused_and_leaves_nothing() {
         assert!(left.is_empty(), "{left:?}");
     }
 }
+
+/// Bags as the TI mmWave ROS driver records them (`intensity` and `velocity` fields, header
+/// stamps all equal) and with the other unusable stamps drivers write: `--stamps auto` times the
+/// scans by the record times and says why, `--stamps header` refuses naming `--stamps receive`,
+/// and header stamps that only lag the record times are kept.
+#[test]
+fn unusable_header_stamps_fall_back_to_the_record_times() {
+    use ronet_data::bag::StampSource;
+    use ronet_data::bag::write::ScanStamps;
+
+    let tmp = tempfile::tempdir().unwrap();
+    let tree = tmp.path().join("synth");
+    generate(&tree, &SynthOptions::vod_like(1, 30, 4), false).unwrap();
+    let drive = &load_sequences(&tree).unwrap().sequences[0];
+    let frame_times: String = (0..30)
+        .map(|k| format!("{:.9}\n", drive.frames[k].time_s))
+        .collect();
+    let ti_names = vec![
+        ("v_r".to_string(), "velocity".to_string()),
+        ("rcs".to_string(), "intensity".to_string()),
+    ];
+    let convert_with = |path: &Path, stamps: StampSource, out: &str| {
+        let options = BagOptions {
+            gt_topic: Some("/odom".into()),
+            stamps,
+            ..Default::default()
+        };
+        convert(path, &options, &tmp.path().join(out))
+    };
+    for (i, (stamps, why)) in [
+        (ScanStamps::Constant(5_000_000_000), "are the same"),
+        (ScanStamps::Zero, "are 0"),
+        (ScanStamps::Repeated(3), "repeat an earlier one"),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        for format in [BagFormat::Ros1, BagFormat::Mcap] {
+            let path = tmp.path().join(format!("ti-{i}-{format:?}"));
+            let export_options = ExportOptions {
+                format,
+                scan_stamps: stamps,
+                field_names: ti_names.clone(),
+                ..Default::default()
+            };
+            export(drive, &path, &export_options).unwrap();
+            let summary = inspect(&path).unwrap().to_text();
+            assert!(
+                summary.contains("intensity:f32 velocity:f32")
+                    && summary.contains(why)
+                    && summary.contains("| record times |"),
+                "{summary}"
+            );
+            let report = convert_with(&path, StampSource::Auto, &format!("auto-{i}-{format:?}"))
+                .unwrap_or_else(|e| panic!("{stamps:?} {format:?}: {e}"));
+            assert_eq!(report.frames, 30, "{stamps:?}");
+            let text = report.to_text();
+            assert!(
+                text.contains("note: topic `/radar/points`") && text.contains(why),
+                "{text}"
+            );
+            let (seq, _, poses, times) = frames_of(&report.out);
+            assert_eq!(times, frame_times, "the record times are the frame times");
+            assert!(seq.fields.contains(&Field::Vr) && seq.fields.contains(&Field::Rcs));
+            assert_poses_close(&poses, &drive.poses, 1e-9);
+
+            let err = convert_with(&path, StampSource::Header, &format!("h-{i}-{format:?}"))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                err.contains("--stamps receive") && err.contains(why),
+                "{err}"
+            );
+            let report =
+                convert_with(&path, StampSource::Receive, &format!("r-{i}-{format:?}")).unwrap();
+            assert_eq!((report.frames, report.stamp_note.clone()), (30, None));
+        }
+    }
+
+    // Header stamps 40 ms behind the record times: usable, kept; the first scan, now before the
+    // ground truth's first sample, is left out.
+    let path = tmp.path().join("lagging.mcap");
+    let export_options = ExportOptions {
+        scan_stamps: ScanStamps::Lagging(40_000_000),
+        ..Default::default()
+    };
+    export(drive, &path, &export_options).unwrap();
+    let report = convert_with(&path, StampSource::Auto, "lagging").unwrap();
+    assert_eq!(report.stamp_note, None);
+    assert_eq!((report.frames, report.outside_ground_truth), (29, (1, 0)));
+    let (_, _, _, times) = frames_of(&report.out);
+    let lagged: String = (1..30)
+        .map(|k| format!("{:.9}\n", drive.frames[k].time_s - 0.04))
+        .collect();
+    assert_eq!(times, lagged);
+}

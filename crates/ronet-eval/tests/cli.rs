@@ -664,6 +664,54 @@ fn a_bag_evaluates_like_the_folder_it_came_from() {
         export(&folder_set.sequences[0], &bag, &export_options).unwrap();
         assert_close(&rows(&bag, true), &want, ext);
     }
+    // As the TI mmWave ROS driver records (`intensity`, `velocity`, every header stamp the same):
+    // timed by the record times with a note by default, refused naming --stamps receive with
+    // --stamps header.
+    let ti_dir = tmp.path().join("ti");
+    std::fs::create_dir_all(&ti_dir).unwrap();
+    let ti = ti_dir.join("drive.bag");
+    let ti_options = ExportOptions {
+        format: BagFormat::Ros1,
+        scan_stamps: ronet_data::bag::write::ScanStamps::Constant(1_000_000_000),
+        field_names: vec![
+            ("v_r".into(), "velocity".into()),
+            ("rcs".into(), "intensity".into()),
+        ],
+        ..Default::default()
+    };
+    export(&folder_set.sequences[0], &ti, &ti_options).unwrap();
+    assert_close(&rows(&ti, true), &want, "TI-style bag");
+    let args = |stamps: &str| -> Vec<std::ffi::OsString> {
+        [ti.as_os_str(), "--gt-topic".as_ref(), "/odom".as_ref()]
+            .into_iter()
+            .map(Into::into)
+            .chain([
+                "--method".into(),
+                "doppler".into(),
+                "--stamps".into(),
+                stamps.into(),
+            ])
+            .collect()
+    };
+    let run = |stamps: &str| {
+        let mut all: Vec<std::ffi::OsString> = vec!["--data".into()];
+        all.extend(args(stamps));
+        let all: Vec<&std::ffi::OsStr> = all.iter().map(|a| a.as_os_str()).collect();
+        eval(&all)
+    };
+    let auto = run("auto");
+    let stderr = String::from_utf8_lossy(&auto.stderr);
+    assert!(auto.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("note: topic `/radar/points`: all 80 header stamps are the same"),
+        "{stderr}"
+    );
+    let header = run("header");
+    let stderr = String::from_utf8_lossy(&header.stderr);
+    assert!(
+        !header.status.success() && stderr.contains("--stamps receive"),
+        "{stderr}"
+    );
     // Without --gt-topic: the odometry, nothing scored, the trajectory as TUM at the scans' times.
     let traj = tmp.path().join("odometry");
     let out = eval(&[

@@ -4,8 +4,9 @@
 //!
 //! * [`inspect`]: the topics of a bag, their types, counts, rates and point fields;
 //! * [`convert`]: one pass over a bag into a radar-sequence folder (frames written as they are
-//!   read, so memory stays bounded by one chunk however large the bag), the scans in stamp order,
-//!   each with the sensor's pose interpolated at its `header.stamp`.
+//!   read, so memory stays bounded by one chunk however large the bag), the scans in time order,
+//!   each with the sensor's pose interpolated at its time: its `header.stamp`, or the bag's record
+//!   time where the driver left the header stamps unusable ([`stamps`]).
 //!
 //! The sensor's pose is `world_from_body(stamp) · body_from_sensor`: the first from the
 //! ground-truth topic (through `/tf` hops where the topic is TF), the second from `/tf_static`
@@ -16,6 +17,7 @@ mod convert;
 pub mod ground_truth;
 pub mod pointcloud2;
 pub mod reader;
+pub mod stamps;
 pub mod wire;
 pub mod write;
 
@@ -30,6 +32,7 @@ use crate::geometry::{Pose, pose_from_ypr};
 pub use convert::{BAG_SEQUENCE, ConvertReport, ConvertedBag, convert, convert_to_temp};
 pub use pointcloud2::FieldMap;
 pub use reader::{BagFormat, BagMessage, Truncation, for_each_message};
+pub use stamps::{Clock, StampSource};
 use wire::{Encoding, PointCloud2Msg, PointFieldMsg, is_point_cloud2};
 
 /// Topics that carry TF.
@@ -48,6 +51,27 @@ pub struct TopicSummary {
     pub last_ns: u64,
     /// The field table and frame id of the first message, for a `PointCloud2` topic.
     pub point_fields: Option<(Vec<PointFieldMsg>, String)>,
+    /// A `PointCloud2` topic's two clocks per message in read order: the record times and the
+    /// header stamps (empty for other topics).
+    pub record_ns: Vec<i64>,
+    pub header_ns: Vec<i64>,
+}
+
+/// Rate (Hz) and jitter (the standard deviation of the intervals, ms) of times in any order.
+fn rate_and_jitter(times: &[i64]) -> (f64, f64) {
+    let mut sorted = times.to_vec();
+    sorted.sort_unstable();
+    let gaps: Vec<f64> = sorted
+        .windows(2)
+        .map(|w| (w[1] - w[0]) as f64 * 1e-9)
+        .collect();
+    let span: f64 = gaps.iter().sum();
+    if gaps.is_empty() || span <= 0.0 {
+        return (0.0, 0.0);
+    }
+    let mean = span / gaps.len() as f64;
+    let var = gaps.iter().map(|g| (g - mean).powi(2)).sum::<f64>() / gaps.len() as f64;
+    (1.0 / mean, var.sqrt() * 1e3)
 }
 
 impl TopicSummary {
@@ -90,16 +114,21 @@ pub fn inspect(path: &Path) -> Result<BagSummary> {
                 first_ns: m.log_time_ns,
                 last_ns: m.log_time_ns,
                 point_fields: None,
+                record_ns: Vec::new(),
+                header_ns: Vec::new(),
             });
         entry.count += 1;
         entry.first_ns = entry.first_ns.min(m.log_time_ns);
         entry.last_ns = entry.last_ns.max(m.log_time_ns);
-        if entry.point_fields.is_none()
-            && is_point_cloud2(m.datatype)
+        if is_point_cloud2(m.datatype)
             && let Some(encoding) = m.encoding
             && let Ok(cloud) = PointCloud2Msg::decode(m.data, encoding)
         {
-            entry.point_fields = Some((cloud.fields, cloud.header.frame_id));
+            entry.record_ns.push(m.log_time_ns as i64);
+            entry.header_ns.push(cloud.header.stamp_ns);
+            if entry.point_fields.is_none() {
+                entry.point_fields = Some((cloud.fields, cloud.header.frame_id));
+            }
         }
         Ok(())
     })?;
@@ -139,6 +168,34 @@ impl BagSummary {
                 fields
             );
         }
+        let clouds: Vec<&TopicSummary> = self
+            .topics
+            .iter()
+            .filter(|t| !t.record_ns.is_empty())
+            .collect();
+        if !clouds.is_empty() {
+            let _ = writeln!(
+                out,
+                "\n| PointCloud2 topic | record rate Hz | record jitter ms | header rate Hz | header jitter ms | header stamps | --stamps auto uses |"
+            );
+            let _ = writeln!(out, "|---|---:|---:|---:|---:|---|---|");
+        }
+        for t in clouds {
+            let (record_hz, record_jitter) = rate_and_jitter(&t.record_ns);
+            let (header_hz, header_jitter) = rate_and_jitter(&t.header_ns);
+            let problem = stamps::header_problem(&t.header_ns, &t.record_ns);
+            let clock = if problem.is_some() {
+                Clock::Receive
+            } else {
+                Clock::Header
+            };
+            let _ = writeln!(
+                out,
+                "| {} | {record_hz:.2} | {record_jitter:.1} | {header_hz:.2} | {header_jitter:.1} | {} | {clock} |",
+                t.topic,
+                problem.as_deref().unwrap_or("usable"),
+            );
+        }
         if let Some(t) = &self.truncation {
             let _ = writeln!(out, "truncated at byte {}: {}", t.offset, t.message);
         }
@@ -159,6 +216,8 @@ pub struct BagOptions {
     /// The sensor's pose in the body frame, when `/tf_static` does not hold it.
     pub extrinsic: Option<Pose>,
     pub fields: FieldMap,
+    /// The clock of the scan times.
+    pub stamps: StampSource,
 }
 
 /// `x y z roll pitch yaw` (metres, degrees) → the pose (ZYX Euler angles, as ROS's
@@ -208,6 +267,11 @@ pub struct BagArgs {
     /// intensity, snr, power or amplitude.
     #[arg(long = "field")]
     pub fields: Vec<String>,
+    /// The clock that times the scans: their header stamps, the bag's record (receive) times, or
+    /// auto: the header stamps unless they repeat, stay constant or stray from the record times
+    /// (then the record times, with a note).
+    #[arg(long, value_enum, default_value_t)]
+    pub stamps: StampSource,
 }
 
 impl BagArgs {
@@ -238,6 +302,7 @@ impl BagArgs {
             gt_frames,
             extrinsic,
             fields: FieldMap { overrides },
+            stamps: self.stamps,
         })
     }
 }

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use super::ground_truth::{FrameTree, LookupError};
 use super::pointcloud2;
+use super::stamps::{self, Clock};
 use super::wire::{PointCloud2Msg, decode_poses, is_point_cloud2, is_pose_type};
 use super::{BagOptions, TF_STATIC_TOPIC, TF_TOPIC, Truncation, for_each_message, inspect};
 use crate::cloud::{Field, field_list};
@@ -27,7 +28,10 @@ pub const BAG_SEQUENCE: OutputKind = OutputKind {
 
 /// One scan, written under a provisional name while the pass runs.
 struct Scan {
+    /// Its time on the chosen clock (the header stamp until [`choose_clock`]).
     stamp_ns: i64,
+    /// The bag's record time.
+    record_ns: i64,
     /// Index in read order (the provisional file name).
     read_index: usize,
 }
@@ -67,7 +71,8 @@ pub fn convert(path: &Path, options: &BagOptions, out: &Path) -> Result<ConvertR
     let staged = StagedDir::new(out, BAG_SEQUENCE)?;
     let frames_dir = staged.path().join("frames");
     std::fs::create_dir_all(&frames_dir).map_err(|e| DataError::io(&frames_dir, e))?;
-    let pass = read_pass(path, options, &topic, &frames_dir)?;
+    let mut pass = read_pass(path, options, &topic, &frames_dir)?;
+    let (clock, stamp_note) = choose_clock(path, options, &topic, &mut pass.scans)?;
     let Some((fields, frame_id)) = pass.layout.clone() else {
         return Err(DataError::InvalidArgument {
             path: path.to_owned(),
@@ -123,7 +128,33 @@ pub fn convert(path: &Path, options: &BagOptions, out: &Path) -> Result<ConvertR
         duplicate_stamps: posed.duplicate_stamps,
         truncation: pass.truncation,
         ground_truth: posing.is_some(),
+        clock,
+        stamp_note,
     })
+}
+
+/// Times the scans on the clock of `options.stamps` ([`stamps::choose`]).
+fn choose_clock(
+    path: &Path,
+    options: &BagOptions,
+    topic: &str,
+    scans: &mut [Scan],
+) -> Result<(Clock, Option<String>)> {
+    let header: Vec<i64> = scans.iter().map(|s| s.stamp_ns).collect();
+    let record: Vec<i64> = scans.iter().map(|s| s.record_ns).collect();
+    let (clock, note) =
+        stamps::choose(options.stamps, topic, &header, &record).map_err(|message| {
+            DataError::InvalidArgument {
+                path: path.to_owned(),
+                message,
+            }
+        })?;
+    if clock == Clock::Receive {
+        for scan in scans.iter_mut() {
+            scan.stamp_ns = scan.record_ns;
+        }
+    }
+    Ok((clock, note))
 }
 
 /// The one pass: every scan of `topic` decoded and written to `frames_dir` under its read index,
@@ -187,6 +218,7 @@ fn read_pass(
                 .map_err(|e| DataError::io(&file, e))?;
             pass.scans.push(Scan {
                 stamp_ns: msg.header.stamp_ns,
+                record_ns: m.log_time_ns as i64,
                 read_index: pass.scans.len(),
             });
             return Ok(());

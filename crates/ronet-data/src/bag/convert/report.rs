@@ -3,7 +3,7 @@
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
-use crate::bag::Truncation;
+use crate::bag::{Clock, Truncation};
 use crate::cloud::{Field, field_list};
 
 /// What [`convert`] did.
@@ -25,6 +25,9 @@ pub struct ConvertReport {
     pub truncation: Option<Truncation>,
     /// Whether the folder has poses (a ground-truth topic was given).
     pub ground_truth: bool,
+    /// The clock that timed the scans, and why when `--stamps auto` did not take the header's.
+    pub clock: Clock,
+    pub stamp_note: Option<String>,
 }
 
 impl ConvertReport {
@@ -58,6 +61,11 @@ impl ConvertReport {
                 "; {} points with non-finite coordinates dropped",
                 self.dropped_non_finite_points
             );
+        }
+        if let Some(note) = &self.stamp_note {
+            let _ = write!(out, "; note: {note}");
+        } else if self.clock == Clock::Receive {
+            out.push_str("; scans timed by the bag's record times");
         }
         if !self.ground_truth {
             out.push_str("; no ground truth (no --gt-topic): no poses.txt, nothing to score");

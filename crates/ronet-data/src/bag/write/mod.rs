@@ -209,6 +209,42 @@ pub struct ExportOptions {
     /// Write the drive this many times end to end, each lap starting one step after the last
     /// (a long bag for throughput and memory measurements).
     pub repeat: usize,
+    /// What the scans' `header.stamp` holds (their record time is always the frame's time).
+    pub scan_stamps: ScanStamps,
+    /// Point fields written under other names (`v_r` → `velocity`, `rcs` → `intensity` is what
+    /// the TI mmWave ROS driver publishes).
+    pub field_names: Vec<(String, String)>,
+}
+
+/// The header stamps [`export`] gives the scans: the frame times, or what drivers that leave them
+/// unusable write.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ScanStamps {
+    #[default]
+    FrameTime,
+    /// Every stamp 0.
+    Zero,
+    /// Every stamp this one (ns).
+    Constant(i64),
+    /// The frame times rounded down to whole multiples of this many frames' spacing, so that
+    /// consecutive scans share a stamp.
+    Repeated(usize),
+    /// The frame times minus this many nanoseconds (a driver that stamps at the end of its
+    /// processing, or a clock that lags): usable.
+    Lagging(i64),
+}
+
+impl ScanStamps {
+    /// The stamp of frame `k` of `times` (ns).
+    fn stamp(self, times: &[i64], k: usize) -> i64 {
+        match self {
+            ScanStamps::FrameTime => times[k],
+            ScanStamps::Zero => 0,
+            ScanStamps::Constant(stamp) => stamp,
+            ScanStamps::Repeated(n) => times[k - k % n.max(1)],
+            ScanStamps::Lagging(lag) => times[k] - lag,
+        }
+    }
 }
 
 impl Default for ExportOptions {
@@ -224,6 +260,8 @@ impl Default for ExportOptions {
             // VoD's radar sits ahead of the rear axle, slightly up and yawed.
             body_from_radar: pose_from_ypr(Vector3::new(3.0, 0.0, 0.7), 0.01, 0.0, 0.0),
             repeat: 1,
+            scan_stamps: ScanStamps::FrameTime,
+            field_names: Vec::new(),
         }
     }
 }
@@ -272,6 +310,7 @@ fn write_drive(seq: &Sequence, path: &Path, options: &ExportOptions) -> Result<(
     let tf = channel(TF_STATIC_TOPIC, "tf2_msgs/TFMessage")?;
     let n = seq.len();
     let time_ns = |k: usize| (seq.frames[k].time_s * 1e9).round() as i64;
+    let lap_times: Vec<i64> = (0..n).map(time_ns).collect();
     // Lap r: stamps shifted by r laps of (last − first + one frame spacing), poses by L^r with
     // L = P_{n−1} · (last step), so a lap starts one ordinary step after the previous one ends.
     let lap_ns = time_ns(n - 1) - time_ns(0) + (time_ns(n - 1) - time_ns(n - 2));
@@ -292,15 +331,27 @@ fn write_drive(seq: &Sequence, path: &Path, options: &ExportOptions) -> Result<(
     for lap in 0..options.repeat {
         for k in 0..n {
             let cloud = seq.read_frame(k)?;
-            let (fields, bytes) = float32_layout(&cloud);
+            let (mut fields, bytes) = float32_layout(&cloud);
+            for field in &mut fields {
+                if let Some((_, name)) = options.field_names.iter().find(|(f, _)| *f == field.name)
+                {
+                    field.name = name.clone();
+                }
+            }
             let step = 4 * cloud.stride() as u32;
             let points = cloud.len() as u32;
             let t = time_ns(k) + lap as i64 * lap_ns;
+            let stamp = match options.scan_stamps {
+                ScanStamps::FrameTime | ScanStamps::Lagging(_) | ScanStamps::Repeated(_) => {
+                    options.scan_stamps.stamp(&lap_times, k) + lap as i64 * lap_ns
+                }
+                other => other.stamp(&lap_times, k),
+            };
             let msg = encode::point_cloud2(
                 encoding,
                 &PointCloud2Msg {
                     header: Header {
-                        stamp_ns: t,
+                        stamp_ns: stamp,
                         frame_id: options.radar_frame.clone(),
                     },
                     height: 1,
