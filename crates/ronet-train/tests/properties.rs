@@ -438,3 +438,126 @@ fn checkpoints_survive_mutated_files() {
     }
     eprintln!("{cases} mutated checkpoints: no panic, never a changed network loaded");
 }
+
+/// One seeded byte mutation: a flipped bit, a stretch stomped with 0xff (a length field that
+/// claims gigabytes), garbage inserted, or the end cut off.
+fn mutate_bytes(rng: &mut ChaCha8Rng, bytes: &mut Vec<u8>) {
+    for _ in 0..rng.random_range(1..4) {
+        let i = rng.random_range(0..bytes.len());
+        match rng.random_range(0..4) {
+            0 => bytes[i] ^= 1 << rng.random_range(0..8),
+            1 => {
+                let end = (i + rng.random_range(1..9)).min(bytes.len());
+                bytes[i..end].fill(0xff);
+            }
+            2 => {
+                let garbage: Vec<u8> = (0..rng.random_range(1..17)).map(|_| rng.random()).collect();
+                bytes.splice(i..i, garbage);
+            }
+            _ => bytes.truncate(i.max(1)),
+        }
+    }
+}
+
+/// Bags of both formats: `inspect` and `convert` of mutated files never panic, every error names
+/// the bag, and a conversion that succeeds holds only finite points within a radar's range.
+#[test]
+fn bags_survive_mutated_bytes() {
+    use ronet_data::bag::write::{ExportOptions, export};
+    use ronet_data::bag::{BagFormat, BagOptions, convert, inspect};
+    use ronet_data::synth::{SynthOptions, generate};
+
+    let tmp = tempfile::tempdir().unwrap();
+    let tree = tmp.path().join("synth");
+    generate(&tree, &SynthOptions::vod_like(1, 6, 9), false).unwrap();
+    let drive = &ronet_data::load_sequences(&tree).unwrap().sequences[0];
+    let options = BagOptions {
+        gt_topic: Some("/odom".into()),
+        ..Default::default()
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(37);
+    let (cases, mut converted) = (300, 0);
+    for format in [BagFormat::Ros1, BagFormat::Mcap] {
+        let good = tmp.path().join(format!("good-{format:?}"));
+        let export_options = ExportOptions {
+            format,
+            ..Default::default()
+        };
+        export(drive, &good, &export_options).unwrap();
+        let good = std::fs::read(&good).unwrap();
+        for case in 0..cases {
+            let mut bytes = good.clone();
+            mutate_bytes(&mut rng, &mut bytes);
+            let path = tmp.path().join(format!("case-{format:?}-{case}.bag"));
+            std::fs::write(&path, &bytes).unwrap();
+            let out = tmp.path().join(format!("out-{format:?}-{case}"));
+            let result = catch_unwind(AssertUnwindSafe(|| {
+                (inspect(&path).map(|_| ()), convert(&path, &options, &out))
+            }));
+            let Ok((inspected, conversion)) = result else {
+                panic!("{format:?} case {case}: panicked");
+            };
+            let name = path.file_name().unwrap().to_string_lossy().into_owned();
+            let errors = [
+                inspected.err().map(|e| e.to_string()),
+                conversion.as_ref().err().map(|e| e.to_string()),
+            ];
+            for e in errors.into_iter().flatten() {
+                assert!(e.contains(&name), "{format:?} case {case}: {e}");
+            }
+            if conversion.is_ok() {
+                converted += 1;
+                let seq = &ronet_data::load_sequences(&out).unwrap().sequences[0];
+                for k in 0..seq.len() {
+                    let cloud = seq.read_frame(k).unwrap();
+                    let stride = cloud.stride();
+                    for (i, v) in cloud.values().iter().enumerate() {
+                        let field = cloud.fields()[i % stride];
+                        assert!(
+                            v.is_finite() && v.abs() <= field.max_abs(),
+                            "{format:?} case {case}: frame {k} has {field} = {v}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+    eprintln!(
+        "{} mutated bags: no panic, every error names its bag, {converted} converted with valid points",
+        2 * cases
+    );
+}
+
+/// `.npy` arrays (the parity fixture's and `ronet-model forward` / `train-step` inputs): a mutated
+/// file never panics the reader, an error names it, and an accepted array has exactly the values
+/// its shape says.
+#[test]
+fn npy_arrays_survive_mutated_bytes() {
+    use ronet_model::npy::{Array, to_bytes};
+
+    let values: Vec<f32> = (0..3 * 64)
+        .map(|i| (i as f32 * 0.37).sin() * 20.0)
+        .collect();
+    let good = to_bytes(&[1, 3, 64], &values);
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("pc1.npy");
+    let mut rng = ChaCha8Rng::seed_from_u64(41);
+    let (cases, mut accepted) = (2000, 0);
+    for case in 0..cases {
+        let mut bytes = good.clone();
+        mutate_bytes(&mut rng, &mut bytes);
+        std::fs::write(&path, &bytes).unwrap();
+        match catch_unwind(AssertUnwindSafe(|| Array::read(&path))) {
+            Err(_) => panic!("case {case}: panicked"),
+            Ok(Err(e)) => assert!(e.to_string().contains("pc1.npy"), "case {case}: {e}"),
+            Ok(Ok(array)) => {
+                accepted += 1;
+                let len: usize = array.shape.iter().product();
+                assert_eq!(array.values.len(), len, "case {case}: {:?}", array.shape);
+            }
+        }
+    }
+    eprintln!(
+        "{cases} mutated .npy files: no panic, {accepted} read with as many values as their shape"
+    );
+}

@@ -54,7 +54,9 @@ pub enum ImportError {
         expected: Vec<usize>,
         why: String,
     },
-    #[error("{path}: tensor `{name}` is {dtype:?}, expected a float tensor")]
+    #[error(
+        "{path}: tensor `{name}` is {dtype:?}, expected a float tensor (float32, float64, float16 or bfloat16)"
+    )]
     DType {
         path: PathBuf,
         name: String,
@@ -202,22 +204,12 @@ pub fn import_pytorch(path: &Path, device: &Device) -> Result<CaoRonet, ImportEr
             name: name.into(),
             message: e.to_string(),
         })?;
-        let values: Vec<f32> = match tensor.dtype() {
-            TorchDType::F32 => bytes
-                .chunks_exact(4)
-                .map(|b| f32::from_ne_bytes([b[0], b[1], b[2], b[3]]))
-                .collect(),
-            TorchDType::F64 => bytes
-                .chunks_exact(8)
-                .map(|b| f64::from_ne_bytes(b.try_into().expect("8 bytes")) as f32)
-                .collect(),
-            dtype => {
-                return Err(ImportError::DType {
-                    path: path.into(),
-                    name: name.into(),
-                    dtype,
-                });
-            }
+        let Some(values) = float_values(tensor.dtype(), &bytes) else {
+            return Err(ImportError::DType {
+                path: path.into(),
+                name: name.into(),
+                dtype: tensor.dtype(),
+            });
         };
         if values.iter().any(|v| !v.is_finite()) {
             return Err(ImportError::NonFinite {
@@ -266,6 +258,44 @@ pub fn import_pytorch(path: &Path, device: &Device) -> Result<CaoRonet, ImportEr
         )));
     }
     Ok(model)
+}
+
+/// A float tensor's values as f32: float32 as it is, float64 rounded, float16 and bfloat16 (a
+/// checkpoint saved with `.half()` or in mixed precision) widened exactly. `None` for other types.
+pub fn float_values(dtype: TorchDType, bytes: &[u8]) -> Option<Vec<f32>> {
+    let halves = || {
+        bytes
+            .chunks_exact(2)
+            .map(|b| u16::from_le_bytes([b[0], b[1]]))
+    };
+    Some(match dtype {
+        TorchDType::F32 => bytes
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .collect(),
+        TorchDType::F64 => bytes
+            .chunks_exact(8)
+            .map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes")) as f32)
+            .collect(),
+        TorchDType::F16 => halves().map(f16_to_f32).collect(),
+        TorchDType::BF16 => halves()
+            .map(|h| f32::from_bits(u32::from(h) << 16))
+            .collect(),
+        _ => return None,
+    })
+}
+
+/// IEEE binary16 → binary32 (every value is representable).
+fn f16_to_f32(h: u16) -> f32 {
+    let sign = if h & 0x8000 != 0 { -1.0 } else { 1.0 };
+    let exponent = i32::from((h >> 10) & 0x1f);
+    let fraction = f32::from(h & 0x3ff);
+    match exponent {
+        0 => sign * fraction * 2f32.powi(-24),
+        0x1f if fraction == 0.0 => sign * f32::INFINITY,
+        0x1f => f32::NAN,
+        _ => sign * (1.0 + fraction / 1024.0) * 2f32.powi(exponent - 15),
+    }
 }
 
 /// The network's `state_dict` inside a file: a `DataParallel` net's names carry `module.`, a
@@ -409,6 +439,25 @@ fn convert(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn half_precision_weights_are_widened() {
+        // 1, −2.5, 65504 (the largest), 2^-24 (the smallest subnormal), −0, +inf.
+        let f16: Vec<u8> = [0x3C00u16, 0xC100, 0x7BFF, 0x0001, 0x8000, 0x7C00]
+            .iter()
+            .flat_map(|h| h.to_le_bytes())
+            .collect();
+        let values = float_values(TorchDType::F16, &f16).unwrap();
+        assert_eq!(values[..4], [1.0, -2.5, 65504.0, 2f32.powi(-24)]);
+        assert!(values[4] == 0.0 && values[4].is_sign_negative());
+        assert_eq!(values[5], f32::INFINITY);
+        let bf16: Vec<u8> = [0x3F80u16, 0xC020]
+            .iter()
+            .flat_map(|h| h.to_le_bytes())
+            .collect();
+        assert_eq!(float_values(TorchDType::BF16, &bf16).unwrap(), [1.0, -2.5]);
+        assert_eq!(float_values(TorchDType::I64, &[0; 8]), None);
+    }
 
     #[test]
     fn transpose_swaps_rows_and_columns() {
