@@ -297,7 +297,7 @@ fn ndarray_runs_the_authors_clip_loop() {
     clip_loop(Device::ndarray());
 }
 
-/// The pair step on Burn's GPU backend (CI's wgpu stage, Mesa's software Vulkan: about 8 minutes;
+/// The pair step on Burn's GPU backend (CI's wgpu stage, Mesa's software Vulkan: 1 to 8 minutes;
 /// the clip, five times that, is left to the CPU backends).
 #[cfg(feature = "wgpu")]
 #[test]
