@@ -1,9 +1,12 @@
 //! Each classical method on one real VoD frame pair (~250 points after the crop): delft_24 frames
-//! 100 → 101 of `../shared/data/vod-real-xyz` (or a synthetic pair when the data is absent).
+//! 100 → 101 of `../shared/data/vod-real-xyz` (or a synthetic pair when the data is absent); KISS
+//! and kiss-doppler on one frame against the local map of the 61 before it (kiss-doppler on a
+//! synthetic drive, which has v_r: the real VoD clips are xyz only).
 //! Run: `cargo bench -p ronet-eval --bench baselines`.
 
 use std::hint::black_box;
 use std::path::Path;
+use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use ronet_data::geometry::Pose;
@@ -15,10 +18,10 @@ use ronet_eval::baselines::ndt::ndt;
 use ronet_eval::baselines::run::load_frames;
 use ronet_eval::baselines::{BaselineConfig, Method, odometer};
 
-fn pair() -> (
-    ronet_eval::baselines::run::FrameData,
-    ronet_eval::baselines::run::FrameData,
-) {
+use ronet_eval::baselines::run::FrameData;
+
+/// Frames 40..=101 of the real clip delft_24, or of a synthetic drive when the data is absent.
+fn frames() -> Vec<FrameData> {
     let real =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/vod-real-xyz/delft_24");
     let dir;
@@ -44,11 +47,52 @@ fn pair() -> (
         &BaselineConfig::default().input,
     )
     .expect("frames");
-    (frames[100].clone(), frames[101].clone())
+    frames[40..=101].to_vec()
+}
+
+/// 62 frames of a synthetic VoD-like drive, with radial velocities.
+fn doppler_frames() -> Vec<FrameData> {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let options = ronet_data::synth::SynthOptions::vod_like(1, 62, 0);
+    ronet_data::synth::generate(&dir.path().join("s"), &options, false).expect("synth");
+    let seq = load_sequences(&dir.path().join("s"))
+        .expect("sequence loads")
+        .sequences
+        .remove(0);
+    load_frames(
+        &seq,
+        &PreprocessConfig::default(),
+        &BaselineConfig::default().input,
+    )
+    .expect("frames")
+}
+
+/// The odometer's time for the last of `frames` after the others built its map (each frame's
+/// cloud made beforehand, as `ronet-eval` makes it before the odometer sees it).
+fn warm_frame(c: &mut Criterion, name: &str, method: Method, frames: &[FrameData]) {
+    let cfg = BaselineConfig::default();
+    let (last, before) = frames.split_last().expect("frames");
+    c.bench_function(name, |bn| {
+        bn.iter_custom(|iters| {
+            let mut total = Duration::ZERO;
+            for _ in 0..iters {
+                let mut odo = odometer(method, &cfg);
+                for f in before {
+                    odo.push(f.to_frame());
+                }
+                let frame = last.to_frame();
+                let start = Instant::now();
+                black_box(odo.push(black_box(frame)));
+                total += start.elapsed();
+            }
+            total
+        })
+    });
 }
 
 fn bench(c: &mut Criterion) {
-    let (a, b) = pair();
+    let all = frames();
+    let (a, b) = (all[60].clone(), all[61].clone());
     println!("points: {} and {}", a.points.len(), b.points.len());
     let (s, t) = (Cloud::new(a.points.clone()), Cloud::new(b.points.clone()));
     let guess = Pose::identity();
@@ -65,14 +109,19 @@ fn bench(c: &mut Criterion) {
     c.bench_function("ndt pair", |bn| {
         bn.iter(|| ndt(black_box(&s), &t.points, &guess, &cfg.ndt))
     });
-    // KISS registers against its map: time the second frame after the first built the map.
-    c.bench_function("kiss frame (k-d trees built inside)", |bn| {
-        bn.iter(|| {
-            let mut odo = odometer(Method::Kiss, &cfg);
-            odo.push(a.to_frame());
-            odo.push(black_box(b.to_frame()))
-        })
-    });
+    let doppler = doppler_frames();
+    println!(
+        "kiss-doppler frame: {} points, v_r {}",
+        doppler[61].points.len(),
+        doppler[61].radial_velocity.is_some()
+    );
+    warm_frame(c, "kiss frame, warm map", Method::Kiss, &all);
+    warm_frame(
+        c,
+        "kiss-doppler frame, warm map",
+        Method::KissDoppler,
+        &doppler,
+    );
 }
 
 criterion_group!(benches, bench);

@@ -2,8 +2,15 @@
 //! prediction, a voxel-hash local map of recent frames, an adaptive correspondence threshold from the
 //! history of model deviations, point-to-point ICP against the map with a Geman–McClure kernel, and
 //! no second down-sampling of the (already sparse) scan.
+//!
+//! As in KISS-ICP, a point's correspondence is the nearest map point in the 27 voxels around it,
+//! looked up in the voxel hash itself (no search structure built per frame); a voxel takes a new
+//! point only while it holds fewer than `max_points_per_voxel` and none closer than
+//! `voxel_m / √max_points_per_voxel`; scan points beyond `max_range_m` are left out, and map voxels
+//! whose first point is farther than that from the current pose are dropped.
 
 use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
 
 use nalgebra::{Matrix3, Vector3};
 use ronet_data::geometry::{Pose, inverse, rotation, rotation_angle, translation};
@@ -123,10 +130,35 @@ pub struct DopplerStep {
 
 type Key = (i64, i64, i64);
 
+/// A multiply–rotate hash of the three voxel indices (the default SipHash costs more than the
+/// distance computations of a lookup).
+#[derive(Debug, Default, Clone, Copy)]
+struct VoxelHasher(u64);
+
+impl Hasher for VoxelHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+
+    fn write(&mut self, bytes: &[u8]) {
+        for b in bytes {
+            self.write_u64(u64::from(*b));
+        }
+    }
+
+    fn write_u64(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(21) ^ v).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    }
+
+    fn write_i64(&mut self, v: i64) {
+        self.write_u64(v as u64);
+    }
+}
+
 /// Voxel hash map of points in the odometry frame.
 #[derive(Debug, Default)]
 struct VoxelMap {
-    voxels: HashMap<Key, Vec<Vector3<f64>>>,
+    voxels: HashMap<Key, Vec<Vector3<f64>>, BuildHasherDefault<VoxelHasher>>,
 }
 
 impl VoxelMap {
@@ -139,12 +171,38 @@ impl VoxelMap {
     }
 
     fn add(&mut self, points: impl Iterator<Item = Vector3<f64>>, cfg: &KissConfig) {
+        let spacing = cfg.voxel_m / (cfg.max_points_per_voxel.max(1) as f64).sqrt();
+        let min_d2 = spacing * spacing;
         for p in points {
             let v = self.voxels.entry(Self::key(&p, cfg.voxel_m)).or_default();
-            if v.len() < cfg.max_points_per_voxel {
+            if v.len() < cfg.max_points_per_voxel
+                && v.iter().all(|q| (q - p).norm_squared() >= min_d2)
+            {
                 v.push(p);
             }
         }
+    }
+
+    /// The map point nearest to `q` in the 3 × 3 × 3 voxels around it, with its squared distance.
+    fn nearest(&self, q: &Vector3<f64>, voxel: f64) -> Option<(Vector3<f64>, f64)> {
+        let (x, y, z) = Self::key(q, voxel);
+        let mut best: Option<(Vector3<f64>, f64)> = None;
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    let Some(points) = self.voxels.get(&(x + dx, y + dy, z + dz)) else {
+                        continue;
+                    };
+                    for p in points {
+                        let d2 = (p - q).norm_squared();
+                        if best.is_none_or(|(_, b)| d2 < b) {
+                            best = Some((*p, d2));
+                        }
+                    }
+                }
+            }
+        }
+        best
     }
 
     fn remove_far(&mut self, origin: &Vector3<f64>, max_range: f64) {
@@ -152,14 +210,6 @@ impl VoxelMap {
             pts.first()
                 .is_some_and(|p| (p - origin).norm() <= max_range)
         });
-    }
-
-    fn points(&self) -> Vec<Vector3<f64>> {
-        let mut keys: Vec<&Key> = self.voxels.keys().collect();
-        keys.sort_unstable(); // deterministic order
-        keys.into_iter()
-            .flat_map(|k| self.voxels[k].iter().copied())
-            .collect()
     }
 }
 
@@ -240,8 +290,13 @@ impl Kiss {
 
     /// Adds a frame at `pose` and returns the step from the previous one (None for the first).
     fn accept(&mut self, frame: &Cloud, time_s: f64, pose: Pose, last: Pose) -> Option<Pose> {
+        let max_range = self.cfg.max_range_m;
         self.map.add(
-            frame.points.iter().map(|p| transform_point(&pose, p)),
+            frame
+                .points
+                .iter()
+                .filter(|p| p.norm() <= max_range)
+                .map(|p| transform_point(&pose, p)),
             &self.cfg,
         );
         self.map
@@ -277,7 +332,13 @@ impl Kiss {
         let cfg = &self.cfg;
         let floor = doppler.map_or(0.0, |d| d.min_threshold_m);
         let sigma = self.threshold.value(cfg.initial_threshold_m, floor);
-        let map = Cloud::new(self.map.points());
+        let (map, voxel) = (&self.map, cfg.voxel_m);
+        let points: Vec<Vector3<f64>> = frame
+            .points
+            .iter()
+            .filter(|p| p.norm() <= cfg.max_range_m)
+            .copied()
+            .collect();
         let it = IterationConfig {
             max_iterations: cfg.max_iterations,
             max_correspondence_m: 3.0 * sigma,
@@ -290,9 +351,13 @@ impl Kiss {
         let max_d2 = it.max_correspondence_m.powi(2);
         let solved = gauss_newton(&prediction, &it, |t, ne| {
             let mut found = 0;
-            for (pt, j, d2) in map.matches(&frame.points, t, max_d2) {
+            for p in &points {
+                let pt = transform_point(t, p);
+                let Some((q, d2)) = map.nearest(&pt, voxel).filter(|&(_, d2)| d2 <= max_d2) else {
+                    continue;
+                };
                 let w = it.kernel.weight(d2, it.kernel_scale_m);
-                ne.add_point(&pt, &(pt - map.points[j]), w);
+                ne.add_point(&pt, &(pt - q), w);
                 found += 1;
             }
             if let Some(d) = doppler {
