@@ -35,6 +35,17 @@ pub struct StepLoss {
 }
 
 impl StepLoss {
+    /// The mean of several steps' losses (what the trainer records of the authors' loop).
+    pub fn mean(losses: &[StepLoss]) -> StepLoss {
+        let n = losses.len().max(1) as f32;
+        let mean = |f: fn(&StepLoss) -> f32| losses.iter().map(f).sum::<f32>() / n;
+        StepLoss {
+            total: mean(|s| s.total),
+            translation: mean(|s| s.translation),
+            rotation: mean(|s| s.rotation),
+        }
+    }
+
     pub fn of(parts: &LossParts) -> StepLoss {
         StepLoss {
             total: parts.total.clone().into_scalar(),

@@ -7,6 +7,7 @@ use std::path::Path;
 use rayon::prelude::*;
 use ronet_data::samples::{ClipRef, clip_refs, clip_rotation_deg};
 use ronet_data::sequence::is_part_of;
+use ronet_data::toml_merge::first_difference;
 use ronet_data::{Dataset, Field, Sequence, SplitSelection, load_sequences};
 use ronet_eval::baselines::run::evaluate_methods;
 use ronet_eval::baselines::{BaselineConfig, Method};
@@ -331,4 +332,42 @@ impl Plan {
             time_bound
         )
     }
+}
+
+/// The model config a warm start trains: the run's, with the checkpoint's input scaling (the
+/// weights were learnt with it). Refuses a checkpoint whose network differs, naming the first key.
+pub(crate) fn init_compatible(
+    ckpt: &Path,
+    theirs: &ronet_model::ModelConfig,
+    ours: &ronet_model::ModelConfig,
+) -> Result<ronet_model::ModelConfig> {
+    let refuse = |key: String, detail: String| TrainError::IncompatibleInit {
+        ckpt: ckpt.into(),
+        key,
+        detail,
+    };
+    match (&theirs.feature_scaling, &ours.feature_scaling) {
+        (Some(_), None) => {
+            return Err(refuse(
+                "feature_scaling".into(),
+                "the checkpoint's inputs are scaled and this run's are not (set training.normalize_features = true)".into(),
+            ));
+        }
+        (None, Some(_)) => {
+            return Err(refuse(
+                "feature_scaling".into(),
+                "this run scales its inputs and the checkpoint's were not (set training.normalize_features = false)".into(),
+            ));
+        }
+        _ => {}
+    }
+    let mut merged = ours.clone();
+    merged.feature_scaling = theirs.feature_scaling.clone();
+    let table = |c: &ronet_model::ModelConfig| -> toml::Table {
+        toml::from_str(&c.to_toml()).expect("a model config parses")
+    };
+    if let Some((key, a, b)) = first_difference(&table(theirs), &table(&merged)) {
+        return Err(refuse(key, format!("the checkpoint has {a}, this run {b}")));
+    }
+    Ok(merged)
 }

@@ -14,7 +14,6 @@ use burn::optim::ModuleOptimizer;
 use burn::prelude::Device;
 use rayon::prelude::*;
 use ronet_data::samples::{ClipSample, clip_rng, epoch_order, weighted_epoch_order};
-use ronet_data::toml_merge::first_difference;
 use ronet_eval::learned::evaluate_odometer;
 use ronet_model::loss::PoseTargets;
 use ronet_model::training::{StepLoss, authors_clip_steps, optimizer_step};
@@ -25,7 +24,7 @@ use crate::error::{Result, TrainError};
 use crate::progress::{Bars, bars, peak_rss_mib};
 use crate::resume::open_run;
 use crate::run_dir::{Best, EpochRow, RunDir, RunLock, TrainState};
-use crate::setup::{Plan, Setup, levels, setup};
+use crate::setup::{Plan, Setup, init_compatible, levels, setup};
 
 /// How to run (everything that is not the experiment itself).
 #[derive(Debug, Clone)]
@@ -315,7 +314,7 @@ impl Training<'_> {
                 )
                 .map_err(|e| non_finite(e.loss))?;
                 self.model = model;
-                mean_loss(&losses)
+                StepLoss::mean(&losses)
             }
         };
         Ok(StepRecord {
@@ -559,17 +558,6 @@ impl Training<'_> {
     }
 }
 
-/// The mean of the steps' losses (the authors' loop's record of a batch).
-fn mean_loss(losses: &[StepLoss]) -> StepLoss {
-    let n = losses.len().max(1) as f32;
-    let mean = |f: fn(&StepLoss) -> f32| losses.iter().map(f).sum::<f32>() / n;
-    StepLoss {
-        total: mean(|s| s.total),
-        translation: mean(|s| s.translation),
-        rotation: mean(|s| s.rotation),
-    }
-}
-
 /// The sequence names of `data`, comma-separated.
 fn names(data: &ronet_data::Dataset) -> String {
     data.sequences
@@ -577,42 +565,4 @@ fn names(data: &ronet_data::Dataset) -> String {
         .map(|s| s.name.as_str())
         .collect::<Vec<_>>()
         .join(", ")
-}
-
-/// The model config a warm start trains: the run's, with the checkpoint's input scaling (the
-/// weights were learnt with it). Refuses a checkpoint whose network differs, naming the first key.
-fn init_compatible(
-    ckpt: &Path,
-    theirs: &ronet_model::ModelConfig,
-    ours: &ronet_model::ModelConfig,
-) -> Result<ronet_model::ModelConfig> {
-    let refuse = |key: String, detail: String| TrainError::IncompatibleInit {
-        ckpt: ckpt.into(),
-        key,
-        detail,
-    };
-    match (&theirs.feature_scaling, &ours.feature_scaling) {
-        (Some(_), None) => {
-            return Err(refuse(
-                "feature_scaling".into(),
-                "the checkpoint's inputs are scaled and this run's are not (set training.normalize_features = true)".into(),
-            ));
-        }
-        (None, Some(_)) => {
-            return Err(refuse(
-                "feature_scaling".into(),
-                "this run scales its inputs and the checkpoint's were not (set training.normalize_features = false)".into(),
-            ));
-        }
-        _ => {}
-    }
-    let mut merged = ours.clone();
-    merged.feature_scaling = theirs.feature_scaling.clone();
-    let table = |c: &ronet_model::ModelConfig| -> toml::Table {
-        toml::from_str(&c.to_toml()).expect("a model config parses")
-    };
-    if let Some((key, a, b)) = first_difference(&table(theirs), &table(&merged)) {
-        return Err(refuse(key, format!("the checkpoint has {a}, this run {b}")));
-    }
-    Ok(merged)
 }
