@@ -298,7 +298,7 @@ mod tests {
         assert!(err.to_string().contains("point 1"), "{err}");
     }
 
-    /// Issue 21 item 2: one point at x = 1e20 made kNN panic, at 1e19 the poses NaN.
+    /// One point at x = 1e20 made kNN panic, at 1e19 the poses NaN.
     #[test]
     fn refuses_a_huge_finite_coordinate_naming_the_point() {
         for (column, value, field) in [(0, 1e20f32, "x"), (1, -1e19, "y"), (4, 5e3, "v_r")] {

@@ -94,7 +94,7 @@ mod tests {
 
     #[test]
     fn a_pose_that_is_not_rigid_is_refused_with_its_line() {
-        // Issue 21 item 5: a rotation scaled by 1.01.
+        // A rotation scaled by 1.01.
         let text = "1 0 0 0 0 1 0 0 0 0 1 0\n1.01 0 0 0 0 1.01 0 0 0 0 1.01 0\n";
         let err = parse_kitti_poses(Path::new("seq/poses.txt"), text)
             .unwrap_err()

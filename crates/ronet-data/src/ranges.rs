@@ -1,5 +1,5 @@
 //! Range checks of config values: every numeric key of every config file has a valid range,
-//! checked at load, and the error names the file, the key and the value (issue 21 item 11).
+//! checked at load, and the error names the file, the key and the value.
 //! A config type lists its keys in a `check_ranges(prefix, &mut Ranges)` method.
 
 /// The problems found so far, each `key = value: what it must be`.

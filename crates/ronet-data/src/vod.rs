@@ -384,7 +384,7 @@ mod tests {
 
     #[test]
     fn a_pose_that_is_not_rigid_is_refused_with_its_key() {
-        // Issue 21 item 5: a rotation ×1.05, and a bottom row 0.5 0 0 1.
+        // A rotation ×1.05, and a bottom row 0.5 0 0 1.
         let scaled =
             r#"{"odomToCamera": [1.05, 0, 0, 1, 0, 1.05, 0, 2, 0, 0, 1.05, 3, 0, 0, 0, 1]}"#;
         let err = FramePoses::parse(Path::new("pose/00001.json"), scaled)

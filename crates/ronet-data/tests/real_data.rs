@@ -126,7 +126,7 @@ fn vod_real_xyz_clips_load_with_their_frame_counts() {
     assert_eq!(pair.source.positions.len(), 256);
 }
 
-/// The real Doppler sequences (issue 18): the 2-D sensors are reported as such, their real scan
+/// The real Doppler sequences: the 2-D sensors are reported as such, their real scan
 /// times are read (nuScenes drops scans, bridged: no sequence is split), and v_r is present.
 #[test]
 fn doppler_real_sequences_are_2d_with_real_times() {

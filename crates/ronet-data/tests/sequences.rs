@@ -247,7 +247,7 @@ fn folder_with_missing_frame_is_split() {
     assert!(set.cuts[0].to_string().contains("000002"));
 }
 
-/// Issue 21 item 7: a frame that the crop empties splits the sequence there, as a missing frame
+/// A frame that the crop empties splits the sequence there, as a missing frame
 /// does, and the cut says which frame; a validation name still takes the parts.
 #[test]
 fn a_frame_the_crop_empties_splits_the_sequence() {

@@ -331,7 +331,7 @@ fn refuses_to_overwrite_without_force_and_force_replaces_only_a_synth_tree() {
     assert!(err.to_string().contains("at least 1 sequence"), "{err}");
 }
 
-/// Issue 18 item 4: the 2-D automotive profile's statistics are inside the bands of the real 2-D
+/// The 2-D automotive profile's statistics are inside the bands of the real 2-D
 /// radars (tests/real_data.rs checks the real sequences themselves against the same bands), and
 /// every point lies on the sensor's plane.
 #[test]

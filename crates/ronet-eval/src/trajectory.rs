@@ -297,7 +297,7 @@ mod tests {
         }
     }
 
-    /// Issue 21 item 4: TUM poses pair by time, not by line.
+    /// TUM poses pair by time, not by line.
     #[test]
     fn tum_poses_pair_by_timestamp() {
         let gt = timed(&[0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9]);

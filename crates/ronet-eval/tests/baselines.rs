@@ -360,7 +360,7 @@ fn planar_pair(seed: u64) -> Pair {
     }
 }
 
-/// Issue 18: on a planar scan the plane's normals leave the in-plane motion unobservable; ronet's
+/// On a planar scan the plane's normals leave the in-plane motion unobservable; ronet's
 /// point-to-plane takes line normals within the plane there, and recovers the motion at least as
 /// well as point-to-point; GICP likewise; nothing is NaN.
 #[test]
@@ -537,7 +537,7 @@ fn sparse_drive(scans: usize, seed: u64) -> (Vec<Vec<Vector3<f64>>>, Pose) {
 }
 
 /// NDT registers each scan into a submap of the last `ndt.submap_scans` scans: on sparse scans,
-/// where frame-to-frame NDT has too few points per voxel (issue 18: 1.30 m/m on nuScenes 0061), it
+/// where frame-to-frame NDT has too few points per voxel (1.30 m/m on nuScenes 0061), it
 /// tracks every step once the submap has filled (seeds 1, 2, 3, 11: 0.021–0.029 m of a 0.4 m
 /// step; frame to frame 0.75–2.2 m).
 #[test]

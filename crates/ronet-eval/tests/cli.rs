@@ -60,7 +60,7 @@ fn curve(n: usize, yaw_per_frame: f64) -> Vec<Pose> {
     poses
 }
 
-/// Issue 18's line for the registration methods: on every forward-looking real sequence (the three
+/// The line for the registration methods: on every forward-looking real sequence (the three
 /// nuScenes front radars and RadarScenes radar2 / radar3) no t_rel above 0.5 m/m. Before the
 /// in-plane normals point-to-plane was at 1.00 on all five (no motion, silently); before its submap
 /// NDT was at 1.30 on nuScenes 0061 and 0.63 on radar2. GICP on the two RadarScenes radars stays
@@ -315,7 +315,7 @@ fn errors_are_one_line_and_name_the_input() {
     );
 }
 
-/// Issue 21 item 1: `--out` replaces only an earlier ronet-eval output folder — never a file, a
+/// `--out` replaces only an earlier ronet-eval output folder — never a file, a
 /// folder of the user's, or an input of the same command — and refuses before evaluating.
 #[test]
 fn out_never_replaces_a_file_a_user_folder_or_an_input() {
@@ -375,7 +375,7 @@ fn out_never_replaces_a_file_a_user_folder_or_an_input() {
     assert!(inside.join("seq.txt").is_file());
 }
 
-/// Issue 21 item 9: a checkpoint that does not exist is named as such, and `.mpk` (Burn's older
+/// A checkpoint that does not exist is named as such, and `.mpk` (Burn's older
 /// format) gets the way to a `.bpk`.
 #[test]
 fn a_missing_checkpoint_is_named_and_mpk_explained() {
@@ -392,7 +392,7 @@ fn a_missing_checkpoint_is_named_and_mpk_explained() {
     );
 }
 
-/// Issue 21 item 12: an I/O error's cause is printed once, and `--method` lists every name it takes.
+/// An I/O error's cause is printed once, and `--method` lists every name it takes.
 #[test]
 fn an_io_cause_is_printed_once_and_unknown_methods_list_all_names() {
     let dir = tempfile::tempdir().unwrap();
@@ -418,7 +418,7 @@ fn an_io_cause_is_printed_once_and_unknown_methods_list_all_names() {
     );
 }
 
-/// Issue 21 item 12: conflicting modes say what conflicts, not "nothing to evaluate".
+/// Conflicting modes say what conflicts, not "nothing to evaluate".
 #[test]
 fn conflicting_modes_are_named() {
     let dir = tempfile::tempdir().unwrap();
@@ -503,7 +503,7 @@ fn icp_on_folder(dir: &Path) -> Output {
     ])
 }
 
-/// Issue 21 item 2: a huge finite coordinate is refused where it is read, naming the file and the
+/// A huge finite coordinate is refused where it is read, naming the file and the
 /// point (it made kNN panic at 1e20 and the poses NaN at 1e19).
 #[test]
 fn a_huge_coordinate_is_refused_naming_the_frame() {
@@ -520,7 +520,7 @@ fn a_huge_coordinate_is_refused_naming_the_frame() {
     );
 }
 
-/// Issue 21 item 7: a frame that the crop empties splits the sequence with a note; the evaluation
+/// A frame that the crop empties splits the sequence with a note; the evaluation
 /// goes on over both parts.
 #[test]
 fn a_frame_the_crop_empties_splits_the_evaluation_with_a_note() {
@@ -536,7 +536,7 @@ fn a_frame_the_crop_empties_splits_the_evaluation_with_a_note() {
     assert!(report.contains("s.1") && report.contains("s.2"), "{report}");
 }
 
-/// Issue 21 item 4: a TUM estimate with every other pose (correct times) scores as well as the
+/// A TUM estimate with every other pose (correct times) scores as well as the
 /// full one (paired by line it scored t_rel 0.545 instead of 0.048), and says what was paired.
 #[test]
 fn a_tum_estimate_with_every_other_pose_pairs_by_time() {
@@ -578,7 +578,7 @@ fn a_tum_estimate_with_every_other_pose_pairs_by_time() {
     assert!(text.contains("200 of 400 ground-truth"), "{text}");
 }
 
-/// Issue 21 item 8: a run's config.toml holds `data.root` as the run was given it (relative to
+/// A run's config.toml holds `data.root` as the run was given it (relative to
 /// where ronet-train ran); `--ckpt` finds it from any working directory through the run folder's
 /// parents.
 #[test]

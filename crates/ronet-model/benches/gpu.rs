@@ -2,7 +2,7 @@
 //! sizes on wgpu (the CubeCL kernels) against flex (the host references), in one process, medians of
 //! repeated runs with fresh inputs; with `RONET_BENCH_NETWORK=1` also the `paper` forward and training
 //! step at batch 1 and 16. On Mesa's software Vulkan only correctness matters (the "GPU" is the
-//! same two cores); on a real GPU this is the table of issue 7.
+//! same two cores); on a real GPU this is the table of docs/gpu.md.
 //!
 //! Without the `wgpu` feature it prints the flex column alone. `RONET_BENCH_QUICK=1` runs fewer
 //! repetitions.

@@ -1,4 +1,4 @@
-//! `cargo bench -p ronet-model --bench model`: one run printing the table —
+//! `cargo bench -p ronet-model --bench model`: one run printing the table of docs/performance.md —
 //! forward latency per frame pair (batch 1) per preset and CPU backend, a `small` training step,
 //! the custom scan against the naive loop (forward + backward), and the achieved GFLOP/s of the
 //! `paper` forward next to a large matmul measured in the same process. Medians of repeated runs.

@@ -1,5 +1,5 @@
 //! `cargo bench --workspace --bench profile [-- step|paper|repro|allocators N | against EXE N]`: N
-//! training steps of the issue-22 profile (`small`, 10 single-pair clips, BatchNorm:
+//! training steps of the profile in docs/performance.md (`small`, 10 single-pair clips, BatchNorm:
 //! `configs/synth.toml`'s batch) and their median, or N `paper` forwards; `repro` hashes each
 //! step's gradients and parameters; `allocators` runs `step N` as child processes on the system
 //! allocator and on ronet's ([`ronet_model::alloc`]), `against`

@@ -494,7 +494,7 @@ mod tests {
         assert!(ModelConfig::preset("huge").is_err());
     }
 
-    /// Issue 21 item 11: numeric keys out of range are refused at load, naming the file and key.
+    /// Numeric keys out of range are refused at load, naming the file and key.
     #[test]
     fn values_out_of_range_name_the_file_and_key() {
         let text = ModelConfig::tiny().to_toml();

@@ -102,7 +102,7 @@ fn rejects_truncated_weights() {
     assert!(err.to_string().contains("model.bpk"), "{err}");
 }
 
-/// Issue 21 item 10: 64 flipped bytes inside the weights loaded silently (t_rel 1190 instead of
+/// 64 flipped bytes inside the weights loaded silently (t_rel 1190 instead of
 /// 1.60), and so did `features` swapped in model.toml. Both are refused; an older checkpoint
 /// without checksums still loads, and an edited config loads once its `config_crc32` is deleted.
 #[test]

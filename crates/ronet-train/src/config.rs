@@ -267,7 +267,7 @@ impl TrainConfig {
         toml::to_string(self).expect("train config serialises")
     }
 
-    /// Every numeric key in its range (issue 21 item 11), all problems at once.
+    /// Every numeric key in its range, all problems at once.
     fn check(&self) -> std::result::Result<(), String> {
         let (t, o, v) = (&self.training, &self.optimizer, &self.validation);
         let mut r = Ranges::new();

@@ -120,7 +120,7 @@ fn unknown_keys_and_bad_values_name_the_file() {
     assert!(err.contains("num_pointz"), "{err}");
 }
 
-/// Issue 21 item 11: `optimizer.beta_1 = 1.5` trained, and `z_min_m` above `z_max_m` only showed as
+/// `optimizer.beta_1 = 1.5` trained, and `z_min_m` above `z_max_m` only showed as
 /// "0 points left" on some frame. Every value is checked at load, naming the file and the key,
 /// all problems at once.
 #[test]

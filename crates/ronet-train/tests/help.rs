@@ -1,4 +1,4 @@
-//! Issue 21 item 12: every option and argument of every binary has a help text, and every binary
+//! Every option and argument of every binary has a help text, and every binary
 //! answers `--version`. The binaries of the other crates sit beside this crate's in the target
 //! folder (`cargo test --workspace` builds them all); one that is missing is skipped with a line.
 

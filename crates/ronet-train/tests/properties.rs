@@ -1,4 +1,4 @@
-//! Property tests of every parser and reader (issue 21 "Also"): each starts from a valid input and
+//! Property tests of every parser and reader: each starts from a valid input and
 //! runs seeded mutations of it (numbers replaced by NaN, infinities, huge, negative or
 //! fractional values; lines deleted, doubled, swapped; truncation; garbage inserted; bytes
 //! flipped). For every case: no panic; an error names the file; a value that was accepted is a

@@ -486,7 +486,7 @@ fn non_finite_loss_stops_and_keeps_the_last_good_checkpoint() {
     assert!(log.contains("non-finite loss"), "{log}");
 }
 
-/// Issue 21 item 7: a frame that the crop leaves empty (here one in a training and one in the
+/// A frame that the crop leaves empty (here one in a training and one in the
 /// validation sequence) splits its sequence instead of stopping the run, and train.log says where.
 #[test]
 fn a_frame_the_crop_empties_is_split_around_and_logged() {

@@ -130,7 +130,7 @@ impl Profile {
         Ok(profile)
     }
 
-    /// Every key in its range (issue 21 item 11): probabilities in [0, 1], sizes, rates and noise
+    /// Every key in its range: probabilities in [0, 1], sizes, rates and noise
     /// levels >= 0 or > 0, `[lo, hi]` pairs ordered, biases and dB levels finite.
     pub fn check_ranges(&self) -> Result<(), String> {
         let mut r = crate::ranges::Ranges::new();
@@ -249,7 +249,7 @@ mod tests {
         }
     }
 
-    /// Issue 21 item 11: a value out of its range is refused naming the file and the key.
+    /// A value out of its range is refused naming the file and the key.
     #[test]
     fn values_out_of_range_are_refused_naming_file_and_key() {
         let dir = tempfile::tempdir().unwrap();

@@ -151,7 +151,7 @@ impl BaselineConfig {
         Ok(config)
     }
 
-    /// Every numeric key in its range (issue 21 item 11): e.g. `kernel_scale_m = nan` silently
+    /// Every numeric key in its range: e.g. `kernel_scale_m = nan` silently
     /// gave the zero-motion result, `max_iterations = 0` no estimate.
     pub fn check_ranges(&self) -> Result<(), String> {
         let mut r = Ranges::new();

@@ -94,7 +94,7 @@ mod tests {
         }
     }
 
-    /// Issue 21 item 11: `max_iterations = 0`, `kernel_scale_m = nan` (which silently gave the
+    /// `max_iterations = 0`, `kernel_scale_m = nan` (which silently gave the
     /// zero-motion result), `max_correspondence_m = -1` and `max_points = 0` were accepted.
     #[test]
     fn baseline_values_out_of_range_are_refused_naming_file_and_key() {
