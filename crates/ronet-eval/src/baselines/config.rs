@@ -110,6 +110,7 @@ impl KissConfig {
         r.non_negative(&k("min_motion_m"), self.min_motion_m);
         r.at_least(&k("max_iterations"), self.max_iterations, 1);
         r.non_negative(&k("convergence_m"), self.convergence_m);
+        r.at_least(&k("min_correspondences"), self.min_correspondences, 3);
     }
 }
 

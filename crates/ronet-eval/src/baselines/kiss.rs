@@ -36,6 +36,8 @@ pub struct KissConfig {
     pub min_motion_m: f64,
     pub max_iterations: usize,
     pub convergence_m: f64,
+    /// A registration with fewer correspondences fails (the frame then takes the prediction).
+    pub min_correspondences: usize,
 }
 
 /// `kiss-doppler` parameters: KISS's, the ego-velocity estimate's, and the sensor's noise levels.
@@ -344,7 +346,7 @@ impl Kiss {
             max_correspondence_m: 3.0 * sigma,
             convergence_translation_m: cfg.convergence_m,
             convergence_rotation_deg: f64::INFINITY,
-            min_correspondences: 6,
+            min_correspondences: cfg.min_correspondences,
             kernel: Kernel::GemanMcclure,
             kernel_scale_m: sigma / 3.0,
         };
