@@ -12,7 +12,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Mutex, Once};
 
 /// Registered folders by id; a staging folder is removed only while it holds ronet's marker.
-static FOLDERS: Mutex<Vec<(u64, PathBuf, bool)>> = Mutex::new(Vec::new());
+static FOLDERS: Mutex<Vec<(u64, PathBuf, Option<&'static str>)>> = Mutex::new(Vec::new());
 static NEXT_ID: AtomicU64 = AtomicU64::new(0);
 static WATCH: Once = Once::new();
 
@@ -31,15 +31,15 @@ impl Drop for RemoveOnInterrupt {
     }
 }
 
-/// Registers `folder` for removal on an interrupt; with `only_if_marked`, it is removed only if
-/// it holds ronet's [`crate::output::MARKER`] then.
-pub fn remove_on_interrupt(folder: &Path, only_if_marked: bool) -> RemoveOnInterrupt {
+/// Registers `folder` for removal on an interrupt; with a `marker`, it is removed only if it holds
+/// that file then (a staging folder holds ronet's output marker once it is ronet's to remove).
+pub fn remove_on_interrupt(folder: &Path, marker: Option<&'static str>) -> RemoveOnInterrupt {
     WATCH.call_once(watch);
     let id = NEXT_ID.fetch_add(1, Ordering::Relaxed);
     FOLDERS
         .lock()
         .unwrap_or_else(|e| e.into_inner())
-        .push((id, folder.to_owned(), only_if_marked));
+        .push((id, folder.to_owned(), marker));
     RemoveOnInterrupt { id }
 }
 
@@ -52,8 +52,8 @@ fn watch() {
     std::thread::spawn(move || {
         if let Some(signal) = signals.forever().next() {
             let folders = FOLDERS.lock().unwrap_or_else(|e| e.into_inner());
-            for (_, folder, only_if_marked) in folders.iter() {
-                if !only_if_marked || folder.join(crate::output::MARKER).is_file() {
+            for (_, folder, marker) in folders.iter() {
+                if marker.is_none_or(|m| folder.join(m).is_file()) {
                     // The other threads run on and may add a file while the folder is emptied
                     // (then removing it fails as not empty): again, until it is gone.
                     for _ in 0..100 {

@@ -161,7 +161,7 @@ impl StagedDir {
             check_replaceable(&staging, kind)?;
             std::fs::remove_dir_all(&staging).map_err(|e| DataError::io(&staging, e))?;
         }
-        let interrupt = remove_on_interrupt(&staging, true);
+        let interrupt = remove_on_interrupt(&staging, Some(MARKER));
         std::fs::create_dir_all(&staging).map_err(|e| DataError::io(&staging, e))?;
         write_atomic(
             &staging.join(MARKER),

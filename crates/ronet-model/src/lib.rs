@@ -8,7 +8,8 @@
 //! * [`modules`]: set abstraction, local completion, registration, aggregation, Mamba, propagation,
 //!   clip-window optimiser, pose heads — one per file;
 //! * [`network`]: the whole network ([`CaoRonet`]), per pair and per clip;
-//! * [`config`]: sizes, ablation switches and the `paper` / `small` / `tiny` presets;
+//! * [`config`]: sizes, ablation switches and the `paper` / `small` / `tiny` presets, composed of
+//!   each module's config and the leaf [`choices`] (norm, grouping, compatibility);
 //! * [`loss`]: the paper's loss with learnable weights, quaternion conventions;
 //! * [`checkpoint`]: `model.bpk` + `model.toml`, atomic, with clear errors;
 //! * [`import`]: the authors' PyTorch `state_dict` into a ronet network; [`parity`]: its outputs
@@ -26,6 +27,7 @@ pub mod alloc;
 pub mod backend;
 pub mod batch;
 pub mod checkpoint;
+pub mod choices;
 pub mod config;
 pub mod error;
 pub mod import;

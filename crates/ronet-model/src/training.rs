@@ -9,7 +9,7 @@
 //!   batch, no gradient across the window.
 //!
 //! [`named_values`] and [`named_gradients`] give the parameters and their gradients by path, for
-//! [`crate::import::to_authors`] to write in the authors' names and layouts (`ronet-model
+//! `import::to_authors` to write in the authors' names and layouts (`ronet-model
 //! train-step`, the training parity tests).
 
 use std::collections::BTreeMap;

@@ -1,13 +1,30 @@
 //! Where a run starts: a fresh state in a new run directory (or one cleared by `--overwrite`), the
 //! latest complete checkpoint of a run whose recorded config matches in everything but its length
-//! (`--resume`), or a refusal naming why.
+//! (`--resume`), or a refusal naming why; and [`TrainOptions`], how a run is made to run.
 
 use std::path::{Path, PathBuf};
+
+use ronet_model::Backend;
 
 use crate::config::TrainConfig;
 use crate::error::{Result, TrainError};
 use crate::run_dir::{RunDir, RunLock, TrainState, config_crc32};
-use crate::trainer::TrainOptions;
+
+/// How to run (everything that is not the experiment itself).
+#[derive(Debug, Clone)]
+pub struct TrainOptions {
+    pub run_dir: PathBuf,
+    pub backend: Backend,
+    pub resume: bool,
+    /// Remove what an earlier run wrote into `run_dir` first ([`RunDir::clear`]).
+    pub overwrite: bool,
+    /// Draw progress bars on stderr; without them (not a terminal) a progress line is printed
+    /// every tenth of an epoch.
+    pub progress: bool,
+    /// Testing aid: return after this many optimiser steps of this invocation without any of the
+    /// end-of-run work, as a crash there would.
+    pub stop_after_steps: Option<usize>,
+}
 
 /// Locks an existing run directory, clears it for `--overwrite`, and decides where training
 /// starts: a fresh state, or (with `--resume`) the latest complete checkpoint of a run whose

@@ -17,30 +17,15 @@ use ronet_data::samples::{ClipSample, clip_rng, epoch_order, weighted_epoch_orde
 use ronet_eval::learned::evaluate_odometer;
 use ronet_model::loss::PoseTargets;
 use ronet_model::training::{StepLoss, authors_clip_steps, optimizer_step};
-use ronet_model::{Backend, CaoRonet, Odometer, PairBatch};
+use ronet_model::{CaoRonet, Odometer, PairBatch};
 
 use crate::config::{TrainConfig, TrainingLoop};
 use crate::error::{Result, TrainError};
 use crate::progress::{Bars, bars, peak_rss_mib};
+pub use crate::resume::TrainOptions;
 use crate::resume::open_run;
 use crate::run_dir::{Best, EpochRow, RunDir, RunLock, TrainState};
 use crate::setup::{Plan, Setup, init_compatible, levels, setup};
-
-/// How to run (everything that is not the experiment itself).
-#[derive(Debug, Clone)]
-pub struct TrainOptions {
-    pub run_dir: PathBuf,
-    pub backend: Backend,
-    pub resume: bool,
-    /// Remove what an earlier run wrote into `run_dir` first ([`RunDir::clear`]).
-    pub overwrite: bool,
-    /// Draw progress bars on stderr; without them (not a terminal) a progress line is printed
-    /// every tenth of an epoch.
-    pub progress: bool,
-    /// Testing aid: return after this many optimiser steps of this invocation without any of the
-    /// end-of-run work, as a crash there would.
-    pub stop_after_steps: Option<usize>,
-}
 
 /// What a finished (or time-bounded) run produced.
 #[derive(Debug, Clone)]

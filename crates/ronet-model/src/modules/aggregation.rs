@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 
 use super::layers::PointMlp;
 use super::mamba::{Mamba, MambaConfig, MambaSizes};
-use crate::config::{CodeQuirks, NormKind};
+use crate::choices::{CodeQuirks, NormKind};
 use crate::ops::{gather_groups, knn, knn_excluding_self};
 
 /// CAM correlation aggregation (docs/architecture.md §3.6).

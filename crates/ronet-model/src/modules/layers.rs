@@ -8,7 +8,7 @@ use burn::nn::{Linear, LinearConfig};
 use burn::prelude::*;
 use burn::tensor::activation::relu;
 
-use crate::config::NormKind;
+use crate::choices::NormKind;
 use crate::ops;
 
 /// `linear` on the last axis of any-rank `x`, run as one 2-D matmul (Burn's `Linear` on a rank-4

@@ -13,7 +13,7 @@ use burn::tensor::activation::softmax;
 use serde::{Deserialize, Serialize};
 
 use super::layers::{Activation, Mlp};
-use crate::config::{CodeQuirks, Grouping};
+use crate::choices::{CodeQuirks, Grouping};
 use crate::ops::{
     ball_query, farthest_point_sample, farthest_point_sample_skipping_origin, gather_groups,
     gather_points,

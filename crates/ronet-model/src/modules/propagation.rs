@@ -6,7 +6,7 @@ use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::set_abstraction::{SetAbstraction, SetAbstractionConfig};
-use crate::config::{Grouping, NormKind};
+use crate::choices::{Grouping, NormKind};
 
 /// Propagation set abstraction over the frame-1 points (code, not in the paper;
 /// docs/architecture.md §3.7).

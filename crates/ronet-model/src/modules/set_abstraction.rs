@@ -11,7 +11,7 @@ use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::layers::{PointMlp, linear_rows};
-use crate::config::{Grouping, NormKind};
+use crate::choices::{Grouping, NormKind};
 use crate::ops::{ball_query, gather_groups};
 
 /// Multi-scale set abstraction (PointNet++ MSG without down-sampling), docs/architecture.md §3.1

@@ -30,7 +30,7 @@ use burn::backend::tensor::{FloatTensor, IntTensor};
 use burn::backend::{Backend, Dispatch, backend_extension};
 use burn::prelude::*;
 
-pub use crate::config::Grouping;
+pub use crate::choices::Grouping;
 
 /// Backend extension for the point-cloud ops and the selective scan.
 ///

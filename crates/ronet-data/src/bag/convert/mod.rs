@@ -496,7 +496,7 @@ pub fn convert_to_temp(path: &Path, options: &BagOptions) -> Result<ConvertedBag
         .prefix("ronet-bag-")
         .tempdir()
         .map_err(|e| DataError::io(std::env::temp_dir(), e))?;
-    let interrupt = remove_on_interrupt(dir.path(), false);
+    let interrupt = remove_on_interrupt(dir.path(), None);
     let name = path
         .file_stem()
         .map_or_else(|| "bag".into(), |s| s.to_string_lossy().into_owned());
