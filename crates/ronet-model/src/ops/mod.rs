@@ -25,6 +25,7 @@ pub mod leaky;
 pub mod naive;
 pub mod norm;
 pub mod scan;
+mod scan_math;
 
 use burn::backend::tensor::{FloatTensor, IntTensor};
 use burn::backend::{Backend, Dispatch, backend_extension};
