@@ -173,3 +173,30 @@ fn values_out_of_range_are_refused_at_load() {
         "{err}"
     );
 }
+
+/// `--summary --json`: the parameters and GFLOP of the `small` network of `configs/synth.toml`;
+/// `configs/vod.toml` trains with the authors' loop, 5 optimizer steps per batch.
+#[test]
+fn summary_prints_parameters_gflop_and_the_training_loop() {
+    let summary = |config: &str| -> serde_json::Value {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../configs")
+            .join(config);
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_ronet-train"))
+            .args(["--config", path.to_str().unwrap(), "--summary", "--json"])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{stderr}");
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let json = summary("synth.toml");
+    assert_eq!(json["parameters"], 1_229_591);
+    let gflop = json["gflop_per_pair"].as_f64().unwrap();
+    assert!((3.0..3.5).contains(&gflop), "{gflop}");
+    assert!(json["modules"].as_array().unwrap().len() >= 7);
+    assert_eq!(json["training"]["loop"], "clip-window");
+    let vod = summary("vod.toml");
+    assert_eq!(vod["training"]["loop"], "authors");
+    assert_eq!(vod["training"]["optimizer_steps_per_batch"], 5);
+}

@@ -311,16 +311,56 @@ fn resume_after_a_crash_gives_the_same_result_as_an_uninterrupted_run() {
     );
 }
 
+/// One epoch of 5 steps with a checkpoint every 2.
+fn five_steps(c: &mut TrainConfig) {
+    c.training.epochs = 1;
+    c.training.max_steps_per_epoch = 5;
+    c.training.checkpoint_every_steps = 2;
+}
+
+/// [`five_steps`] and `edit`: trained whole, and stopped
+/// after 3 steps (the mid-epoch checkpoint at step 2 stays) then resumed, the two end with the same
+/// weights and metrics. Returns the whole run's directory.
+fn mid_epoch_resume_is_exact(dir: &Path, edit: impl FnOnce(&mut TrainConfig)) -> PathBuf {
+    let (config, path) = tiny(|c| {
+        five_steps(c);
+        edit(c);
+    });
+    let whole = dir.join("whole");
+    train(&config, &path, &options(&whole)).unwrap();
+    let broken = dir.join("broken");
+    let stop = TrainOptions {
+        stop_after_steps: Some(3),
+        ..options(&broken)
+    };
+    train(&config, &path, &stop).unwrap();
+    let (state, _) = RunDir::new(&broken).read_state().unwrap().unwrap();
+    assert_eq!(
+        (state.epoch, state.step_in_epoch),
+        (0, 2),
+        "mid-epoch checkpoint"
+    );
+    let resume = TrainOptions {
+        resume: true,
+        ..options(&broken)
+    };
+    train(&config, &path, &resume).unwrap();
+    // (This caught BatchNorm running statistics saved one update late.)
+    assert!(weights(&whole.join("last/model.bpk")) == weights(&broken.join("last/model.bpk")));
+    assert_eq!(
+        metrics_without_timing(&whole),
+        metrics_without_timing(&broken)
+    );
+    whole
+}
+
 #[test]
 fn resume_from_a_mid_epoch_checkpoint_is_exact() {
     let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
-    let (config, path) = tiny(|c| {
-        c.training.epochs = 1;
-        c.training.max_steps_per_epoch = 5;
-        c.training.checkpoint_every_steps = 2;
-        // The turn-weighted clip order must be as reproducible as the uniform one, and so must
-        // the recipe switches: a per-step schedule, AdamW, input scaling, a per-frame norm.
+    // The turn-weighted clip order must be as reproducible as the uniform one, and so must the
+    // recipe switches: a per-step schedule, AdamW, input scaling, a per-frame norm.
+    let whole = mid_epoch_resume_is_exact(dir.path(), |c| {
         c.training.turn_weight_per_deg = 2.0;
         c.optimizer.schedule = ronet_train::config::Schedule::Cosine;
         c.optimizer.warmup_steps = 2;
@@ -330,35 +370,6 @@ fn resume_from_a_mid_epoch_checkpoint_is_exact() {
             .overrides
             .insert("norm".into(), toml::Value::String("group".into()));
     });
-    let whole = dir.path().join("whole");
-    train(&config, &path, &options(&whole)).unwrap();
-    let broken = dir.path().join("broken");
-    train(
-        &config,
-        &path,
-        &TrainOptions {
-            stop_after_steps: Some(3),
-            ..options(&broken)
-        },
-    )
-    .unwrap();
-    let (state, _) = RunDir::new(&broken).read_state().unwrap().unwrap();
-    assert_eq!(
-        (state.epoch, state.step_in_epoch),
-        (0, 2),
-        "mid-epoch checkpoint"
-    );
-    train(
-        &config,
-        &path,
-        &TrainOptions {
-            resume: true,
-            ..options(&broken)
-        },
-    )
-    .unwrap();
-    // (This caught BatchNorm running statistics saved one update late.)
-    assert!(weights(&whole.join("last/model.bpk")) == weights(&broken.join("last/model.bpk")));
     // The input scaling is the training split's, stored with the checkpoint: v_r (negated by the
     // flip) unshifted, RCS (dBsm, negative on average) shifted.
     let model = ronet_model::checkpoint::load(&whole.join("model.bpk"), &Device::flex()).unwrap();
@@ -374,63 +385,28 @@ fn resume_from_a_mid_epoch_checkpoint_is_exact() {
         "{scaling:?}"
     );
     assert_eq!(model.config().norm, ronet_model::config::NormKind::Group);
-    assert_eq!(
-        metrics_without_timing(&whole),
-        metrics_without_timing(&broken)
-    );
 }
 
 /// `training.loop = "authors"`: L optimizer steps per batch (the plan's summed rate counts them),
 /// a different model from the clip-window loop's, and a mid-epoch resume as exact as that loop's.
 #[test]
 fn the_authors_loop_resumes_exactly() {
+    use ronet_train::config::TrainingLoop;
     let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
-    let (config, path) = tiny(|c| {
-        c.training.epochs = 1;
-        c.training.max_steps_per_epoch = 5;
-        c.training.checkpoint_every_steps = 2;
-        c.training.training_loop = ronet_train::config::TrainingLoop::Authors;
+    let whole = mid_epoch_resume_is_exact(dir.path(), |c| {
+        c.training.training_loop = TrainingLoop::Authors;
     });
-    let plain = {
-        let mut c = config.clone();
-        c.training.training_loop = ronet_train::config::TrainingLoop::ClipWindow;
-        c
-    };
-    assert_eq!(config.optimizer_steps_per_batch(), config.training.clip_len);
-    let ratio = config.summed_learning_rate(5, 5) / plain.summed_learning_rate(5, 5);
-    assert!(
-        (ratio - config.training.clip_len as f64).abs() < 1e-9,
-        "{ratio}"
-    );
-
-    let whole = dir.path().join("whole");
-    train(&config, &path, &options(&whole)).unwrap();
     let log = std::fs::read_to_string(whole.join("train.log")).unwrap();
-    assert!(
-        log.contains("authors' loop: 5 optimizer steps per batch"),
-        "{log}"
-    );
+    assert!(log.contains("authors' loop: 5 optimizer steps"), "{log}");
+    let (config, path) = tiny(five_steps);
+    let mut authors = config.clone();
+    authors.training.training_loop = TrainingLoop::Authors;
+    let ratio = authors.summed_learning_rate(5, 5) / config.summed_learning_rate(5, 5);
+    assert!((ratio - 5.0).abs() < 1e-9, "{ratio}");
     let clip_window = dir.path().join("clip-window");
-    train(&plain, &path, &options(&clip_window)).unwrap();
+    train(&config, &path, &options(&clip_window)).unwrap();
     assert!(weights(&whole.join("last/model.bpk")) != weights(&clip_window.join("last/model.bpk")));
-
-    let broken = dir.path().join("broken");
-    let stop = TrainOptions {
-        stop_after_steps: Some(3),
-        ..options(&broken)
-    };
-    train(&config, &path, &stop).unwrap();
-    let resume = TrainOptions {
-        resume: true,
-        ..options(&broken)
-    };
-    train(&config, &path, &resume).unwrap();
-    assert!(weights(&whole.join("last/model.bpk")) == weights(&broken.join("last/model.bpk")));
-    assert_eq!(
-        metrics_without_timing(&whole),
-        metrics_without_timing(&broken)
-    );
 }
 
 #[test]
@@ -519,25 +495,6 @@ fn a_frame_the_crop_empties_is_split_around_and_logged() {
         let note = format!("note: {sequence}: frame {name} has no point left after the crop");
         assert!(log.contains(&note), "{note}\n{log}");
     }
-}
-
-#[test]
-fn summary_prints_parameters_and_gflop() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/synth.toml");
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_ronet-train"))
-        .args(["--config", path.to_str().unwrap(), "--summary", "--json"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!(json["parameters"], 1_229_591);
-    let gflop = json["gflop_per_pair"].as_f64().unwrap();
-    assert!((3.0..3.5).contains(&gflop), "{gflop}");
-    assert!(json["modules"].as_array().unwrap().len() >= 7);
 }
 
 #[test]
