@@ -17,7 +17,7 @@ use ronet_model::ops::{
     selective_scan,
 };
 
-use common::floats;
+use common::{cloud, floats, ints, points_tensor};
 
 /// The CPU backends, and wgpu's CubeCL kernels with `--features wgpu`.
 fn devices() -> Vec<(&'static str, Device)> {
@@ -33,25 +33,6 @@ fn devices() -> Vec<(&'static str, Device)> {
             .expect("the wgpu tests need a Vulkan adapter (apt-get install mesa-vulkan-drivers)"),
     ));
     devices
-}
-
-fn cloud(rng: &mut ChaCha8Rng, n: usize, scale: f32) -> Vec<[f32; 3]> {
-    (0..n)
-        .map(|_| std::array::from_fn(|_| rng.random_range(-scale..scale)))
-        .collect()
-}
-
-fn points_tensor(clouds: &[Vec<[f32; 3]>], device: &Device) -> Tensor<3> {
-    let n = clouds[0].len();
-    let flat: Vec<f32> = clouds.iter().flatten().flatten().copied().collect();
-    Tensor::from_data(TensorData::new(flat, [clouds.len(), n, 3]), device)
-}
-
-fn ints<const D: usize>(t: Tensor<D, Int>) -> Vec<i64> {
-    t.into_data()
-        .convert::<i64>()
-        .try_into_vec::<i64>()
-        .unwrap()
 }
 
 #[test]

@@ -10,6 +10,28 @@ use ronet_data::geometry::{Pose, pose_from_ypr, transform_point_f32};
 use ronet_data::preprocess::SampledFrame;
 use ronet_model::ModelConfig;
 
+/// `n` points uniform in the cube of half-side `scale`.
+pub fn cloud(rng: &mut ChaCha8Rng, n: usize, scale: f32) -> Vec<[f32; 3]> {
+    (0..n)
+        .map(|_| std::array::from_fn(|_| rng.random_range(-scale..scale)))
+        .collect()
+}
+
+/// Clouds of equal size as one `[B, N, 3]` tensor.
+pub fn points_tensor(clouds: &[Vec<[f32; 3]>], device: &Device) -> Tensor<3> {
+    let n = clouds[0].len();
+    let flat: Vec<f32> = clouds.iter().flatten().flatten().copied().collect();
+    Tensor::from_data(TensorData::new(flat, [clouds.len(), n, 3]), device)
+}
+
+/// An integer tensor's values, in row-major order.
+pub fn ints<const D: usize>(t: Tensor<D, Int>) -> Vec<i64> {
+    t.into_data()
+        .convert::<i64>()
+        .try_into_vec::<i64>()
+        .unwrap()
+}
+
 /// A tensor's values as `f32`, in row-major order.
 pub fn floats<const D: usize>(t: Tensor<D>) -> Vec<f32> {
     t.into_data()
