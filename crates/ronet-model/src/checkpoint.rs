@@ -23,6 +23,15 @@ use crate::network::CaoRonet;
 /// The weights file of a checkpoint in a folder (a run, `last/`, an import): `model.toml` beside it.
 pub const WEIGHTS_FILE: &str = "model.bpk";
 
+/// The weights a `--ckpt` names: a checkpoint folder's `model.bpk`, or the file itself.
+pub fn weights_path(ckpt: &Path) -> PathBuf {
+    if ckpt.is_dir() {
+        ckpt.join(WEIGHTS_FILE)
+    } else {
+        ckpt.to_path_buf()
+    }
+}
+
 /// The config file beside a weights file: `model.bpk` → `model.toml`.
 pub fn config_path(weights: &Path) -> PathBuf {
     weights.with_extension("toml")

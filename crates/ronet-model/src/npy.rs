@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use burn::prelude::*;
 use npyz::WriterBuilder;
+use ronet_data::Field;
 
 /// A float array read from a `.npy`: C-order values and the shape.
 #[derive(Debug, Clone, PartialEq)]
@@ -80,6 +81,48 @@ fn c_order_from_fortran(values: &[f32], shape: &[usize]) -> Vec<f32> {
         }
     }
     out
+}
+
+/// `frames` frames given channel-first `[frames, C, N]` (the authors' layout) as ronet's
+/// `[frames, N, C]`: the shape checked, and each channel's values within the range of its field, as
+/// the radar readers check them.
+pub fn read_channels_first(
+    path: &Path,
+    frames: usize,
+    fields: &[Field],
+    n: usize,
+    device: &Device,
+) -> Result<Tensor<3>, NpyError> {
+    let err = |message: String| NpyError {
+        path: path.into(),
+        message,
+    };
+    let array = Array::read(path)?;
+    let expected = [frames, fields.len(), n];
+    if array.shape != expected {
+        return Err(err(format!(
+            "shape {:?}, expected {expected:?} (channel-first, the model's {n} points)",
+            array.shape
+        )));
+    }
+    for (row, values) in array.values.chunks(n).enumerate() {
+        let (frame, c) = (row / fields.len(), row % fields.len());
+        let field = fields[c];
+        if let Some(point) = values.iter().position(|&v| !field.admits(v)) {
+            let which = if frames > 1 {
+                format!("frame {frame}, ")
+            } else {
+                String::new()
+            };
+            return Err(err(format!(
+                "{which}channel {c} ({}) of point {point} is {}, not a finite value within ±{:e}",
+                field.name(),
+                values[point],
+                field.max_abs()
+            )));
+        }
+    }
+    Ok(array.tensor::<3>(device).swap_dims(1, 2))
 }
 
 /// The `.npy` bytes of a float32 array.

@@ -90,11 +90,7 @@ pub fn authors_optimizer() -> burn::optim::ModuleOptimizer {
 /// Loads `ckpt` (a checkpoint directory or its `model.bpk`) on `device`, refusing any network but
 /// the authors' ([`ModelConfig::authors_code`]): the names written are theirs.
 pub fn load_authors_network(ckpt: &Path, device: &Device) -> Result<CaoRonet> {
-    let weights = if ckpt.is_dir() {
-        ckpt.join(checkpoint::WEIGHTS_FILE)
-    } else {
-        ckpt.to_path_buf()
-    };
+    let weights = checkpoint::weights_path(ckpt);
     let model = checkpoint::load(&weights, device)?;
     let table = |c: &ModelConfig| -> toml::Table {
         toml::from_str(&c.to_toml()).expect("a model config parses")
@@ -239,7 +235,7 @@ fn read_array(dir: &Path, name: &str, shape: &[usize]) -> Result<(PathBuf, Array
     Ok((path, array))
 }
 
-/// Channel-first `[B, C, N]` frames as ronet's `[B, N, C]`, each channel within its field's range.
+/// `dir/name`: channel-first frames ([`npy::read_channels_first`]).
 fn read_frames(
     dir: &Path,
     name: &str,
@@ -248,23 +244,13 @@ fn read_frames(
     n: usize,
     device: &Device,
 ) -> Result<Tensor<3>> {
-    let (path, array) = read_array(dir, name, &[frames, fields.len(), n])?;
-    for (row, values) in array.values.chunks(n).enumerate() {
-        let (frame, c) = (row / fields.len(), row % fields.len());
-        let field = fields[c];
-        if let Some(point) = values.iter().position(|&v| !field.admits(v)) {
-            return Err(TrainStepError::Input {
-                path,
-                message: format!(
-                    "frame {frame}, channel {c} ({}) of point {point} is {}, not a finite value within ±{:e}",
-                    field.name(),
-                    values[point],
-                    field.max_abs()
-                ),
-            });
-        }
-    }
-    Ok(array.tensor::<3>(device).swap_dims(1, 2))
+    Ok(npy::read_channels_first(
+        &dir.join(name),
+        frames,
+        fields,
+        n,
+        device,
+    )?)
 }
 
 /// `gt_trans.npy`: `count` rigid transforms `[count, 4, 4]` (frame 2 from frame 1 of each pair).

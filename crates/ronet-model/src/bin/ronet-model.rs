@@ -14,7 +14,7 @@ use clap::{Parser, Subcommand};
 use ronet_data::Field;
 use ronet_data::output::print_stdout;
 use ronet_model::config::Compat;
-use ronet_model::npy::{self, Array};
+use ronet_model::npy;
 use ronet_model::{Backend, ModelConfig, PairBatch, Summary, checkpoint, import, parity};
 
 #[global_allocator]
@@ -213,40 +213,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
 }
 
 fn forward(ckpt: &Path, inputs: &Path, out: &Path, backend: Backend) -> anyhow::Result<()> {
-    let weights = if ckpt.is_dir() {
-        ckpt.join(checkpoint::WEIGHTS_FILE)
-    } else {
-        ckpt.to_path_buf()
-    };
     let device = backend.device()?.without_autodiff();
-    let model = checkpoint::load(&weights, &device)?;
+    let model = checkpoint::load(&checkpoint::weights_path(ckpt), &device)?;
     let config = model.config().clone();
     let n = config.num_points;
-    // Channel-first [1, C, N] as ronet's [1, N, C], the shape checked and each channel's values
-    // within the range of its field, as the radar readers check them.
-    let read = |name: &str, fields: &[Field]| -> anyhow::Result<Tensor<3>> {
-        let path = inputs.join(name);
-        let array = Array::read(&path)?;
-        let channels = fields.len();
-        if array.shape != [1, channels, n] {
-            anyhow::bail!(
-                "{}: shape {:?}, expected [1, {channels}, {n}] (channel-first, the model's {n} points)",
-                path.display(),
-                array.shape
-            );
-        }
-        for (c, (field, values)) in fields.iter().zip(array.values.chunks(n)).enumerate() {
-            if let Some(point) = values.iter().position(|&v| !field.admits(v)) {
-                anyhow::bail!(
-                    "{}: channel {c} ({}) of point {point} is {}, not a finite value within ±{:e}",
-                    path.display(),
-                    field.name(),
-                    values[point],
-                    field.max_abs()
-                );
-            }
-        }
-        Ok(array.tensor::<3>(&device).swap_dims(1, 2))
+    let read = |name: &str, fields: &[Field]| {
+        npy::read_channels_first(&inputs.join(name), 1, fields, n, &device)
     };
     let xyz = [Field::X, Field::Y, Field::Z];
     let batch = PairBatch {

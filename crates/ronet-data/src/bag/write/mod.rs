@@ -235,14 +235,14 @@ pub enum ScanStamps {
 }
 
 impl ScanStamps {
-    /// The stamp of frame `k` of `times` (ns).
-    fn stamp(self, times: &[i64], k: usize) -> i64 {
+    /// The stamp of frame `k` of `times` (ns) in the lap that starts `lap_ns` after the first.
+    fn stamp(self, times: &[i64], k: usize, lap_ns: i64) -> i64 {
         match self {
-            ScanStamps::FrameTime => times[k],
+            ScanStamps::FrameTime => times[k] + lap_ns,
             ScanStamps::Zero => 0,
             ScanStamps::Constant(stamp) => stamp,
-            ScanStamps::Repeated(n) => times[k - k % n.max(1)],
-            ScanStamps::Lagging(lag) => times[k] - lag,
+            ScanStamps::Repeated(n) => times[k - k % n.max(1)] + lap_ns,
+            ScanStamps::Lagging(lag) => times[k] - lag + lap_ns,
         }
     }
 }
@@ -341,12 +341,9 @@ fn write_drive(seq: &Sequence, path: &Path, options: &ExportOptions) -> Result<(
             let step = 4 * cloud.stride() as u32;
             let points = cloud.len() as u32;
             let t = time_ns(k) + lap as i64 * lap_ns;
-            let stamp = match options.scan_stamps {
-                ScanStamps::FrameTime | ScanStamps::Lagging(_) | ScanStamps::Repeated(_) => {
-                    options.scan_stamps.stamp(&lap_times, k) + lap as i64 * lap_ns
-                }
-                other => other.stamp(&lap_times, k),
-            };
+            let stamp = options
+                .scan_stamps
+                .stamp(&lap_times, k, lap as i64 * lap_ns);
             let msg = encode::point_cloud2(
                 encoding,
                 &PointCloud2Msg {
