@@ -7,10 +7,9 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::clips::Split;
-use crate::cloud::Field;
 use crate::error::{DataError, Result};
-use crate::preprocess::PreprocessConfig;
-use crate::sequence::{Sequence, SequenceSet, is_part_of};
+use crate::preprocess::CropConfig;
+use crate::sequence::{Sequence, SequenceSet, is_part_of, load_sequences};
 
 /// Which sequences of a root a role takes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -67,53 +66,6 @@ pub struct DataConfig {
     pub test: SplitSelection,
 }
 
-/// `[crop]`: the geometric part of preprocessing (the point count and features come from the model).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct CropConfig {
-    pub fov_crop: bool,
-    pub z_min_m: f32,
-    pub z_max_m: f32,
-}
-
-impl Default for CropConfig {
-    fn default() -> Self {
-        let p = PreprocessConfig::default();
-        CropConfig {
-            fov_crop: p.fov_crop,
-            z_min_m: p.z_min_m,
-            z_max_m: p.z_max_m,
-        }
-    }
-}
-
-impl CropConfig {
-    /// The ranges of `[crop]`: finite bounds with `z_min_m < z_max_m`.
-    pub fn check_ranges(&self, prefix: &str, r: &mut crate::ranges::Ranges) {
-        use crate::ranges::key;
-        let (lo, hi) = (self.z_min_m, self.z_max_m);
-        r.relation(
-            lo.is_finite() && hi.is_finite() && lo < hi,
-            format!(
-                "`{}` = {lo} and `{}` = {hi}: must be finite with z_min_m < z_max_m (else every frame is empty)",
-                key(prefix, "z_min_m"),
-                key(prefix, "z_max_m")
-            ),
-        );
-    }
-
-    /// The full preprocessing for a model of `num_points` points with `features`.
-    pub fn preprocess(&self, num_points: usize, features: &[Field]) -> PreprocessConfig {
-        PreprocessConfig {
-            num_points,
-            fov_crop: self.fov_crop,
-            z_min_m: self.z_min_m,
-            z_max_m: self.z_max_m,
-            features: features.to_vec(),
-        }
-    }
-}
-
 impl DataConfig {
     /// `root` with its own split: train and test as the root assigns them, no validation (what
     /// `ronet-eval` takes for a root given without a run).
@@ -151,6 +103,20 @@ impl DataConfig {
             .into_iter()
             .filter(|s| self.train_sequences.iter().any(|n| is_part_of(&s.name, n)))
             .collect())
+    }
+
+    /// The one way from the data root to the sequences a command reads: every sequence of `root`
+    /// loaded, split at gaps and at the frames `crop` leaves without a point (so training,
+    /// validation and evaluation read the same frames), and the sequences `selection` takes. The
+    /// split set comes too: its training sequences ([`Self::training`]) and its cuts.
+    pub fn load(
+        &self,
+        crop: &CropConfig,
+        selection: SplitSelection,
+    ) -> Result<(SequenceSet, Vec<Sequence>)> {
+        let set = load_sequences(&self.root)?.split_at_empty_frames(crop)?;
+        let selected = self.select(&set, selection)?;
+        Ok((set, selected))
     }
 
     /// The sequences of `set` that `selection` takes (`all` includes the validation ones). Fails

@@ -23,6 +23,64 @@ pub struct PreprocessConfig {
     pub features: Vec<Field>,
 }
 
+/// `[crop]`: the geometric part of preprocessing (the point count and features come from the model).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CropConfig {
+    pub fov_crop: bool,
+    pub z_min_m: f32,
+    pub z_max_m: f32,
+}
+
+impl Default for CropConfig {
+    fn default() -> Self {
+        let p = PreprocessConfig::default();
+        CropConfig {
+            fov_crop: p.fov_crop,
+            z_min_m: p.z_min_m,
+            z_max_m: p.z_max_m,
+        }
+    }
+}
+
+impl CropConfig {
+    /// Steps 1–2 of preprocessing: the FoV crop (when enabled and a calib is given), then the
+    /// height crop (bounds inclusive).
+    pub fn apply(&self, cloud: &PointCloud, calib: Option<&Calib>) -> PointCloud {
+        let (lo, hi) = (self.z_min_m, self.z_max_m);
+        let fov = calib.filter(|_| self.fov_crop);
+        cloud.retain(|p| {
+            let xyz = [p[0], p[1], p[2]];
+            fov.is_none_or(|c| c.in_camera_fov(xyz)) && (lo..=hi).contains(&p[2])
+        })
+    }
+
+    /// The ranges of `[crop]`: finite bounds with `z_min_m < z_max_m`.
+    pub fn check_ranges(&self, prefix: &str, r: &mut crate::ranges::Ranges) {
+        use crate::ranges::key;
+        let (lo, hi) = (self.z_min_m, self.z_max_m);
+        r.relation(
+            lo.is_finite() && hi.is_finite() && lo < hi,
+            format!(
+                "`{}` = {lo} and `{}` = {hi}: must be finite with z_min_m < z_max_m (else every frame is empty)",
+                key(prefix, "z_min_m"),
+                key(prefix, "z_max_m")
+            ),
+        );
+    }
+
+    /// The full preprocessing for a model of `num_points` points with `features`.
+    pub fn preprocess(&self, num_points: usize, features: &[Field]) -> PreprocessConfig {
+        PreprocessConfig {
+            num_points,
+            fov_crop: self.fov_crop,
+            z_min_m: self.z_min_m,
+            z_max_m: self.z_max_m,
+            features: features.to_vec(),
+        }
+    }
+}
+
 /// Points per frame the network sees (every preset's `num_points`) and the classical methods keep
 /// at most (`[input] max_points`), unless configured otherwise.
 pub const DEFAULT_POINTS: usize = 256;
@@ -81,14 +139,18 @@ impl PreprocessConfig {
         }
     }
 
-    /// Steps 1–2: FoV crop (when enabled and a calib is given), then the height crop (bounds inclusive).
+    /// Steps 1–2, [`CropConfig::apply`].
     pub fn crop(&self, cloud: &PointCloud, calib: Option<&Calib>) -> PointCloud {
-        let (lo, hi) = (self.z_min_m, self.z_max_m);
-        let fov = calib.filter(|_| self.fov_crop);
-        cloud.retain(|p| {
-            let xyz = [p[0], p[1], p[2]];
-            fov.is_none_or(|c| c.in_camera_fov(xyz)) && (lo..=hi).contains(&p[2])
-        })
+        self.crop_config().apply(cloud, calib)
+    }
+
+    /// The geometric part: what [`Self::crop`] does.
+    pub fn crop_config(&self) -> CropConfig {
+        CropConfig {
+            fov_crop: self.fov_crop,
+            z_min_m: self.z_min_m,
+            z_max_m: self.z_max_m,
+        }
     }
 
     /// Steps 3–4: FPS (from `start`) to exactly N points, padding small frames, and feature selection.

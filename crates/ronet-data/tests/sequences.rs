@@ -255,10 +255,10 @@ fn a_frame_the_crop_empties_splits_the_sequence() {
     let mut frames = vec![vec![[5.0f32, 0.0, 0.0], [6.0, 1.0, 0.5]]; 7];
     frames[3] = vec![[5.0, 0.0, 9.0]]; // above z_max_m = 3
     write_folder(dir.path(), "s", &straight_poses(7, 0.25), &frames);
-    let preprocess = ronet_data::PreprocessConfig::default();
+    let crop = ronet_data::CropConfig::default();
     let whole = load_sequences(dir.path()).unwrap();
     assert_eq!(whole.sequences.len(), 1);
-    let set = whole.split_at_empty_frames(&preprocess).unwrap();
+    let set = whole.split_at_empty_frames(&crop).unwrap();
     let parts: Vec<(&str, usize)> = set
         .sequences
         .iter()
@@ -294,7 +294,7 @@ fn a_frame_the_crop_empties_splits_the_sequence() {
     write_folder(other.path(), "t", &straight_poses(4, 0.25), &frames);
     let set = load_sequences(other.path())
         .unwrap()
-        .split_at_empty_frames(&preprocess)
+        .split_at_empty_frames(&crop)
         .unwrap();
     assert_eq!(set.sequences[0].name, "t");
     assert!(set.cuts.is_empty());

@@ -10,18 +10,16 @@ use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use ronet_data::geometry::Pose;
-use ronet_data::{PreprocessConfig, load_sequences};
+use ronet_data::{CropConfig, load_sequences};
 use ronet_eval::baselines::cloud::Cloud;
 use ronet_eval::baselines::gicp::gicp;
 use ronet_eval::baselines::icp::{icp_point_to_plane, icp_point_to_point};
 use ronet_eval::baselines::ndt::ndt;
-use ronet_eval::baselines::run::load_frames;
-use ronet_eval::baselines::{BaselineConfig, Method, odometer};
-
-use ronet_eval::baselines::run::FrameData;
+use ronet_eval::baselines::{BaselineConfig, Method, RadarFrame, odometer};
+use ronet_eval::odometry::{Odometer, Scan, read_scans};
 
 /// Frames 40..=101 of the real clip delft_24, or of a synthetic drive when the data is absent.
-fn frames() -> Vec<FrameData> {
+fn frames() -> Vec<Scan> {
     let real =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/vod-real-xyz/delft_24");
     let dir;
@@ -38,20 +36,12 @@ fn frames() -> Vec<FrameData> {
         .expect("sequence loads")
         .sequences
         .remove(0);
-    let frames = load_frames(
-        &seq,
-        &PreprocessConfig {
-            features: vec![],
-            ..Default::default()
-        },
-        &BaselineConfig::default().input,
-    )
-    .expect("frames");
+    let frames = read_scans(&seq, &CropConfig::default()).expect("frames");
     frames[40..=101].to_vec()
 }
 
 /// 62 frames of a synthetic VoD-like drive, with radial velocities.
-fn doppler_frames() -> Vec<FrameData> {
+fn doppler_frames() -> Vec<Scan> {
     let dir = tempfile::tempdir().expect("temp dir");
     let options = ronet_data::synth::SynthOptions::vod_like(1, 62, 0);
     ronet_data::synth::generate(&dir.path().join("s"), &options, false).expect("synth");
@@ -59,30 +49,24 @@ fn doppler_frames() -> Vec<FrameData> {
         .expect("sequence loads")
         .sequences
         .remove(0);
-    load_frames(
-        &seq,
-        &PreprocessConfig::default(),
-        &BaselineConfig::default().input,
-    )
-    .expect("frames")
+    read_scans(&seq, &CropConfig::default()).expect("frames")
 }
 
-/// The odometer's time for the last of `frames` after the others built its map (each frame's
-/// cloud made beforehand, as `ronet-eval` makes it before the odometer sees it).
-fn warm_frame(c: &mut Criterion, name: &str, method: Method, frames: &[FrameData]) {
+/// The odometer's time for the last of `frames` after the others built its map: what
+/// `ronet-eval` times, the method's sampling of the cropped scan included.
+fn warm_frame(c: &mut Criterion, name: &str, method: Method, frames: &[Scan]) {
     let cfg = BaselineConfig::default();
     let (last, before) = frames.split_last().expect("frames");
     c.bench_function(name, |bn| {
         bn.iter_custom(|iters| {
             let mut total = Duration::ZERO;
             for _ in 0..iters {
-                let mut odo = odometer(method, &cfg);
+                let mut odo = odometer(method, &cfg).expect("a method without a mean step");
                 for f in before {
-                    odo.push(f.to_frame());
+                    odo.push(f).expect("a step");
                 }
-                let frame = last.to_frame();
                 let start = Instant::now();
-                black_box(odo.push(black_box(frame)));
+                black_box(odo.push(black_box(last)).expect("a step"));
                 total += start.elapsed();
             }
             total
@@ -92,11 +76,11 @@ fn warm_frame(c: &mut Criterion, name: &str, method: Method, frames: &[FrameData
 
 fn bench(c: &mut Criterion) {
     let all = frames();
-    let (a, b) = (all[60].clone(), all[61].clone());
-    println!("points: {} and {}", a.points.len(), b.points.len());
-    let (s, t) = (Cloud::new(a.points.clone()), Cloud::new(b.points.clone()));
-    let guess = Pose::identity();
     let cfg = BaselineConfig::default();
+    let sampled = |scan: &Scan| RadarFrame::sampled(&scan.cloud, &cfg.input, scan.time_s).cloud;
+    let (s, t): (Cloud, Cloud) = (sampled(&all[60]), sampled(&all[61]));
+    println!("points: {} and {}", s.len(), t.len());
+    let guess = Pose::identity();
     c.bench_function("icp-po2po pair", |bn| {
         bn.iter(|| icp_point_to_point(black_box(&s), &t, &guess, &cfg.icp_po2po))
     });
@@ -112,8 +96,8 @@ fn bench(c: &mut Criterion) {
     let doppler = doppler_frames();
     println!(
         "kiss-doppler frame: {} points, v_r {}",
-        doppler[61].points.len(),
-        doppler[61].radial_velocity.is_some()
+        doppler[61].cloud.len(),
+        doppler[61].cloud.column(ronet_data::Field::Vr).is_some()
     );
     warm_frame(c, "kiss frame, warm map", Method::Kiss, &all);
     warm_frame(

@@ -1,5 +1,5 @@
 //! The `vod` metric over one 2,000-frame trajectory (about 600 m, 1,200 segments), the acceptance
-//! bound being 10 ms; plus the full `evaluate` with RTE/RAE and ATE.
+//! bound being 10 ms; plus the full `score` with RTE/RAE and ATE.
 //! Run: `cargo bench -p ronet-eval --bench metric`.
 
 use std::hint::black_box;
@@ -8,7 +8,7 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::Vector3;
 use ronet_data::geometry::{Pose, pose_from_ypr};
 use ronet_eval::metric::segments;
-use ronet_eval::{EvalOptions, Preset, Protocol, SequenceInput, evaluate};
+use ronet_eval::{EvalOptions, Preset, Protocol, SequenceInput, score};
 
 fn trajectory(n: usize, yaw_bias: f64, scale: f64) -> Vec<Pose> {
     let mut poses = vec![Pose::identity()];
@@ -35,9 +35,7 @@ fn bench(c: &mut Criterion) {
         est: &est,
     }];
     c.bench_function("evaluate (segments + RTE/RAE + ATE), 2000 frames", |b| {
-        b.iter(|| {
-            evaluate(black_box(&inputs), &protocol, &EvalOptions::default()).expect("evaluates")
-        })
+        b.iter(|| score(black_box(&inputs), &protocol, &EvalOptions::default()).expect("evaluates"))
     });
 }
 

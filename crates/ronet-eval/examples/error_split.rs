@@ -14,7 +14,7 @@
 use anyhow::{Context, bail};
 use ronet_data::geometry::{Pose, inverse, translation};
 use ronet_data::load_sequences;
-use ronet_eval::{EvalOptions, Preset, Protocol, SequenceInput, Trajectory, evaluate};
+use ronet_eval::{EvalOptions, Preset, Protocol, SequenceInput, Trajectory, score};
 
 /// The step of each pair, `inv(P_k) · P_{k+1}`.
 fn steps(poses: &[Pose]) -> Vec<Pose> {
@@ -124,7 +124,7 @@ fn main() -> anyhow::Result<()> {
                 est: &hybrids[i],
             })
             .collect();
-        let report = evaluate(&inputs, &protocol, &EvalOptions::default())?;
+        let report = score(&inputs, &protocol, &EvalOptions::default())?;
         let cells: Vec<String> = report
             .sequences
             .iter()

@@ -8,13 +8,13 @@
 //! (every EVERY-th pair, default 4; CONFIG a baselines TOML with the keys to change).
 
 use ronet_data::geometry::{Pose, translation};
-use ronet_data::{PreprocessConfig, load_sequences};
-use ronet_eval::baselines::BaselineConfig;
+use ronet_data::{CropConfig, load_sequences};
 use ronet_eval::baselines::cloud::Cloud;
 use ronet_eval::baselines::gicp::gicp;
 use ronet_eval::baselines::icp::icp_point_to_point;
 use ronet_eval::baselines::ndt::ndt;
-use ronet_eval::baselines::run::load_frames;
+use ronet_eval::baselines::{BaselineConfig, RadarFrame};
+use ronet_eval::odometry::read_scans;
 
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -34,11 +34,10 @@ fn main() -> anyhow::Result<()> {
         Some(path) => BaselineConfig::read(path.as_ref())?,
         None => BaselineConfig::default(),
     };
-    let preprocess = PreprocessConfig {
-        features: vec![],
-        ..Default::default()
-    };
-    let frames = load_frames(seq, &preprocess, &cfg.input)?;
+    let frames: Vec<RadarFrame> = read_scans(seq, &CropConfig::default())?
+        .iter()
+        .map(|scan| RadarFrame::sampled(&scan.cloud, &cfg.input, scan.time_s))
+        .collect();
     type Register<'a> = Box<dyn Fn(&Cloud, &Cloud, &Pose) -> Option<Pose> + 'a>;
     let methods: Vec<(&str, Register)> = vec![
         (
@@ -63,25 +62,22 @@ fn main() -> anyhow::Result<()> {
         let (mut from_true, mut from_previous, mut along, mut from_short) =
             (vec![], vec![], vec![], vec![]);
         for k in (1..frames.len() - 1).step_by(every) {
-            let (s, t) = (
-                Cloud::new(frames[k].points.clone()),
-                Cloud::new(frames[k + 1].points.clone()),
-            );
+            let (s, t) = (&frames[k].cloud, &frames[k + 1].cloud);
             let truth = seq.target(k);
             let length = translation(&truth).norm();
             if length < 0.5 {
                 continue;
             }
-            if let Some(p) = register(&s, &t, &truth) {
+            if let Some(p) = register(s, t, &truth) {
                 from_true.push(translation(&p).norm() / length);
                 along.push(translation(&p).dot(&translation(&truth)) / length - length);
             }
-            if let Some(p) = register(&s, &t, &seq.target(k - 1)) {
+            if let Some(p) = register(s, t, &seq.target(k - 1)) {
                 from_previous.push(translation(&p).norm() / length);
             }
             let mut short = truth;
             short.fixed_view_mut::<3, 1>(0, 3).scale_mut(0.7);
-            if let Some(p) = register(&s, &t, &short) {
+            if let Some(p) = register(s, t, &short) {
                 from_short.push(translation(&p).norm() / length);
             }
         }

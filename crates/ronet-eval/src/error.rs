@@ -105,10 +105,12 @@ pub enum EvalError {
     InvalidProtocol(String),
 
     #[error(
-        "method {method} needs radial velocities (v_r), but sequence `{sequence}` only has [{fields}]"
+        "method {method} needs {}, but sequence `{sequence}` only has [{fields}]",
+        describe_field(*.field)
     )]
-    MissingVelocity {
+    MissingField {
         method: String,
+        field: ronet_data::Field,
         sequence: String,
         fields: String,
     },
@@ -122,17 +124,26 @@ pub enum EvalError {
     NoMeanStep,
 
     #[error(transparent)]
-    Checkpoint(#[from] ronet_model::ModelError),
+    Model(#[from] ronet_model::ModelError),
 
     // Not `source`: the message carries the cause, and a chained source would print it twice.
-    #[error("model on sequence `{sequence}`: {error}")]
-    Model {
+    #[error("{method} on sequence `{sequence}`: {error}")]
+    Method {
+        method: String,
         sequence: String,
-        error: ronet_model::ModelError,
+        error: Box<EvalError>,
     },
 
     #[error("plot {path}: {message}")]
     Plot { path: PathBuf, message: String },
+}
+
+/// A point field as a method's need is worded.
+fn describe_field(field: ronet_data::Field) -> String {
+    match field {
+        ronet_data::Field::Vr => "radial velocities (v_r)".into(),
+        other => format!("the point field `{other}`"),
+    }
 }
 
 impl EvalError {

@@ -3,9 +3,11 @@
 //! * [`trajectory`]: KITTI and TUM trajectory files, chaining relative poses;
 //! * [`metric`]: the protocol (presets `vod` and `kitti`), segments, RTE/RAE, ATE;
 //! * [`align`]: Umeyama SE(3) alignment;
-//! * [`baselines`]: the classical radar odometry methods and their runner;
-//! * [`learned`]: a CAO-RONet checkpoint (the streaming odometer) as a method;
-//! * [`report`]: [`evaluate`] → [`Report`], tables, CSV, JSON;
+//! * [`odometry`]: the one [`Odometer`] interface of every method, and [`evaluate`]: odometers
+//!   over sequences, scored;
+//! * [`baselines`]: the classical radar odometry methods;
+//! * [`learned`]: a CAO-RONet checkpoint as an odometer;
+//! * [`report`]: [`score`] (trajectories → [`Report`]), tables, CSV, JSON;
 //! * [`plot`]: bird's-eye trajectories and error-vs-length plots (SVG and PNG);
 //! * [`output`]: the `--out` folder;
 //! * [`inputs`]: pairing per-sequence files by name.
@@ -16,6 +18,7 @@ pub mod error;
 pub mod inputs;
 pub mod learned;
 pub mod metric;
+pub mod odometry;
 pub mod output;
 pub mod plot;
 pub mod report;
@@ -23,5 +26,6 @@ pub mod trajectory;
 
 pub use error::{EvalError, Result};
 pub use metric::{Alignment, Averaging, Preset, Protocol, RotationForm};
-pub use report::{EvalOptions, MethodReport, Report, SequenceInput, evaluate};
+pub use odometry::{Odometer, Scan, Step, evaluate};
+pub use report::{EvalOptions, MethodReport, Report, SequenceInput, score};
 pub use trajectory::{Trajectory, TrajectoryFormat};

@@ -108,8 +108,8 @@ fn per_length(protocol: &Protocol, segs: &[&Segment]) -> Vec<LengthResult> {
         .collect()
 }
 
-/// Evaluates one sequence.
-pub fn evaluate_sequence(
+/// Scores one sequence's trajectory.
+pub fn score_sequence(
     input: &SequenceInput<'_>,
     protocol: &Protocol,
     options: &EvalOptions,
@@ -170,8 +170,9 @@ pub fn evaluate_sequence(
     })
 }
 
-/// Evaluates sequences with the protocol: the library entry point behind `ronet-eval`.
-pub fn evaluate(
+/// Scores trajectories with the protocol (`ronet-eval --est --gt`, and [`crate::evaluate`] after it
+/// runs the odometers).
+pub fn score(
     inputs: &[SequenceInput<'_>],
     protocol: &Protocol,
     options: &EvalOptions,
@@ -180,7 +181,7 @@ pub fn evaluate(
     let mut notes = Vec::new();
     let sequences = inputs
         .iter()
-        .map(|input| evaluate_sequence(input, protocol, options, &mut notes))
+        .map(|input| score_sequence(input, protocol, options, &mut notes))
         .collect::<Result<Vec<_>>>()?;
     let all: Vec<&Segment> = sequences.iter().flat_map(|s| &s.segment_list).collect();
     let (t_rel, r_rel) = match protocol.averaging {

@@ -12,7 +12,8 @@ use ronet_eval::baselines::gicp::gicp;
 use ronet_eval::baselines::icp::{Solution, icp_point_to_plane, icp_point_to_point};
 use ronet_eval::baselines::kiss::Kiss;
 use ronet_eval::baselines::ndt::ndt;
-use ronet_eval::baselines::{BaselineConfig, BaselineError, Method, RadarFrame, odometer};
+use ronet_eval::baselines::{BaselineConfig, BaselineError, Method, odometer};
+use ronet_eval::odometry::{Odometer, Scan, SequenceRun, run_sequence};
 
 /// A street-like scene: two façades, a kerb line, poles and a car, ~260 points, in radar coordinates.
 fn scene(rng: &mut ChaCha8Rng) -> Vec<Vector3<f64>> {
@@ -224,13 +225,27 @@ fn doppler_icp_recovers_the_transform() {
     assert!(dt < 0.05 && dr < 0.5, "{dt:.4} m, {dr:.4} deg");
 }
 
-fn frame(points: Vec<Vector3<f64>>) -> RadarFrame {
+fn frame(points: Vec<Vector3<f64>>) -> Scan {
     let n = points.len();
-    RadarFrame {
-        cloud: Cloud::new(points),
-        radial_velocity: Some(vec![-1.0; n]),
-        time_s: 0.0,
-    }
+    Scan::from_points("test/0", &points, Some(&vec![-1.0; n]), 0.0)
+}
+
+/// The scans of a drive at `times`, `frame(t)` giving each one's points and radial velocities.
+fn scans_at(times: &[f64], frame: impl Fn(f64) -> (Vec<Vector3<f64>>, Vec<f64>)) -> Vec<Scan> {
+    times
+        .iter()
+        .map(|&t| {
+            let (points, v_r) = frame(t);
+            Scan::from_points(format!("drive/{t}"), &points, Some(&v_r), t)
+        })
+        .collect()
+}
+
+/// `method` with the default parameters over `scans`.
+fn run(method: Method, scans: &[Scan]) -> SequenceRun {
+    let cfg = BaselineConfig::default();
+    let mut odo = odometer(method, &cfg).unwrap();
+    run_sequence(&mut odo, "drive", scans).unwrap()
 }
 
 #[test]
@@ -250,9 +265,12 @@ fn degenerate_input_gives_an_error_or_the_constant_velocity_guess_never_nan() {
     ];
     for method in Method::ALL {
         for (what, points) in &cases {
-            let mut odo = odometer(method, &cfg);
-            assert!(odo.push(good()).is_none(), "the first frame has no step");
-            let step = odo.push(frame(points.clone())).expect("a step");
+            let mut odo = odometer(method, &cfg).unwrap();
+            assert!(
+                odo.push(&good()).unwrap().is_none(),
+                "the first frame has no step"
+            );
+            let step = odo.push(&frame(points.clone())).unwrap().expect("a step");
             assert!(
                 step.target_from_source.iter().all(|v| v.is_finite()),
                 "{}: {what}: NaN pose",
@@ -266,7 +284,7 @@ fn degenerate_input_gives_an_error_or_the_constant_velocity_guess_never_nan() {
                 );
             }
             // And it keeps going afterwards.
-            let next = odo.push(good()).expect("a step");
+            let next = odo.push(&good()).unwrap().expect("a step");
             assert!(
                 next.target_from_source.iter().all(|v| v.is_finite()),
                 "{}: after {what}",
@@ -289,7 +307,6 @@ fn degenerate_input_gives_an_error_or_the_constant_velocity_guess_never_nan() {
 /// the drop-out gets the constant-velocity guess scaled to it (twice the last step).
 #[test]
 fn real_frame_times_set_the_doppler_integral_and_the_constant_velocity_guess() {
-    use ronet_eval::baselines::run::{FrameData, run_sequence};
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let world = scene(&mut rng);
     let speed = 8.0;
@@ -307,17 +324,13 @@ fn real_frame_times_set_the_doppler_integral_and_the_constant_velocity_guess() {
             .collect();
         // Static points seen from a radar moving at v: v_r = −r̂ · v.
         let v = Vector3::new(speed, 0.0, 0.0);
-        let radial_velocity = Some(points.iter().map(|p| -p.normalize().dot(&v)).collect());
-        FrameData {
-            points,
-            radial_velocity,
-            time_s: t,
-        }
+        let radial_velocity: Vec<f64> = points.iter().map(|p| -p.normalize().dot(&v)).collect();
+        (points, radial_velocity)
     };
-    let frames: Vec<FrameData> = times.iter().map(|&t| frame(t)).collect();
+    let frames = scans_at(&times, frame);
     let forward = |poses: &[Pose], k: usize| translation(&(inverse(&poses[k]) * poses[k + 1])).x;
     for method in [Method::Doppler, Method::DopplerIcp] {
-        let run = run_sequence(method, &BaselineConfig::default(), &frames);
+        let run = run(method, &frames);
         assert!(run.fallbacks.is_empty(), "{method:?}: {:?}", run.fallbacks);
         for (k, dt) in [(1, 0.1), (2, 0.2), (3, 0.1)] {
             let d = forward(&run.poses, k);
@@ -330,9 +343,9 @@ fn real_frame_times_set_the_doppler_integral_and_the_constant_velocity_guess() {
     // Frame 3 has too few points to register (the steps into and out of it fall back): the guess
     // is the last registered step (0.1 s) scaled to 0.2 s, then to 0.1 s.
     let mut frames = frames;
-    frames[3].points.truncate(2);
-    frames[3].radial_velocity = None;
-    let run = run_sequence(Method::IcpPo2po, &BaselineConfig::default(), &frames);
+    let (points, _) = frame(times[3]);
+    frames[3] = Scan::from_points("drive/3", &points[..2], None, times[3]);
+    let run = run(Method::IcpPo2po, &frames);
     let fell_back: Vec<usize> = run.fallbacks.iter().map(|f| f.0).collect();
     assert_eq!(fell_back, [3, 4], "{:?}", run.fallbacks);
     for (k, dt) in [(2, 0.2), (3, 0.1)] {
@@ -424,9 +437,9 @@ fn a_corridor_keeps_the_unobservable_motion_from_the_guess() {
     );
     // Through the odometer the degeneracy is reported with the step.
     let cfg = BaselineConfig::default();
-    let mut odo = odometer(Method::IcpPo2pl, &cfg);
-    assert!(odo.push(frame(s.points.clone())).is_none());
-    let step = odo.push(frame(t.points.clone())).unwrap();
+    let mut odo = odometer(Method::IcpPo2pl, &cfg).unwrap();
+    assert!(odo.push(&frame(s.points.clone())).unwrap().is_none());
+    let step = odo.push(&frame(t.points.clone())).unwrap().unwrap();
     assert!(
         step.fallback.is_none() && step.unobservable.contains("x"),
         "{step:?}"
@@ -457,7 +470,6 @@ fn a_collinear_scan_reports_the_rotation_about_its_line() {
 #[test]
 fn kiss_doppler_drops_moving_points_and_tracks_the_motion() {
     use ronet_eval::baselines::kiss::static_points;
-    use ronet_eval::baselines::run::{FrameData, run_sequence};
     let mut rng = ChaCha8Rng::seed_from_u64(12);
     let world = scene(&mut rng);
     let speed = 6.0;
@@ -482,24 +494,15 @@ fn kiss_doppler_drops_moving_points_and_tracks_the_motion() {
             radial_velocity.push(q.normalize().dot(&(car_velocity - v)));
             points.push(q);
         }
-        FrameData {
-            points,
-            radial_velocity: Some(radial_velocity),
-            time_s: t,
-        }
+        (points, radial_velocity)
     };
-    let frames: Vec<FrameData> = times.iter().map(|&t| frame(t)).collect();
     let cfg = BaselineConfig::default().kiss_doppler;
-    let f = &frames[3];
-    let (kept, information) = static_points(
-        &f.points,
-        f.radial_velocity.as_ref().unwrap(),
-        &Vector3::new(speed, 0.0, 0.0),
-        &cfg,
-    );
+    let (points, v_r) = frame(times[3]);
+    let (kept, information) = static_points(&points, &v_r, &Vector3::new(speed, 0.0, 0.0), &cfg);
     assert_eq!(kept.len(), world.len(), "the 15 car points are dropped");
     assert!(information.determinant() > 0.0);
-    let run = run_sequence(Method::KissDoppler, &BaselineConfig::default(), &frames);
+    let frames = scans_at(&times, frame);
+    let run = run(Method::KissDoppler, &frames);
     assert!(run.fallbacks.is_empty(), "{:?}", run.fallbacks);
     for k in 1..frames.len() - 1 {
         let step = translation(&(inverse(&run.poses[k]) * run.poses[k + 1])).x;
@@ -544,14 +547,11 @@ fn sparse_drive(scans: usize, seed: u64) -> (Vec<Vec<Vector3<f64>>>, Pose) {
 fn ndt_tracks_sparse_scans_through_its_submap() {
     let (scans, truth) = sparse_drive(40, 11);
     let mean_error = |cfg: &BaselineConfig| {
-        let mut odo = odometer(Method::Ndt, cfg);
+        let mut odo = odometer(Method::Ndt, cfg).unwrap();
         let mut errors = Vec::new();
         for (k, points) in scans.iter().enumerate() {
-            let step = odo.push(RadarFrame {
-                cloud: Cloud::new(points.clone()),
-                radial_velocity: None,
-                time_s: k as f64 / 13.0,
-            });
+            let scan = Scan::from_points(format!("sparse/{k}"), points, None, k as f64 / 13.0);
+            let step = odo.push(&scan).unwrap();
             if let Some(step) = step.filter(|_| k >= 10) {
                 errors.push(error(&step.target_from_source, &truth).0);
             }

@@ -4,7 +4,7 @@
 use nalgebra::{Rotation3, Unit, Vector3};
 use ronet_data::geometry::{Pose, pose_from_ypr};
 use ronet_eval::metric::segments;
-use ronet_eval::{EvalError, EvalOptions, Preset, Protocol, SequenceInput, Trajectory, evaluate};
+use ronet_eval::{EvalError, EvalOptions, Preset, Protocol, SequenceInput, Trajectory, score};
 
 /// Frames `step` metres apart along x.
 fn line(n: usize, step: f64) -> Vec<Pose> {
@@ -28,7 +28,7 @@ fn vod() -> Protocol {
 }
 
 fn one(name: &str, gt: &[Pose], est: &[Pose], protocol: &Protocol) -> ronet_eval::Report {
-    evaluate(
+    score(
         &[SequenceInput { name, gt, est }],
         protocol,
         &EvalOptions::default(),
@@ -210,7 +210,7 @@ fn too_short_sequence_has_zero_segments_and_no_nan() {
             est: &short,
         },
     ];
-    let r = evaluate(&inputs, &vod(), &EvalOptions::default()).unwrap();
+    let r = score(&inputs, &vod(), &EvalOptions::default()).unwrap();
     let s = &r.sequences[1];
     assert_eq!((s.segments, s.t_rel, s.r_rel), (0, None, None));
     assert_eq!(r.mean.sequences, 1);
@@ -244,7 +244,7 @@ fn longer_estimate_is_an_error_unless_allowed() {
         gt: &gt,
         est: &est,
     }];
-    let err = evaluate(&inputs, &vod(), &EvalOptions::default()).unwrap_err();
+    let err = score(&inputs, &vod(), &EvalOptions::default()).unwrap_err();
     assert!(
         matches!(
             err,
@@ -257,7 +257,7 @@ fn longer_estimate_is_an_error_unless_allowed() {
         "{err}"
     );
     assert!(err.to_string().contains("delft_4") && err.to_string().contains("--allow-longer"));
-    let r = evaluate(&inputs, &vod(), &EvalOptions { allow_longer: true }).unwrap();
+    let r = score(&inputs, &vod(), &EvalOptions { allow_longer: true }).unwrap();
     assert_eq!(r.mean.t_rel, Some(0.0));
 }
 
@@ -288,14 +288,14 @@ fn sequence_mean_and_pooled_averaging_differ_as_defined() {
         },
     ];
     let mut p = vod();
-    let macro_ = evaluate(&inputs, &p, &EvalOptions::default()).unwrap();
+    let macro_ = score(&inputs, &p, &EvalOptions::default()).unwrap();
     let (ta, tb) = (
         macro_.sequences[0].t_rel.unwrap(),
         macro_.sequences[1].t_rel.unwrap(),
     );
     assert!((macro_.mean.t_rel.unwrap() - (ta + tb) / 2.0).abs() < 1e-12);
     p.averaging = ronet_eval::Averaging::Pooled;
-    let micro = evaluate(&inputs, &p, &EvalOptions::default()).unwrap();
+    let micro = score(&inputs, &p, &EvalOptions::default()).unwrap();
     let (na, nb) = (
         macro_.sequences[0].segments as f64,
         macro_.sequences[1].segments as f64,
@@ -328,12 +328,12 @@ fn invalid_protocols_are_rejected() {
     let mut p = vod();
     p.step_frames = 0;
     assert!(matches!(
-        evaluate(&[], &p, &EvalOptions::default()),
+        score(&[], &p, &EvalOptions::default()),
         Err(EvalError::InvalidProtocol(_))
     ));
     let mut p = vod();
     p.segment_lengths_m = vec![20.0, -1.0];
-    assert!(evaluate(&[], &p, &EvalOptions::default()).is_err());
+    assert!(score(&[], &p, &EvalOptions::default()).is_err());
     let p = vod();
     assert_eq!(toml::from_str::<Protocol>(&p.to_toml()).unwrap(), p);
 }

@@ -14,7 +14,7 @@
 //! * [`checkpoint`]: `model.bpk` + `model.toml`, atomic, with clear errors;
 //! * [`import`]: the authors' PyTorch `state_dict` into a ronet network; [`parity`]: its outputs
 //!   against the parity fixture of the authors' model, module by module;
-//! * [`odometer`]: streaming and per-sequence inference with the clip window;
+//! * [`stream`]: streaming and per-sequence inference with the clip window ([`StreamingNetwork`]);
 //! * [`summary`]: parameters and FLOPs per module;
 //! * [`train_step`]: the authors' training step and clip loop on their network, their names out;
 //! * [`training`]: optimizer steps, ronet's loop and the authors', and the parameters and
@@ -35,11 +35,11 @@ pub mod loss;
 pub mod modules;
 pub mod network;
 pub mod npy;
-pub mod odometer;
 #[allow(deprecated)] // the NdArray backend type is deprecated upstream; we still support it
 pub mod ops;
 pub mod parity;
 pub mod pose;
+pub mod stream;
 pub mod summary;
 pub mod train_step;
 pub mod training;
@@ -49,6 +49,6 @@ pub use batch::PairBatch;
 pub use config::ModelConfig;
 pub use error::{ModelError, Result};
 pub use network::CaoRonet;
-pub use odometer::Odometer;
 pub use pose::PoseOutput;
+pub use stream::StreamingNetwork;
 pub use summary::Summary;

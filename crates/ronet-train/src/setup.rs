@@ -8,10 +8,9 @@ use rayon::prelude::*;
 use ronet_data::samples::{ClipRef, clip_refs, clip_rotation_deg};
 use ronet_data::sequence::is_part_of;
 use ronet_data::toml_merge::first_difference;
-use ronet_data::{Dataset, Field, Sequence, SplitSelection, load_sequences};
-use ronet_eval::baselines::run::evaluate_methods;
-use ronet_eval::baselines::{BaselineConfig, Method};
-use ronet_eval::{EvalOptions, Protocol, SequenceInput, evaluate};
+use ronet_data::{Dataset, Sequence, SplitSelection};
+use ronet_eval::baselines::{BaselineConfig, Method, odometer};
+use ronet_eval::{EvalOptions, Odometer, Protocol, SequenceInput, evaluate, score};
 use ronet_model::ModelConfig;
 use ronet_model::config::FeatureScaling;
 
@@ -36,10 +35,9 @@ pub(crate) struct Setup {
 pub(crate) fn setup(config: &TrainConfig, config_path: &Path) -> Result<Setup> {
     let mut model_config = config.model_config(config_path)?;
     let preprocess = model_config.preprocess(&config.crop);
-    let set = load_sequences(&config.data.root)?.split_at_empty_frames(&preprocess)?;
+    let (set, validation) = config.data.load(&config.crop, SplitSelection::Validation)?;
     let cuts = set.cuts.iter().map(|c| c.to_string()).collect();
     let train = config.data.training(&set)?;
-    let validation = config.data.select(&set, SplitSelection::Validation)?;
     let clips = clip_refs(
         &train,
         config.training.clip_len,
@@ -111,7 +109,7 @@ fn has_segments(sequences: &[Sequence], protocol: &Protocol) -> Result<bool> {
             est: &s.poses,
         })
         .collect();
-    let report = evaluate(&inputs, protocol, &EvalOptions::default())?;
+    let report = score(&inputs, protocol, &EvalOptions::default())?;
     Ok(report.mean.t_rel.is_some())
 }
 
@@ -167,34 +165,40 @@ impl Level {
 }
 
 /// `validation.levels` run on the validation and fit sequences (same frames and crop as the
-/// network), and the methods left out because a sequence lacks v_r.
+/// network), and the methods left out because a sequence lacks a field they need.
 pub(crate) fn levels(setup: &Setup, config: &TrainConfig) -> Result<(Vec<Level>, Vec<String>)> {
-    let has_vr = setup
-        .validation
-        .sequences
-        .iter()
-        .chain(&setup.fit.sequences)
-        .all(|s| s.fields.contains(&Field::Vr));
-    let (methods, skipped): (Vec<Method>, Vec<Method>) = config
+    let baselines = BaselineConfig::default().with_mean_step_of(&setup.train.sequences);
+    let mut odometers: Vec<Box<dyn Odometer>> = Vec::new();
+    let mut skipped = Vec::new();
+    for method in config
         .validation
         .levels
         .iter()
-        .filter_map(|name| Method::parse(name))
-        .partition(|m| has_vr || !m.needs_velocity());
-    let baselines = BaselineConfig::default().with_mean_step_of(&setup.train.sequences);
+        .filter_map(|n| Method::parse(n))
+    {
+        let odometer = odometer(method, &baselines)?;
+        let all_have = |field| {
+            setup
+                .validation
+                .sequences
+                .iter()
+                .chain(&setup.fit.sequences)
+                .all(|s| s.fields.contains(field))
+        };
+        if odometer.required_fields().iter().all(all_have) {
+            odometers.push(Box::new(odometer));
+        } else {
+            skipped.push(method);
+        }
+    }
     let protocol = Protocol::preset(config.validation.protocol);
+    let crop = setup.validation.preprocess.crop_config();
     let mut levels = Vec::new();
     for (set, data) in [("validation", &setup.validation), ("fit", &setup.fit)] {
-        if methods.is_empty() || data.sequences.is_empty() {
+        if odometers.is_empty() || data.sequences.is_empty() {
             continue;
         }
-        let (reports, _) = evaluate_methods(
-            &methods,
-            &baselines,
-            &data.sequences,
-            &data.preprocess,
-            &protocol,
-        )?;
+        let (reports, _) = evaluate(&mut odometers, &data.sequences, &crop, &protocol)?;
         for r in reports {
             if let (Some(t_rel), Some(r_rel)) = (r.report.mean.t_rel, r.report.mean.r_rel) {
                 levels.push(Level {

@@ -14,10 +14,11 @@ use burn::optim::ModuleOptimizer;
 use burn::prelude::Device;
 use rayon::prelude::*;
 use ronet_data::samples::{ClipSample, clip_rng, epoch_order, weighted_epoch_order};
-use ronet_eval::learned::evaluate_odometer;
+use ronet_eval::learned::Learned;
+use ronet_eval::{Odometer, evaluate};
 use ronet_model::loss::PoseTargets;
 use ronet_model::training::{StepLoss, authors_clip_steps, optimizer_step};
-use ronet_model::{CaoRonet, Odometer, PairBatch};
+use ronet_model::{CaoRonet, PairBatch};
 
 use crate::config::{TrainConfig, TrainingLoop};
 use crate::error::{Result, TrainError};
@@ -395,14 +396,21 @@ impl Training<'_> {
         if data.sequences.is_empty() {
             return Ok(None);
         }
-        let mut odometer = Odometer::new(self.model.clone(), &self.device);
-        let (row, _) = evaluate_odometer(
-            &mut odometer,
-            data,
-            &self.setup.protocol,
+        let learned = Learned::new(
+            self.model.clone(),
+            &self.device,
+            data.preprocess.clone(),
             self.config.validation.batch_pairs,
+        );
+        let crop = data.preprocess.crop_config();
+        let (rows, _) = evaluate(
+            &mut [Box::new(learned) as Box<dyn Odometer>],
+            &data.sequences,
+            &crop,
+            &self.setup.protocol,
         )?;
-        Ok(row.report.mean.t_rel.zip(row.report.mean.r_rel))
+        let mean = &rows[0].report.mean;
+        Ok(mean.t_rel.zip(mean.r_rel))
     }
 
     /// The end of an epoch (or of the time budget): validate, record, checkpoint, log.

@@ -10,7 +10,7 @@ use crate::clips::{ClipTable, Split};
 use crate::cloud::{Field, PointCloud};
 use crate::error::{DataError, Result};
 use crate::geometry::{Pose, inverse};
-use crate::preprocess::PreprocessConfig;
+use crate::preprocess::CropConfig;
 use crate::radar_sequence::RadarSequenceDir;
 use crate::vod::{Calib, VodRoot};
 
@@ -89,16 +89,16 @@ impl SequenceSet {
         self.sequences.iter().filter(move |s| s.split == split)
     }
 
-    /// Splits every sequence at the frames that `preprocess`'s crop leaves without a point, as a
+    /// Splits every sequence at the frames that `crop` leaves without a point, as a
     /// missing frame splits it, and records each in `cuts`: training, validation and evaluation
     /// read the same frames, and one unusable frame never stops them. Reads every frame once.
-    pub fn split_at_empty_frames(mut self, preprocess: &PreprocessConfig) -> Result<SequenceSet> {
+    pub fn split_at_empty_frames(mut self, crop: &CropConfig) -> Result<SequenceSet> {
         let mut sequences = Vec::with_capacity(self.sequences.len());
         for seq in std::mem::take(&mut self.sequences) {
             let mut slots = Vec::with_capacity(seq.len());
             let mut any_empty = false;
             for (k, frame) in seq.frames.iter().enumerate() {
-                let cropped = preprocess.crop(&seq.read_frame(k)?, frame.calib.as_deref());
+                let cropped = crop.apply(&seq.read_frame(k)?, frame.calib.as_deref());
                 any_empty |= cropped.is_empty();
                 slots.push(if cropped.is_empty() {
                     Err(Unusable::Empty(frame.name.clone()))

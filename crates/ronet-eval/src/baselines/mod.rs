@@ -15,14 +15,13 @@ pub mod kiss;
 pub mod method;
 pub mod ndt;
 pub mod odometer;
-pub mod run;
 pub mod solver;
 
 use ronet_data::geometry::Pose;
 
 pub use config::{BaselineConfig, InputConfig, mean_step};
 pub use method::Method;
-pub use odometer::{BaselineOdometer, RadarFrame, Step, odometer, scale_step};
+pub use odometer::{Classical, RadarFrame, odometer, scale_step};
 
 /// Why one registration failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -75,7 +74,7 @@ pub fn check_step(t: &Pose) -> Result<(), BaselineError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use cloud::Cloud;
+    use crate::odometry::Odometer;
     use nalgebra::Vector3;
 
     fn sequence(steps: &[Pose]) -> ronet_data::Sequence {
@@ -164,19 +163,18 @@ mod tests {
             mean_step: Some(step),
             ..BaselineConfig::default()
         };
-        let frame = || RadarFrame {
-            cloud: Cloud::new(Vec::new()),
-            radial_velocity: None,
-            time_s: 0.0,
-        };
+        let frame = || crate::odometry::Scan::from_points("empty/0", &[], None, 0.0);
         for (method, expected) in [
             (Method::ZeroMotion, Pose::identity()),
             (Method::ConstantVelocity, step),
         ] {
-            let mut odo = odometer(method, &cfg);
-            assert!(odo.push(frame()).is_none(), "{method:?}: first frame");
+            let mut odo = odometer(method, &cfg).unwrap();
+            assert!(
+                odo.push(&frame()).unwrap().is_none(),
+                "{method:?}: first frame"
+            );
             for _ in 0..3 {
-                let got = odo.push(frame()).unwrap();
+                let got = odo.push(&frame()).unwrap().unwrap();
                 assert_eq!(got.target_from_source, expected, "{method:?}");
                 assert!(got.fallback.is_none());
             }

@@ -1,10 +1,13 @@
-//! Running a method over a sequence: the frame it sees, the step it returns (with the reason for a
-//! fallback), and one [`BaselineOdometer`] per kind of method.
+//! The classical methods as [`Odometer`]s: each scan sampled to the method's input, the state of
+//! each kind of method (frame to frame, NDT's submap, KISS's map, a predictor), and the step it
+//! returns (with the reason for a fallback).
 
 use std::collections::VecDeque;
 
 use nalgebra::Vector3;
 use ronet_data::geometry::{Pose, inverse, transform_point};
+use ronet_data::neighbors::farthest_point_sample;
+use ronet_data::{Field, PointCloud};
 
 use super::cloud::Cloud;
 use super::doppler::{self, doppler_icp_step, doppler_step, ego_velocity};
@@ -13,17 +16,42 @@ use super::icp::{Solution, icp_point_to_plane, icp_point_to_point};
 use super::kiss::{self, FrameVelocity, Kiss, KissDopplerConfig};
 use super::ndt::{NdtConfig, ndt};
 use super::solver::Unobservable;
-use super::{BaselineConfig, BaselineError, Method, check_step};
+use super::{BaselineConfig, BaselineError, InputConfig, Method, check_step};
+use crate::error::{EvalError, Result};
+use crate::odometry::{Odometer, Scan, Step};
 
-/// One frame for the methods.
+/// One scan as the classical methods take it: at most `[input] max_points` points.
 #[derive(Debug)]
 pub struct RadarFrame {
     pub cloud: Cloud,
     /// Raw radial velocity per point, where the data has it.
     pub radial_velocity: Option<Vec<f64>>,
-    /// When the scan was taken, in seconds: the constant-velocity guess and the Doppler
-    /// integration use the real time between scans.
     pub time_s: f64,
+}
+
+impl RadarFrame {
+    /// A cropped cloud's points and radial velocities, at most `input.max_points` by FPS from
+    /// index 0 (no padding: duplicates would double-weight points).
+    pub fn sampled(cropped: &PointCloud, input: &InputConfig, time_s: f64) -> RadarFrame {
+        let positions = cropped.positions();
+        let keep: Vec<usize> = if positions.len() > input.max_points {
+            farthest_point_sample(&positions, input.max_points, 0)
+        } else {
+            (0..positions.len()).collect()
+        };
+        let points = keep
+            .iter()
+            .map(|&i| Vector3::from(positions[i].map(f64::from)))
+            .collect();
+        let radial_velocity = cropped
+            .column(Field::Vr)
+            .map(|c| keep.iter().map(|&i| cropped.point(i)[c] as f64).collect());
+        RadarFrame {
+            cloud: Cloud::new(points),
+            radial_velocity,
+            time_s,
+        }
+    }
 }
 
 /// `step` for an interval `factor` times as long: translation and rotation angle scaled (the
@@ -42,47 +70,20 @@ pub fn scale_step(step: &Pose, factor: f64) -> Pose {
     out
 }
 
-/// One step of an odometer: the motion from the previous frame.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Step {
-    pub target_from_source: Pose,
-    /// Set when the step could not be registered and is the constant-velocity guess.
-    pub fallback: Option<BaselineError>,
-    /// The directions the registration could not determine, kept from the guess.
-    pub unobservable: Unobservable,
-}
-
-impl Step {
-    fn registered(solution: Solution) -> Step {
-        Step {
-            target_from_source: solution.pose,
-            fallback: None,
-            unobservable: solution.unobservable,
-        }
-    }
-
-    fn predicted(t: Pose) -> Step {
-        Step {
-            target_from_source: t,
-            fallback: None,
-            unobservable: Unobservable::default(),
-        }
-    }
-
-    fn guessed(guess: Pose, why: BaselineError) -> Step {
-        Step {
-            target_from_source: guess,
-            fallback: Some(why),
-            unobservable: Unobservable::default(),
-        }
+fn registered(solution: Solution) -> Step {
+    Step {
+        target_from_source: solution.pose,
+        fallback: None,
+        unobservable: solution.unobservable,
     }
 }
 
-/// A classical method running over a sequence: frames in, `target_from_source` of each step out
-/// (the learned model's streaming counterpart is `ronet_model::Odometer`).
-pub trait BaselineOdometer {
-    /// Consumes the next frame; returns the step from the previous frame (None for the first frame).
-    fn push(&mut self, frame: RadarFrame) -> Option<Step>;
+fn guessed(guess: Pose, why: BaselineError) -> Step {
+    Step {
+        target_from_source: guess,
+        fallback: Some(why),
+        unobservable: Unobservable::default(),
+    }
 }
 
 /// A registration function: (source, its velocity, target, its velocity, guess, seconds between
@@ -129,9 +130,9 @@ impl ConstantVelocity {
             Ok(s) => {
                 self.last_step = s.pose;
                 self.last_dt = Some(dt);
-                Step::registered(s)
+                registered(s)
             }
-            Err(e) => Step::guessed(guess, e),
+            Err(e) => guessed(guess, e),
         }
     }
 }
@@ -175,7 +176,7 @@ impl<'a> FrameToFrame<'a> {
     }
 }
 
-impl BaselineOdometer for FrameToFrame<'_> {
+impl FrameToFrame<'_> {
     fn push(&mut self, frame: RadarFrame) -> Option<Step> {
         let velocity = match (&self.velocity_config, &frame.radial_velocity) {
             (Some(cfg), Some(v_r)) => {
@@ -218,7 +219,7 @@ struct NdtOdometer<'a> {
     prior: ConstantVelocity,
 }
 
-impl BaselineOdometer for NdtOdometer<'_> {
+impl NdtOdometer<'_> {
     fn push(&mut self, frame: RadarFrame) -> Option<Step> {
         let RadarFrame { cloud, time_s, .. } = frame;
         let Some(last_time_s) = self.last_time_s.replace(time_s) else {
@@ -252,7 +253,7 @@ impl BaselineOdometer for NdtOdometer<'_> {
 
 struct KissOdometer(Kiss);
 
-impl BaselineOdometer for KissOdometer {
+impl KissOdometer {
     fn push(&mut self, frame: RadarFrame) -> Option<Step> {
         kiss_step(&mut self.0, &frame.cloud, frame.time_s, None)
     }
@@ -269,10 +270,10 @@ fn kiss_step(
     let n = cloud.len();
     let result = enough_points(n, n).and_then(|()| kiss.push_guided(cloud, time_s, doppler));
     match result {
-        Ok(step) => step.map(Step::registered),
+        Ok(step) => step.map(registered),
         Err(e) => kiss
             .push_prediction(cloud, time_s, doppler)
-            .map(|guess| Step::guessed(guess, e)),
+            .map(|guess| guessed(guess, e)),
     }
 }
 
@@ -287,7 +288,7 @@ struct KissDopplerOdometer<'a> {
     frames: u64,
 }
 
-impl BaselineOdometer for KissDopplerOdometer<'_> {
+impl KissDopplerOdometer<'_> {
     fn push(&mut self, frame: RadarFrame) -> Option<Step> {
         let cfg = self.cfg;
         let velocity = frame
@@ -334,52 +335,121 @@ struct Repeat {
     started: bool,
 }
 
-impl BaselineOdometer for Repeat {
+impl Repeat {
     fn push(&mut self, _frame: RadarFrame) -> Option<Step> {
         std::mem::replace(&mut self.started, true).then(|| Step::predicted(self.step))
     }
 }
 
-/// A fresh odometer for one sequence.
-///
-/// # Panics
-/// For `constant-velocity` without `cfg.mean_step` (the runner fills it in or refuses first).
-pub fn odometer<'a>(method: Method, cfg: &'a BaselineConfig) -> Box<dyn BaselineOdometer + 'a> {
+/// What one kind of method keeps between scans.
+enum State<'a> {
+    FrameToFrame(Box<FrameToFrame<'a>>),
+    Ndt(NdtOdometer<'a>),
+    Kiss(KissOdometer),
+    KissDoppler(KissDopplerOdometer<'a>),
+    Repeat(Repeat),
+}
+
+impl State<'_> {
+    fn push(&mut self, frame: RadarFrame) -> Option<Step> {
+        match self {
+            State::FrameToFrame(s) => s.push(frame),
+            State::Ndt(s) => s.push(frame),
+            State::Kiss(s) => s.push(frame),
+            State::KissDoppler(s) => s.push(frame),
+            State::Repeat(s) => s.push(frame),
+        }
+    }
+}
+
+/// A classical method as an [`Odometer`].
+pub struct Classical<'a> {
+    method: Method,
+    cfg: &'a BaselineConfig,
+    state: State<'a>,
+}
+
+impl std::fmt::Debug for Classical<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Classical")
+            .field("method", &self.method)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Odometer for Classical<'_> {
+    fn name(&self) -> &str {
+        self.method.name()
+    }
+
+    fn required_fields(&self) -> Vec<Field> {
+        if self.method.needs_velocity() {
+            vec![Field::Vr]
+        } else {
+            Vec::new()
+        }
+    }
+
+    fn reset(&mut self) {
+        self.state = state(self.method, self.cfg);
+    }
+
+    fn push(&mut self, scan: &Scan) -> Result<Option<Step>> {
+        let frame = RadarFrame::sampled(&scan.cloud, &self.cfg.input, scan.time_s);
+        Ok(self.state.push(frame))
+    }
+}
+
+/// `method` with the parameters of `cfg`; `constant-velocity` needs `cfg.mean_step`
+/// ([`BaselineConfig::with_mean_step_of`]).
+pub fn odometer(method: Method, cfg: &BaselineConfig) -> Result<Classical<'_>> {
+    if method == Method::ConstantVelocity && cfg.mean_step.is_none() {
+        return Err(EvalError::NoMeanStep);
+    }
+    Ok(Classical {
+        method,
+        cfg,
+        state: state(method, cfg),
+    })
+}
+
+/// The state of `method` before its first scan.
+fn state<'a>(method: Method, cfg: &'a BaselineConfig) -> State<'a> {
     fn geometric<'a>(
         f: impl Fn(&Cloud, &Cloud, &Pose) -> Result<Solution, BaselineError> + 'a,
-    ) -> FrameToFrame<'a> {
+    ) -> Box<FrameToFrame<'a>> {
         let step: Box<RegisterFn<'a>> = Box::new(move |s, _, t, _, g, _| f(s, t, g));
-        FrameToFrame::new(step, None)
+        Box::new(FrameToFrame::new(step, None))
     }
     match method {
-        Method::IcpPo2po => Box::new(geometric(move |s, t, g| {
+        Method::IcpPo2po => State::FrameToFrame(geometric(move |s, t, g| {
             icp_point_to_point(s, t, g, &cfg.icp_po2po)
         })),
-        Method::IcpPo2pl => Box::new(geometric(move |s, t, g| {
+        Method::IcpPo2pl => State::FrameToFrame(geometric(move |s, t, g| {
             icp_point_to_plane(s, t, g, &cfg.icp_po2pl)
         })),
-        Method::Gicp => Box::new(geometric(move |s, t, g| gicp(s, t, g, &cfg.gicp))),
-        Method::Ndt => Box::new(NdtOdometer {
+        Method::Gicp => State::FrameToFrame(geometric(move |s, t, g| gicp(s, t, g, &cfg.gicp))),
+        Method::Ndt => State::Ndt(NdtOdometer {
             cfg: &cfg.ndt,
             submap: VecDeque::new(),
             last_time_s: None,
             prior: ConstantVelocity::default(),
         }),
-        Method::Kiss => Box::new(KissOdometer(Kiss::new(cfg.kiss.clone()))),
-        Method::KissDoppler => Box::new(KissDopplerOdometer {
+        Method::Kiss => State::Kiss(KissOdometer(Kiss::new(cfg.kiss.clone()))),
+        Method::KissDoppler => State::KissDoppler(KissDopplerOdometer {
             kiss: Kiss::new(cfg.kiss_doppler.kiss.clone()),
             cfg: &cfg.kiss_doppler,
             previous: None,
             frames: 0,
         }),
-        Method::ZeroMotion => Box::new(Repeat {
+        Method::ZeroMotion => State::Repeat(Repeat {
             step: Pose::identity(),
             started: false,
         }),
-        Method::ConstantVelocity => Box::new(Repeat {
+        Method::ConstantVelocity => State::Repeat(Repeat {
             step: cfg
                 .mean_step
-                .expect("constant-velocity needs the mean training step"),
+                .expect("odometer() refuses constant-velocity without a mean step"),
             started: false,
         }),
         Method::Doppler | Method::DopplerIcp => {
@@ -401,7 +471,7 @@ pub fn odometer<'a>(method: Method, cfg: &'a BaselineConfig) -> Box<dyn Baseline
                     doppler_icp_step(s, t, vs, vt, g, dt, &cfg.doppler_icp)
                 }
             });
-            Box::new(FrameToFrame::new(step, Some(velocity)))
+            State::FrameToFrame(Box::new(FrameToFrame::new(step, Some(velocity))))
         }
     }
 }

@@ -15,14 +15,13 @@ use std::time::Instant;
 use anyhow::Context as _;
 use burn::prelude::*;
 use clap::Parser;
-use ronet_data::load_sequences;
 use ronet_data::output::print_stdout;
 use ronet_data::synth::{META_FILE, SynthOptions, generate, is_current};
-use ronet_eval::Protocol;
-use ronet_eval::baselines::{BaselineConfig, Method};
-use ronet_eval::learned::evaluate_checkpoint;
+use ronet_eval::baselines::{BaselineConfig, Method, odometer};
+use ronet_eval::learned::Learned;
 use ronet_eval::output::{results_markdown, write_outputs};
 use ronet_eval::report::methods_json;
+use ronet_eval::{Odometer, Protocol, evaluate};
 use ronet_train::{Backend, TrainConfig, TrainOptions, train};
 
 #[global_allocator]
@@ -94,26 +93,23 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     let ckpt = ronet_train::RunDir::new(&outcome.run_dir).best();
 
     eprintln!("[3/3] evaluating {} on the test split ...", ckpt.display());
-    let set = load_sequences(root)?.split_at_empty_frames(&config.crop.preprocess(1, &[]))?;
-    let test = config.data.select(&set, config.data.test)?;
-    let training = config.data.training(&set)?;
-    let baselines = BaselineConfig::default().with_mean_step_of(&training);
-    let methods = [
-        Method::ZeroMotion,
-        Method::ConstantVelocity,
-        Method::IcpPo2po,
-    ];
-    let protocol = Protocol::preset(config.validation.protocol);
-    let (rows, tracks) = evaluate_checkpoint(
+    let (set, test) = config.data.load(&config.crop, config.data.test)?;
+    let baselines = BaselineConfig::default().with_mean_step_of(&config.data.training(&set)?);
+    let mut odometers: Vec<Box<dyn Odometer>> = vec![Box::new(Learned::load(
         &ckpt,
         &Device::flex(),
         &config.crop,
-        &test,
-        &methods,
-        &baselines,
-        &protocol,
         config.validation.batch_pairs,
-    )?;
+    )?)];
+    for method in [
+        Method::ZeroMotion,
+        Method::ConstantVelocity,
+        Method::IcpPo2po,
+    ] {
+        odometers.push(Box::new(odometer(method, &baselines)?));
+    }
+    let protocol = Protocol::preset(config.validation.protocol);
+    let (rows, tracks) = evaluate(&mut odometers, &test, &config.crop, &protocol)?;
     let out = outcome.run_dir.join("eval");
     let json = methods_json(&rows);
     let files = write_outputs(&out, &rows, &tracks, &json)?;

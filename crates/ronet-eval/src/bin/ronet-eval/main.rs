@@ -7,17 +7,18 @@ use anyhow::{Context as _, bail};
 use clap::Parser;
 use ronet_data::output::{check_not_an_input, check_replaceable, print_stdout};
 use ronet_data::{
-    CropConfig, DataConfig, PreprocessConfig, RunExperiment, Sequence, SequenceSet, Split,
-    SplitSelection, load_sequences, sequence::is_part_of,
+    CropConfig, DataConfig, DataError, RunExperiment, Sequence, Split, SplitSelection,
+    sequence::is_part_of,
 };
-use ronet_eval::baselines::run::evaluate_methods;
-use ronet_eval::baselines::{BaselineConfig, Method};
+use ronet_eval::baselines::{BaselineConfig, Method, odometer};
 use ronet_eval::inputs::{pair_by_name, read_collection};
-use ronet_eval::learned::evaluate_checkpoint;
+use ronet_eval::learned::Learned;
 use ronet_eval::output::{RESULTS, SequenceTracks, results_markdown, write_outputs};
 use ronet_eval::report::{methods_json, report_json};
 use ronet_eval::trajectory::associate_by_time;
-use ronet_eval::{EvalError, EvalOptions, MethodReport, Protocol, SequenceInput, evaluate};
+use ronet_eval::{
+    EvalError, EvalOptions, MethodReport, Odometer, Protocol, SequenceInput, evaluate, score,
+};
 mod cli;
 use cli::{Cli, SplitArg, mode_conflict};
 
@@ -85,7 +86,7 @@ fn from_files(
             est: &e.trajectory.poses,
         })
         .collect();
-    let mut report = evaluate(
+    let mut report = score(
         &inputs,
         protocol,
         &EvalOptions {
@@ -119,25 +120,23 @@ fn from_files(
 }
 
 /// The evaluated sequences of `data` and the training sequences (for `constant-velocity`).
-/// Sequences are split at the frames the crop of `preprocess` empties (as training splits them).
+/// Sequences are split at the frames `crop` empties (as training splits them).
 fn select_sequences(
     cli: &Cli,
     data: &DataConfig,
     selection: SplitSelection,
-    preprocess: &PreprocessConfig,
+    crop: &CropConfig,
 ) -> anyhow::Result<(Vec<Sequence>, Vec<Sequence>)> {
     let root = &data.root;
-    let set: SequenceSet = load_sequences(root)
-        .and_then(|set| set.split_at_empty_frames(preprocess))
-        .with_context(|| format!("reading {}", root.display()))?;
+    let (set, chosen) = data.load(crop, selection).map_err(|e| match e {
+        DataError::InvalidArgument { .. } => anyhow::anyhow!(
+            "{e} (radar-sequence folders without a split key are `unassigned`: use --split all)"
+        ),
+        other => anyhow::Error::new(other).context(format!("reading {}", root.display())),
+    })?;
     for cut in &set.cuts {
         eprintln!("note: {cut}");
     }
-    let chosen = data.select(&set, selection).map_err(|e| {
-        anyhow::anyhow!(
-            "{e} (radar-sequence folders without a split key are `unassigned`: use --split all)"
-        )
-    })?;
     let chosen: Vec<Sequence> = chosen
         .into_iter()
         .filter(|s| cli.seqs.is_empty() || cli.seqs.iter().any(|n| is_part_of(&s.name, n)))
@@ -157,6 +156,17 @@ fn select_sequences(
         .training(&set)
         .unwrap_or_else(|_| set.by_split(Split::Train).cloned().collect());
     Ok((chosen, training))
+}
+
+/// `--method`'s classical methods as odometers.
+fn classical<'a>(
+    methods: &[Method],
+    config: &'a BaselineConfig,
+) -> anyhow::Result<Vec<Box<dyn Odometer + 'a>>> {
+    methods
+        .iter()
+        .map(|&m| Ok(Box::new(odometer(m, config)?) as Box<dyn Odometer>))
+        .collect()
 }
 
 fn parse_methods(cli: &Cli) -> anyhow::Result<Vec<Method>> {
@@ -223,13 +233,14 @@ fn from_checkpoint(cli: &Cli, ckpt: &Path, protocol: &Protocol) -> anyhow::Resul
         check_not_an_input(out, &[&data.root])?;
     }
     let selection = cli.split.map(SplitArg::selection).unwrap_or(data.test);
-    let (sequences, training) = select_sequences(cli, &data, selection, &crop.preprocess(1, &[]))?;
+    let (sequences, training) = select_sequences(cli, &data, selection, &crop)?;
     let device = cli.backend.device()?;
     let methods = parse_methods(cli)?;
     let config = baseline_config(cli, &training)?;
-    let (rows, tracks) = evaluate_checkpoint(
-        ckpt, &device, &crop, &sequences, &methods, &config, protocol, cli.batch,
-    )?;
+    let mut odometers: Vec<Box<dyn Odometer>> =
+        vec![Box::new(Learned::load(ckpt, &device, &crop, cli.batch)?)];
+    odometers.extend(classical(&methods, &config)?);
+    let (rows, tracks) = evaluate(&mut odometers, &sequences, &crop, protocol)?;
     let json = methods_json(&rows);
     Ok(Evaluated { rows, tracks, json })
 }
@@ -243,10 +254,11 @@ fn from_methods(cli: &Cli, root: &Path, protocol: &Protocol) -> anyhow::Result<E
         }
         other => other.selection(),
     };
-    let preprocess = PreprocessConfig::default();
-    let (sequences, training) = select_sequences(cli, &data, selection, &preprocess)?;
+    let crop = CropConfig::default();
+    let (sequences, training) = select_sequences(cli, &data, selection, &crop)?;
     let config = baseline_config(cli, &training)?;
-    let (rows, tracks) = evaluate_methods(&methods, &config, &sequences, &preprocess, protocol)?;
+    let mut odometers = classical(&methods, &config)?;
+    let (rows, tracks) = evaluate(&mut odometers, &sequences, &crop, protocol)?;
     let json = methods_json(&rows);
     Ok(Evaluated { rows, tracks, json })
 }
@@ -256,7 +268,7 @@ fn from_methods(cli: &Cli, root: &Path, protocol: &Protocol) -> anyhow::Result<E
 /// times).
 fn odometry_only(cli: &Cli, dir: &Path) -> anyhow::Result<()> {
     use ronet_data::radar_sequence::RadarSequenceDir;
-    use ronet_eval::baselines::run::{FrameData, run_sequence};
+    use ronet_eval::odometry::run_sequence;
     let methods = parse_methods(cli)?;
     if cli.ckpt.is_some() || methods.is_empty() {
         bail!(
@@ -271,13 +283,16 @@ fn odometry_only(cli: &Cli, dir: &Path) -> anyhow::Result<()> {
     let seq = RadarSequenceDir::open(dir)?;
     let times = seq.read_times()?;
     let calib = seq.read_calib()?;
-    let preprocess = PreprocessConfig::default();
+    let crop = CropConfig::default();
     let config = baseline_config(cli, &[])?;
-    let frames = (0..seq.meta.frames)
+    let scans = (0..seq.meta.frames)
         .map(|k| {
             let cloud = ronet_data::PointCloud::read_bin(&seq.frame_path(k), &seq.fields)?;
-            let cropped = preprocess.crop(&cloud, calib.as_ref());
-            Ok(FrameData::sampled(&cropped, &config.input, times[k]))
+            Ok(ronet_eval::Scan {
+                name: format!("{}/{k}", seq.meta.name),
+                cloud: crop.apply(&cloud, calib.as_ref()),
+                time_s: times[k],
+            })
         })
         .collect::<ronet_data::Result<Vec<_>>>()?;
     let staged = match &cli.out {
@@ -288,8 +303,8 @@ fn odometry_only(cli: &Cli, dir: &Path) -> anyhow::Result<()> {
         "{}: {} frames, no ground truth: odometry only\n\n| method | frames | path of the estimate (m) | ms/frame | guessed steps |\n|---|---:|---:|---:|---:|\n",
         seq.meta.name, seq.meta.frames
     );
-    for &method in &methods {
-        let run = run_sequence(method, &config, &frames);
+    for (method, mut odometer) in methods.iter().zip(classical(&methods, &config)?) {
+        let run = run_sequence(odometer.as_mut(), &seq.meta.name, &scans)?;
         let path = ronet_data::geometry::path_length(&run.poses);
         text.push_str(&format!(
             "| {} | {} | {path:.1} | {:.2} | {} |\n",

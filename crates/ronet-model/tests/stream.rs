@@ -6,18 +6,18 @@ mod common;
 use burn::prelude::*;
 use ronet_data::geometry::Pose;
 use ronet_model::config::WindowKind;
-use ronet_model::{ModelConfig, Odometer};
+use ronet_model::{ModelConfig, StreamingNetwork};
 
 fn close(a: &[Pose], b: &[Pose]) -> bool {
     a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs().max() < 1e-5)
 }
 
-fn odometer(window: WindowKind) -> Odometer {
+fn odometer(window: WindowKind) -> StreamingNetwork {
     let device = Device::flex();
     device.seed(8);
     let mut config = ModelConfig::tiny();
     config.clip_window.window = window;
-    Odometer::new(config.init(&device), &device)
+    StreamingNetwork::new(config.init(&device), &device)
 }
 
 #[test]
@@ -97,8 +97,8 @@ fn a_model_from_a_training_device_runs_in_inference_mode() {
     train_device.seed(8);
     let model = ModelConfig::tiny().init(&train_device);
     let (frames, _) = common::sequence(model.config(), 6, 5);
-    let mut from_training = Odometer::new(model.clone(), &train_device);
-    let mut plain = Odometer::new(model, &Device::flex());
+    let mut from_training = StreamingNetwork::new(model.clone(), &train_device);
+    let mut plain = StreamingNetwork::new(model, &Device::flex());
     let a = from_training.run_sequence(&frames, 3).unwrap();
     // Batch statistics would make a pair's pose depend on its batch-mates: compare batch sizes too.
     let b = plain.run_sequence(&frames, 1).unwrap();
@@ -121,7 +121,7 @@ fn the_authors_window_agrees_across_the_three_apis() {
     let model = config.init(&device);
     let (frames, _) = common::sequence(&config, 10, 1);
 
-    let mut odo = Odometer::new(model.clone(), &device);
+    let mut odo = StreamingNetwork::new(model.clone(), &device);
     let pushed: Vec<Pose> = frames
         .iter()
         .cloned()
@@ -136,7 +136,7 @@ fn the_authors_window_agrees_across_the_three_apis() {
     assert!(close(&pushed, &clips), "push and forward_clips differ");
 
     let ronet = model.clone().with_quirks(Compat::Ronet.quirks());
-    let ronet_poses = Odometer::new(ronet, &device)
+    let ronet_poses = StreamingNetwork::new(ronet, &device)
         .run_sequence(&frames, 4)
         .unwrap();
     assert!(

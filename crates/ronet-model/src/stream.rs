@@ -2,7 +2,7 @@
 //!
 //! The window follows docs/architecture.md §3.9: with `window = "clip"` it is emptied every L pairs
 //! counted from the sequence start (pairs 0, L, 2L, …), with `"sliding"` it keeps the last L
-//! states; both start empty at every new sequence ([`Odometer::reset`]). It holds the raw states g
+//! states; both start empty at every new sequence ([`StreamingNetwork::reset`]). It holds the raw states g
 //! (the refined ones with `compat = "authors-code"`, [`CaoRonet::refine_newest`]). This is what
 //! `ronet-eval --ckpt` and the trainer's validation call.
 
@@ -16,19 +16,19 @@ use crate::network::{CaoRonet, Window, window_start};
 use crate::pose::output_poses;
 
 #[derive(Debug)]
-pub struct Odometer {
+pub struct StreamingNetwork {
     model: CaoRonet,
     device: Device,
     previous: Option<SampledFrame>,
     window: Window,
 }
 
-impl Odometer {
+impl StreamingNetwork {
     /// Inference runs on `device` without autodiff (a training device is stripped of it, so
     /// BatchNorm uses its running statistics); the model is moved there.
-    pub fn new(model: CaoRonet, device: &Device) -> Odometer {
+    pub fn new(model: CaoRonet, device: &Device) -> StreamingNetwork {
         let device = device.clone().without_autodiff();
-        Odometer {
+        StreamingNetwork {
             model: model.valid().to_device(&device),
             device,
             previous: None,
