@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 use crate::clips::Split;
 use crate::error::{DataError, Result};
 use crate::preprocess::CropConfig;
+use crate::run_layout::RunLayout;
 use crate::sequence::{Sequence, SequenceSet, is_part_of, load_sequences};
 
 /// Which sequences of a root a role takes.
@@ -190,10 +191,6 @@ impl DataConfig {
     }
 }
 
-/// A run's experiment config, in the run directory beside its best checkpoint (`ronet-train` writes
-/// it; `ronet-eval --ckpt` reads its `[data]` and `[crop]`).
-pub const RUN_CONFIG_FILE: &str = "config.toml";
-
 /// The `[data]` and `[crop]` tables of a run's config.toml (the rest is the trainer's).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 pub struct RunExperiment {
@@ -202,19 +199,12 @@ pub struct RunExperiment {
 }
 
 impl RunExperiment {
-    /// The run config of the checkpoint `weights`: [`RUN_CONFIG_FILE`] in its folder or the one
-    /// above (for `last/`); `None` when there is none. Its `data.root` is as the run was given it:
-    /// a relative root that is not there from the working directory is looked up from the run
-    /// folder's parent folders (the folder the run was started in is one of them for a run
-    /// directory below it, as `runs/NAME`).
+    /// The run config of the checkpoint `weights` ([`RunLayout::of_checkpoint`]); `None` when
+    /// there is none. Its `data.root` is as the run was given it: a relative root that is not there
+    /// from the working directory is looked up from the run folder's parent folders (the folder
+    /// the run was started in is one of them for a run directory below it, as `runs/NAME`).
     pub fn beside(weights: &Path) -> Result<Option<(PathBuf, RunExperiment)>> {
-        let dir = weights.parent().unwrap_or(Path::new("."));
-        let Some(path) = [
-            dir.join(RUN_CONFIG_FILE),
-            dir.join("..").join(RUN_CONFIG_FILE),
-        ]
-        .into_iter()
-        .find(|p| p.is_file()) else {
+        let Some(path) = RunLayout::of_checkpoint(weights).map(|run| run.config()) else {
             return Ok(None);
         };
         let io = |error| DataError::Io {
@@ -359,7 +349,7 @@ mod tests {
         std::fs::create_dir_all(dir.path().join("data/tree")).unwrap();
         let weights = run.join("last/model.bpk");
         assert!(RunExperiment::beside(&weights).unwrap().is_none());
-        let config = run.join(RUN_CONFIG_FILE);
+        let config = run.join(crate::run_layout::CONFIG);
         let text = |z_max: f32| {
             format!(
                 "seed = 0\n[data]\nroot = \"data/tree\"\ntrain = \"train\"\nvalidation = []\n\
@@ -370,7 +360,7 @@ mod tests {
         std::fs::write(&config, text(3.0)).unwrap();
         // From last/, the run folder's config; the relative root from the folder above `runs/`.
         let (found, experiment) = RunExperiment::beside(&weights).unwrap().unwrap();
-        assert_eq!(found, run.join("last/..").join(RUN_CONFIG_FILE));
+        assert_eq!(found, run.join("last/..").join(crate::run_layout::CONFIG));
         assert!(experiment.data.root.ends_with("data/tree") && experiment.data.root.is_absolute());
         std::fs::write(&config, text(-5.0)).unwrap();
         let error = RunExperiment::beside(&weights).unwrap_err().to_string();

@@ -12,6 +12,8 @@
 //! * [`stats`]: the realism statistics of radar data, synthetic or real, against the real targets;
 //! * [`inspect`]: per-frame and per-sequence statistics of a data root;
 //! * [`output`]: atomic files and staged output folders;
+//! * [`experiment`]: the `[data]` and `[crop]` of an experiment, one load → split → select;
+//! * [`run_layout`]: the run directory's entries, written by ronet-train and read by ronet-eval;
 //! * [`bag`]: ROS 1 bags and ROS 2 MCAP files as sources of radar sequences;
 //! * [`toml_merge`]: a config file's keys merged over the shipped defaults.
 
@@ -30,6 +32,7 @@ pub mod output;
 pub mod preprocess;
 pub mod radar_sequence;
 pub mod ranges;
+pub mod run_layout;
 pub mod samples;
 pub mod sequence;
 pub mod stats;

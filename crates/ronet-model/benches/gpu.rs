@@ -16,7 +16,7 @@ use burn::prelude::*;
 use burn::tensor::Distribution;
 use common::{median, pairs};
 use ronet_model::ModelConfig;
-use ronet_model::loss::{PoseTargets, TranslationNorm};
+use ronet_model::loss::{LossWeights, PoseTargets, TranslationNorm};
 use ronet_model::ops::{
     Grouping, ScanInput, ball_query, causal_conv_silu, farthest_point_sample, knn, selective_scan,
 };
@@ -236,7 +236,9 @@ fn network_rows(devices: &[(&str, Device)], reps: &dyn Fn(usize) -> usize) {
                     || (),
                     |_| {
                         let out = model.forward_clips(&input, 1);
-                        let loss = model.loss(&out, &targets, TranslationNorm::L2).total;
+                        let loss = LossWeights::new(&targets.rotation.device())
+                            .loss(&out, &targets, TranslationNorm::L2)
+                            .total;
                         let value = loss.clone().into_scalar::<f32>();
                         let grads = GradientsParams::from_grads(loss.backward(), &model);
                         model = optim.step(1e-4, model.clone(), grads);

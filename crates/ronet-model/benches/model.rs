@@ -13,7 +13,7 @@ use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
 use burn::tensor::Distribution;
 use common::{median, pairs};
-use ronet_model::loss::{PoseTargets, TranslationNorm};
+use ronet_model::loss::{LossWeights, PoseTargets, TranslationNorm};
 use ronet_model::ops::naive::selective_scan_naive;
 use ronet_model::ops::{ScanInput, selective_scan};
 use ronet_model::{ModelConfig, Summary};
@@ -197,7 +197,9 @@ fn training_row(backends: &Backends, reps: &dyn Fn(usize) -> usize) -> (Duration
         let gflop = step_gflop(&Summary::of(&model));
         let step = || {
             let out = model.forward_clips(&batch, 5);
-            let loss = model.loss(&out, &targets, TranslationNorm::L2).total;
+            let loss = LossWeights::new(&device)
+                .loss(&out, &targets, TranslationNorm::L2)
+                .total;
             let grads = GradientsParams::from_grads(loss.backward(), &model);
             model = optim.step(1e-4, model.clone(), grads);
         };

@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
 use common::{median, pairs};
-use ronet_model::loss::{PoseTargets, TranslationNorm};
+use ronet_model::loss::{LossWeights, PoseTargets, TranslationNorm};
 use ronet_model::{CaoRonet, ModelConfig, PairBatch};
 
 #[global_allocator]
@@ -63,7 +63,9 @@ fn main() {
     for i in 0..=n {
         let start = Instant::now();
         let out = model.forward_clips(&batch, 1);
-        let loss = model.loss(&out, &targets, TranslationNorm::L2).total;
+        let loss = LossWeights::new(&targets.rotation.device())
+            .loss(&out, &targets, TranslationNorm::L2)
+            .total;
         let grads = GradientsParams::from_grads(loss.backward(), &model);
         model = optim.step(1e-4, model.clone(), grads);
         if i > 0 {
@@ -205,7 +207,9 @@ fn repro(n: usize) {
     let mut optim = AdamConfig::new().init();
     for i in 0..n {
         let out = model.forward_clips(&batch, 1);
-        let loss = model.loss(&out, &targets, TranslationNorm::L2).total;
+        let loss = LossWeights::new(&targets.rotation.device())
+            .loss(&out, &targets, TranslationNorm::L2)
+            .total;
         let grads = GradientsParams::from_grads(loss.backward(), &model);
         let g = hash(&model, Some(&grads));
         model = optim.step(1e-3, model.clone(), grads);

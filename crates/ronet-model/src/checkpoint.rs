@@ -8,6 +8,11 @@
 //! `features` in another order, which would load and silently compute something else) is refused.
 //! Checkpoints written before the table existed load unverified. To run a deliberately edited
 //! config, delete its `config_crc32` line.
+//!
+//! The weights are the network's alone. Training writes the learnable loss weights beside them,
+//! `NAME.loss.bpk` ([`save_trainee`]), so that a resume or a warm start continues the objective;
+//! checkpoints written while the loss weights were part of the network hold them inside and still
+//! load ([`load`] sets them aside, [`load_loss_weights`] reads them).
 
 use std::path::{Path, PathBuf};
 
@@ -18,10 +23,12 @@ use ronet_data::output::write_atomic;
 
 use crate::config::ModelConfig;
 use crate::error::{ModelError, Result};
+use crate::loss::LossWeights;
 use crate::network::CaoRonet;
+use crate::training::Trainee;
 
 /// The weights file of a checkpoint in a folder (a run, `last/`, an import): `model.toml` beside it.
-pub const WEIGHTS_FILE: &str = "model.bpk";
+pub const WEIGHTS_FILE: &str = ronet_data::run_layout::WEIGHTS;
 
 /// The weights a `--ckpt` names: a checkpoint folder's `model.bpk`, or the file itself.
 pub fn weights_path(ckpt: &Path) -> PathBuf {
@@ -35,6 +42,85 @@ pub fn weights_path(ckpt: &Path) -> PathBuf {
 /// The config file beside a weights file: `model.bpk` → `model.toml`.
 pub fn config_path(weights: &Path) -> PathBuf {
     weights.with_extension("toml")
+}
+
+/// The loss weights beside a weights file: `model.bpk` → `model.loss.bpk`.
+pub fn loss_weights_path(weights: &Path) -> PathBuf {
+    weights.with_extension("loss.bpk")
+}
+
+/// The loss weights under their path in older checkpoints and in `NAME.loss.bpk`
+/// (`loss_weights.w_t`, `loss_weights.w_q`).
+#[derive(Module, Debug)]
+struct NamedLossWeights {
+    loss_weights: LossWeights,
+}
+
+/// [`save`] of the network, and its loss weights beside it ([`loss_weights_path`]).
+pub fn save_trainee(trainee: &Trainee, path: &Path) -> Result<()> {
+    let loss = loss_weights_path(path);
+    let bytes = NamedLossWeights {
+        loss_weights: trainee.loss_weights.clone(),
+    }
+    .into_record()
+    .into_bytes()
+    .map_err(|e| ModelError::BadWeights {
+        path: loss.clone(),
+        message: e.to_string(),
+    })?;
+    save(&trainee.network, path)?;
+    write_atomic(&loss, &bytes)?;
+    Ok(())
+}
+
+/// The loss weights training left with the weights `path`: its `NAME.loss.bpk`, or inside the
+/// weights of an older checkpoint; None when neither has them (a model for inference).
+pub fn load_loss_weights(path: &Path, device: &Device) -> Result<Option<LossWeights>> {
+    let beside = loss_weights_path(path);
+    let (file, bytes) = if beside.is_file() {
+        (beside.clone(), read(&beside)?)
+    } else {
+        (path.to_path_buf(), read(path)?)
+    };
+    let record = record_of(&file, bytes)?.allow_unused(true);
+    let fresh = NamedLossWeights {
+        loss_weights: LossWeights::new(device),
+    };
+    match fresh.try_load_record(record) {
+        Ok(named) => Ok(Some(named.loss_weights)),
+        Err(_) if file == path => Ok(None),
+        Err(e) => Err(ModelError::BadWeights {
+            path: beside,
+            message: e.to_string(),
+        }),
+    }
+}
+
+/// The network of `path` with its loss weights ([`load_loss_weights`]), or fresh ones where it
+/// has none.
+pub fn load_trainee(path: &Path, device: &Device) -> Result<Trainee> {
+    let network = load(path, device)?;
+    Ok(match load_loss_weights(path, device)? {
+        Some(loss_weights) => Trainee {
+            network,
+            loss_weights,
+        },
+        None => Trainee::new(network, device),
+    })
+}
+
+fn read(path: &Path) -> Result<Vec<u8>> {
+    std::fs::read(path).map_err(|error| ModelError::Io {
+        path: path.into(),
+        error,
+    })
+}
+
+fn record_of(path: &Path, bytes: Vec<u8>) -> Result<ModuleRecord> {
+    ModuleRecord::from_bytes(Bytes::from_bytes_vec(bytes)).map_err(|e| ModelError::BadWeights {
+        path: path.into(),
+        message: e.to_string(),
+    })
 }
 
 /// Writes `path` (weights, should end in `.bpk`) and its config TOML beside it.
@@ -126,10 +212,7 @@ fn parse_checkpoint_toml(text: &str, config_file: &Path) -> Result<(ModelConfig,
 /// Reads the config beside `path`, builds that network on `device` and loads the weights.
 pub fn load(path: &Path, device: &Device) -> Result<CaoRonet> {
     let (config, sums) = read_config(path)?;
-    let bytes = std::fs::read(path).map_err(|error| ModelError::Io {
-        path: path.into(),
-        error,
-    })?;
+    let bytes = read(path)?;
     if let Some(recorded) = sums.weights {
         let found = crc32fast::hash(&bytes);
         if found != recorded {
@@ -142,20 +225,29 @@ pub fn load(path: &Path, device: &Device) -> Result<CaoRonet> {
             });
         }
     }
-    let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(bytes)).map_err(|e| {
-        ModelError::BadWeights {
-            path: path.into(),
-            message: e.to_string(),
+    let network = config.init(device);
+    let tensors = network.clone().into_record().len();
+    let record = record_of(path, bytes.clone())?;
+    let held = record.len();
+    network.clone().try_load_record(record).or_else(|strict| {
+        // An older checkpoint: the network's tensors and exactly the two loss weights.
+        let legacy =
+            held == tensors + 2 && load_loss_weights(path, device).is_ok_and(|w| w.is_some());
+        if !legacy {
+            return Err(ModelError::Mismatch {
+                path: path.into(),
+                preset: config.preset.clone(),
+                message: strict.to_string(),
+            });
         }
-    })?;
-    config
-        .init(device)
-        .try_load_record(record)
-        .map_err(|e| ModelError::Mismatch {
-            path: path.into(),
-            preset: config.preset.clone(),
-            message: e.to_string(),
-        })
+        network
+            .try_load_record(record_of(path, bytes)?.allow_unused(true))
+            .map_err(|e| ModelError::Mismatch {
+                path: path.into(),
+                preset: config.preset.clone(),
+                message: e.to_string(),
+            })
+    })
 }
 
 /// The [`ModelConfig`] stored beside the weights `path` (its checksum verified).

@@ -1,5 +1,5 @@
 //! The network's leaf choices, which the modules take and the model config composes: the
-//! normalisation of the PointNet MLPs, which neighbours a ball query returns, and whose behaviour
+//! normalization of the PointNet MLPs, which neighbours a ball query returns, and whose behaviour
 //! the network follows where ronet and the authors' code differ.
 
 use serde::{Deserialize, Serialize};
@@ -13,7 +13,7 @@ pub enum Compat {
     Ronet,
     /// The authors' code (NEU-REAL/CAO-RONet @ 6e02682), for models imported from it: the LCM
     /// attention values in the code's `.view` layout; the aggregation over the K nearest including
-    /// the point itself with normalised `1/(d² + 1e-8)` weights; COM skipped for the first state of
+    /// the point itself with normalized `1/(d² + 1e-8)` weights; COM skipped for the first state of
     /// a window and the window holding the refined states; FPS never picking a point at the origin
     /// ([`CodeQuirks`]).
     AuthorsCode,
@@ -47,7 +47,7 @@ pub struct CodeQuirks {
     pub lcm_value_layout: bool,
     /// CAM aggregation: the K nearest include the point itself.
     pub aggregation_includes_self: bool,
-    /// CAM aggregation: weights `1/(d² + 1e-8)` instead of `1/(d + ε)` (both normalised).
+    /// CAM aggregation: weights `1/(d² + 1e-8)` instead of `1/(d + ε)` (both normalized).
     pub aggregation_inverse_square: bool,
     /// COM passes the first state of a window through unrefined.
     pub com_skips_first_state: bool,
@@ -92,7 +92,7 @@ impl CodeQuirks {
     }
 }
 
-/// The normalisation layer of the PointNet MLPs.
+/// The normalization layer of the PointNet MLPs.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum NormKind {

@@ -17,7 +17,7 @@ pub struct ModelConfig {
     pub num_points: usize,
     /// Per-point input features, in order (default `[v_r, rcs]`); empty = geometry only.
     pub features: Vec<Field>,
-    /// The normalisation in every PointNet MLP (backbone, propagation, aggregation read-out);
+    /// The normalization in every PointNet MLP (backbone, propagation, aggregation read-out);
     /// absent = `batch`.
     #[serde(default)]
     pub norm: NormKind,
@@ -30,7 +30,7 @@ pub struct ModelConfig {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub feature_scaling: Option<Vec<FeatureScaling>>,
     pub backbone: SetAbstractionConfig,
-    pub completion: LocalCompletionConfig,
+    pub completion: CompletionConfig,
     /// Large-scale points W sampled from Q for hierarchical matching; `0` = hierarchy off (B1/B3).
     pub large_scale_points: usize,
     pub registration: RegistrationConfig,
@@ -57,7 +57,7 @@ pub struct FeatureScaling {
 // Each module's config lives beside its module; re-exported here, where the model config gathers them.
 pub use crate::modules::aggregation::AggregationConfig;
 pub use crate::modules::clip_window::{ClipWindowConfig, ClipWindowMode, WindowKind};
-pub use crate::modules::local_completion::LocalCompletionConfig;
+pub use crate::modules::completion::CompletionConfig;
 pub use crate::modules::mamba::MambaSizes;
 pub use crate::modules::pose_head::PoseHeadConfig;
 pub use crate::modules::propagation::PropagationConfig;

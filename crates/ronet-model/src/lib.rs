@@ -6,7 +6,7 @@
 //!   extension (Flex, NdArray, Autodiff; the last two with hand-written backwards), with the plain-Rust
 //!   reference as oracle;
 //! * [`modules`]: set abstraction, local completion, registration, aggregation, Mamba, propagation,
-//!   clip-window optimiser, pose heads — one per file;
+//!   clip-window optimizer, pose heads — one per file;
 //! * [`network`]: the whole network ([`CaoRonet`]), per pair and per clip;
 //! * [`config`]: sizes, ablation switches and the `paper` / `small` / `tiny` presets, composed of
 //!   each module's config and the leaf [`choices`] (norm, grouping, compatibility);

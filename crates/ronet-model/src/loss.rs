@@ -1,7 +1,7 @@
 //! The training loss (paper Eq. 12; docs/architecture.md §4).
 //!
 //! `L = L_t·exp(−w_t) + w_t + L_q·exp(−w_q) + w_q` with learnable `w_t = 0`, `w_q = −2.5` at init;
-//! `L_q = ‖q − q_gt‖₂` (q_gt with w ≥ 0, q normalised), `L_t = ‖t − t_gt‖₂` (paper) or the code's
+//! `L_q = ‖q − q_gt‖₂` (q_gt with w ≥ 0, q normalized), `L_t = ‖t − t_gt‖₂` (paper) or the code's
 //! per-component L1; both as `sqrt(x² + 1e-10)` (the code's smooth form), averaged over the batch.
 
 use burn::module::Param;
@@ -24,12 +24,17 @@ pub enum TranslationNorm {
     L1,
 }
 
-/// The two learnable loss weights (they live in the network so optimiser and checkpoints see them).
+/// The two learnable loss weights, trained beside the network ([`crate::training::Trainee`]) and
+/// kept out of it: an inference checkpoint does not carry the training objective.
 #[derive(Module, Debug)]
 pub struct LossWeights {
     pub w_t: Param<Tensor<1>>,
     pub w_q: Param<Tensor<1>>,
 }
+
+/// The path prefix of the loss weights in the import map, in `loss_weights.bpk` and in checkpoints
+/// written while the weights were part of the network.
+pub const LOSS_WEIGHTS: &str = "loss_weights";
 
 impl LossWeights {
     pub fn new(device: &Device) -> LossWeights {

@@ -10,10 +10,10 @@ use burn::prelude::*;
 
 use crate::batch::PairBatch;
 use crate::config::{ClipWindowMode, CodeQuirks, ModelConfig, WindowKind};
-use crate::loss::{LossParts, LossWeights, PoseTargets, TranslationNorm};
+
 use crate::modules::aggregation::Aggregation;
-use crate::modules::clip_window::ClipWindowOptimiser;
-use crate::modules::local_completion::LocalCompletion;
+use crate::modules::clip_window::ClipWindowOptimizer;
+use crate::modules::completion::Completion;
 use crate::modules::pose_head::PoseHead;
 use crate::modules::propagation::Propagation;
 use crate::modules::registration::Registration;
@@ -25,15 +25,14 @@ use crate::pose::PoseOutput;
 #[derive(Module, Debug)]
 pub struct CaoRonet {
     pub(crate) backbone: SetAbstraction,
-    pub(crate) completion: Option<LocalCompletion>,
+    pub(crate) completion: Option<Completion>,
     pub(crate) registration_dense: Registration,
     pub(crate) registration_large: Option<Registration>,
     pub(crate) aggregation_dense: Option<Aggregation>,
     pub(crate) aggregation_large: Option<Aggregation>,
     pub(crate) propagation: Option<Propagation>,
-    pub(crate) clip_window: ClipWindowOptimiser,
+    pub(crate) clip_window: ClipWindowOptimizer,
     pub(crate) head: PoseHead,
-    pub(crate) loss_weights: LossWeights,
     #[module(skip)]
     config: ModelConfig,
     /// `config.compat.quirks()` unless [`CaoRonet::with_quirks`] changed them.
@@ -94,7 +93,6 @@ impl ModelConfig {
                 .then(|| self.propagation.init(frame, d_e, norm, grouping, device)),
             clip_window: self.clip_window.init(self.state_channels(), device),
             head: self.head.init(2 * self.state_channels(), device),
-            loss_weights: LossWeights::new(device),
             config: self.clone(),
             quirks,
         }
@@ -164,15 +162,6 @@ impl CaoRonet {
         let (refined, kept) = self.refine_newest(Tensor::stack::<3>(window.kept.clone(), 1));
         *window.kept.last_mut().expect("just pushed") = kept;
         refined
-    }
-
-    /// The learnable loss log-variances `(w_t, w_q)` as numbers.
-    pub fn loss_weight_values(&self) -> (f32, f32) {
-        let w = &self.loss_weights;
-        (
-            w.w_t.val().into_scalar::<f32>(),
-            w.w_q.val().into_scalar::<f32>(),
-        )
     }
 
     pub fn config(&self) -> &ModelConfig {
@@ -349,16 +338,6 @@ impl CaoRonet {
             rotation,
             translation,
         }
-    }
-
-    /// The training loss of predictions against targets (with the network's learnable weights).
-    pub fn loss(
-        &self,
-        output: &PoseOutput,
-        target: &PoseTargets,
-        norm: TranslationNorm,
-    ) -> LossParts {
-        self.loss_weights.loss(output, target, norm)
     }
 
     /// A batch of clips of L consecutive pairs each (clip-major: pair `j` of clip `i` is row

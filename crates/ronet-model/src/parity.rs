@@ -145,7 +145,7 @@ impl Comparison {
 
 /// The fixture's weights imported into ronet on `device`.
 pub fn import_fixture(fixture: &Fixture, device: &Device) -> Result<CaoRonet, ParityError> {
-    Ok(import_pytorch(&fixture.weights(), device)?)
+    Ok(import_pytorch(&fixture.weights(), device)?.network)
 }
 
 /// Every submodule of the single pair (case a), each on the fixture's inputs, then the network's
@@ -283,7 +283,7 @@ fn compare_propagation_and_heads(
     let head_in: Tensor<2> = head_in.reshape([1, width]);
     let (q, t) = model.head.forward(head_in);
     out.push(Comparison::of(
-        "heads: q (mp_q, normalised)",
+        "heads: q (mp_q, normalized)",
         q,
         f.tensor::<2>("out_a.odm_q", device)?,
     ));

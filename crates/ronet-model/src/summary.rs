@@ -62,16 +62,11 @@ impl Summary {
             ),
             row("propagation", opt(&model.propagation), f.propagation()),
             row(
-                "clip-window optimiser (COM)",
+                "clip-window optimizer (COM)",
                 count_trainable(&model.clip_window),
                 f.clip_window(),
             ),
             row("pose heads", count_trainable(&model.head), f.head()),
-            row(
-                "loss weights",
-                count_trainable(&model.loss_weights),
-                (0.0, 0.0),
-            ),
         ];
         Summary {
             preset: c.preset.clone(),

@@ -29,8 +29,8 @@ use crate::config::ModelConfig;
 use crate::error::ModelError;
 use crate::import::{Quantity, to_authors};
 use crate::loss::{PoseTargets, TranslationNorm};
-use crate::network::CaoRonet;
 use crate::npy::{self, Array, NpyError};
+use crate::training::Trainee;
 use crate::training::{NonFiniteStep, StepLoss, authors_clip_steps, gradients, named_gradients};
 
 /// The authors' optimizer settings (`main_odm.train`, `configs.yaml`).
@@ -87,11 +87,13 @@ pub fn authors_optimizer() -> burn::optim::ModuleOptimizer {
         .init()
 }
 
-/// Loads `ckpt` (a checkpoint directory or its `model.bpk`) on `device`, refusing any network but
-/// the authors' ([`ModelConfig::authors_code`]): the names written are theirs.
-pub fn load_authors_network(ckpt: &Path, device: &Device) -> Result<CaoRonet> {
+/// Loads `ckpt` (a checkpoint directory or its `model.bpk`, with the loss weights the import
+/// wrote beside it) on `device`, refusing any network but the authors'
+/// ([`ModelConfig::authors_code`]): the names written are theirs.
+pub fn load_authors_network(ckpt: &Path, device: &Device) -> Result<Trainee> {
     let weights = checkpoint::weights_path(ckpt);
-    let model = checkpoint::load(&weights, device)?;
+    let trainee = checkpoint::load_trainee(&weights, device)?;
+    let model = &trainee.network;
     let table = |c: &ModelConfig| -> toml::Table {
         toml::from_str(&c.to_toml()).expect("a model config parses")
     };
@@ -106,7 +108,7 @@ pub fn load_authors_network(ckpt: &Path, device: &Device) -> Result<CaoRonet> {
             detail: format!("{ours} here, {theirs} in the authors' network"),
         });
     }
-    Ok(model)
+    Ok(trainee)
 }
 
 /// Runs the pair step (`clip = false`) or the clip loop on the network of `ckpt` with the inputs
@@ -119,17 +121,17 @@ pub fn run(
     device: &Device,
 ) -> Result<TrainStepReport> {
     let device = device.clone().autodiff();
-    let model = load_authors_network(ckpt, &device)?;
+    let trainee = load_authors_network(ckpt, &device)?;
     if std::fs::read_dir(out).is_ok_and(|mut entries| entries.next().is_some()) {
         return Err(TrainStepError::OutNotEmpty(out.into()));
     }
-    let config = model.config().clone();
+    let config = trainee.network.config().clone();
     let mut files = BTreeMap::new();
     let mut optim = authors_optimizer();
-    let (model, steps) = if clip {
+    let (trainee, steps) = if clip {
         let (batch, targets) = read_clip(inputs, &config, &device)?;
-        let (model, steps) = authors_clip_steps(
-            model,
+        let (trainee, steps) = authors_clip_steps(
+            trainee,
             &mut optim,
             AUTHORS_LR,
             &batch,
@@ -138,10 +140,10 @@ pub fn run(
             TranslationNorm::L1,
         )?;
         files.insert("steps.json".to_string(), steps_json(&steps).into_bytes());
-        (model, steps)
+        (trainee, steps)
     } else {
         let (batch, targets) = read_pair(inputs, &config, &device)?;
-        let output = model.forward_clips(&batch, 1);
+        let output = trainee.network.forward_clips(&batch, 1);
         files.insert(
             "odm_q.npy".into(),
             npy::tensor_bytes(output.rotation.clone()),
@@ -150,7 +152,9 @@ pub fn run(
             "odm_t.npy".into(),
             npy::tensor_bytes(output.translation.clone()),
         );
-        let parts = model.loss(&output, &targets, TranslationNorm::L1);
+        let parts = trainee
+            .loss_weights
+            .loss(&output, &targets, TranslationNorm::L1);
         let loss = StepLoss::of(&parts);
         if !loss.total.is_finite() {
             return Err(NonFiniteStep {
@@ -159,10 +163,10 @@ pub fn run(
             }
             .into());
         }
-        let grads = gradients(&model, &parts);
+        let grads = gradients(&trainee, &parts);
         let named = to_authors(
             &config,
-            &named_gradients(&model, &grads),
+            &named_gradients(&trainee, &grads),
             Quantity::Gradient,
         );
         for (name, g) in named {
@@ -174,9 +178,9 @@ pub fn run(
         files.insert("loss.npy".into(), npy::to_bytes(&[1], &[loss.total]));
         files.insert("loss_q.npy".into(), npy::to_bytes(&[], &[loss.rotation]));
         files.insert("loss_x.npy".into(), npy::to_bytes(&[], &[loss.translation]));
-        (optim.step(AUTHORS_LR, model, grads), vec![loss])
+        (optim.step(AUTHORS_LR, trainee, grads), vec![loss])
     };
-    let values = crate::training::named_values(&model);
+    let values = crate::training::named_values(&trainee);
     for (name, v) in to_authors(&config, &values, Quantity::Value) {
         if !name.contains("running_") {
             files.insert(

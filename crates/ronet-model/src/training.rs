@@ -1,4 +1,6 @@
-//! Optimizer steps on the network, as both training loops take them:
+//! What training optimizes, the [`Trainee`] (the network and the loss's two learnable weights,
+//! which stay out of the network and of its inference checkpoints), and its optimizer steps, as
+//! both training loops take them:
 //!
 //! * `clip-window` (ronet's): one step per batch of clips, the loss of every pair of the clips
 //!   together, gradients through each clip's window (the trainer calls
@@ -8,7 +10,8 @@
 //!   states as constants (the history detached), its loss, backward and one step: L steps per
 //!   batch, no gradient across the window.
 //!
-//! [`named_values`] and [`named_gradients`] give the parameters and their gradients by path, for
+//! [`named_values`] and [`named_gradients`] give the parameters and their gradients by path (the
+//! network's paths, and `loss_weights.w_t` / `loss_weights.w_q`), for
 //! `import::to_authors` to write in the authors' names and layouts (`ronet-model
 //! train-step`, the training parity tests).
 
@@ -21,9 +24,52 @@ use burn::store::ModuleSnapshot;
 
 use crate::batch::PairBatch;
 use crate::config::Compat;
-use crate::loss::{LossParts, PoseTargets, TranslationNorm};
+use crate::loss::{LossParts, LossWeights, PoseTargets, TranslationNorm};
 use crate::network::{CaoRonet, Window};
 use crate::npy::Array;
+
+/// The network and the learnable loss weights: what the optimizer steps and a run's `last/`
+/// holds. An inference checkpoint is the network alone.
+#[derive(Module, Debug)]
+pub struct Trainee {
+    pub network: CaoRonet,
+    pub loss_weights: LossWeights,
+}
+
+impl Trainee {
+    /// `network` with the loss weights at their initial values (on `device`).
+    pub fn new(network: CaoRonet, device: &Device) -> Trainee {
+        Trainee {
+            network,
+            loss_weights: LossWeights::new(device),
+        }
+    }
+
+    /// The learnable loss log-variances `(w_t, w_q)` as numbers.
+    pub fn loss_weight_values(&self) -> (f32, f32) {
+        let w = &self.loss_weights;
+        (
+            w.w_t.val().into_scalar::<f32>(),
+            w.w_q.val().into_scalar::<f32>(),
+        )
+    }
+
+    /// Every tensor by the path the import map and older checkpoints give it: the network's own
+    /// paths, and `loss_weights.w_t` / `loss_weights.w_q`.
+    pub(crate) fn snapshots(&self) -> Vec<burn::store::burn_pack::Tensor> {
+        let mut all = self.network.collect(None, None, false);
+        all.extend(
+            self.loss_weights
+                .collect(None, None, false)
+                .into_iter()
+                .map(|mut t| {
+                    t.name = format!("{}.{}", crate::loss::LOSS_WEIGHTS, t.name);
+                    t
+                }),
+        );
+        all
+    }
+}
 
 /// The loss of one step and its two terms (the translation term as configured: the authors'
 /// `loss_x`, their `loss_q` the rotation term).
@@ -66,21 +112,21 @@ pub struct NonFiniteStep {
 
 /// The gradients of `parts.total` by parameter, with the network's shared parameters tied
 /// ([`tie_shared`]).
-pub fn gradients(model: &CaoRonet, parts: &LossParts) -> GradientsParams {
-    let mut grads = GradientsParams::from_grads(parts.total.backward(), model);
-    tie_shared(model, &mut grads);
+pub fn gradients(trainee: &Trainee, parts: &LossParts) -> GradientsParams {
+    let mut grads = GradientsParams::from_grads(parts.total.backward(), trainee);
+    tie_shared(&trainee.network, &mut grads);
     grads
 }
 
 /// One optimizer step on `parts.total` at `lr`.
 pub fn optimizer_step(
-    model: CaoRonet,
+    trainee: Trainee,
     optim: &mut ModuleOptimizer,
     lr: f64,
     parts: &LossParts,
-) -> CaoRonet {
-    let grads = gradients(&model, parts);
-    optim.step(lr, model, grads)
+) -> Trainee {
+    let grads = gradients(&trainee, parts);
+    optim.step(lr, trainee, grads)
 }
 
 /// The authors' code has one CAM `alph` for both scales, which the import turns into the β of
@@ -109,14 +155,14 @@ pub fn tie_shared(model: &CaoRonet, grads: &mut GradientsParams) {
 /// Each clip's window starts empty at pair 0, as at every clip start. Returns the network after
 /// the last step and each step's loss; a non-finite loss stops the clip before its step.
 pub fn authors_clip_steps(
-    mut model: CaoRonet,
+    mut trainee: Trainee,
     optim: &mut ModuleOptimizer,
     lr: f64,
     batch: &PairBatch,
     targets: &PoseTargets,
     clip_len: usize,
     norm: TranslationNorm,
-) -> Result<(CaoRonet, Vec<StepLoss>), NonFiniteStep> {
+) -> Result<(Trainee, Vec<StepLoss>), NonFiniteStep> {
     let rows = batch.len();
     assert!(
         clip_len > 0 && rows.is_multiple_of(clip_len),
@@ -128,10 +174,13 @@ pub fn authors_clip_steps(
     for j in 0..clip_len {
         let at: Vec<usize> = (0..clips).map(|i| i * clip_len + j).collect();
         let pairs = batch.select(&at);
+        let model = &trainee.network;
         let encoding = model.encode_pairs(&pairs);
         let refined = model.advance_window(&mut window, encoding.state);
         let output = model.predict(encoding.pooled, refined);
-        let parts = model.loss(&output, &targets.select(&at), norm);
+        let parts = trainee
+            .loss_weights
+            .loss(&output, &targets.select(&at), norm);
         let loss = StepLoss::of(&parts);
         if !loss.total.is_finite() {
             return Err(NonFiniteStep {
@@ -139,17 +188,17 @@ pub fn authors_clip_steps(
                 loss: loss.total,
             });
         }
-        model = optimizer_step(model, optim, lr, &parts);
+        trainee = optimizer_step(trainee, optim, lr, &parts);
         window.detach();
         losses.push(loss);
     }
-    Ok((model, losses))
+    Ok((trainee, losses))
 }
 
-/// Every parameter and running statistic of `model` by path: shape and values.
-pub fn named_values(model: &CaoRonet) -> BTreeMap<String, Array> {
-    model
-        .collect(None, None, false)
+/// Every parameter and running statistic of `trainee` by path: shape and values.
+pub fn named_values(trainee: &Trainee) -> BTreeMap<String, Array> {
+    trainee
+        .snapshots()
         .into_iter()
         .map(|t| {
             let bytes = t.to_bytes().expect("a module's tensor has bytes");
@@ -166,10 +215,10 @@ pub fn named_values(model: &CaoRonet) -> BTreeMap<String, Array> {
         .collect()
 }
 
-/// The gradient of each parameter of `model` that has one in `grads`, by path.
-pub fn named_gradients(model: &CaoRonet, grads: &GradientsParams) -> BTreeMap<String, Array> {
+/// The gradient of each parameter of `trainee` that has one in `grads`, by path.
+pub fn named_gradients(trainee: &Trainee, grads: &GradientsParams) -> BTreeMap<String, Array> {
     let mut out = BTreeMap::new();
-    for t in model.collect(None, None, false) {
+    for t in trainee.snapshots() {
         let Some(id) = t.param_id.map(ParamId::from) else {
             continue;
         };

@@ -188,3 +188,58 @@ fn rejects_weights_of_another_preset() {
     let err = load(&tiny, &device).unwrap_err();
     assert!(matches!(err, ModelError::Mismatch { .. }), "{err}");
 }
+
+/// The committed model was written while the loss weights were part of the network: it still
+/// loads (the same outputs as a network saved without them), and its trained loss weights are read
+/// from inside it. A checkpoint written now holds the network alone; training's loss weights go
+/// beside it and come back exactly.
+#[test]
+fn the_loss_weights_stay_out_of_an_inference_checkpoint_and_old_ones_still_load() {
+    use ronet_model::checkpoint::{
+        load_loss_weights, load_trainee, loss_weights_path, save_trainee,
+    };
+    let device = Device::flex();
+    let old = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../models/ronet-small-synth/model.bpk");
+    let model = load(&old, &device).expect("the committed model loads");
+    let inside = load_loss_weights(&old, &device)
+        .unwrap()
+        .expect("its loss weights are inside it");
+    let (w_t, w_q) = (
+        inside.w_t.val().into_scalar::<f32>(),
+        inside.w_q.val().into_scalar::<f32>(),
+    );
+    assert!(
+        (w_t, w_q) != (0.0, -2.5),
+        "trained, not the initial values: {w_t} {w_q}"
+    );
+
+    let dir = tempfile::tempdir().unwrap();
+    let plain = dir.path().join("model.bpk");
+    save(&model, &plain).unwrap();
+    assert!(!loss_weights_path(&plain).exists());
+    assert!(
+        load_loss_weights(&plain, &device).unwrap().is_none(),
+        "no loss weights inside"
+    );
+    let again = load(&plain, &device).unwrap();
+    assert_eq!(outputs(&model, 3), outputs(&again, 3));
+    let old_size = std::fs::metadata(&old).unwrap().len();
+    let new_size = std::fs::metadata(&plain).unwrap().len();
+    assert!(
+        new_size < old_size,
+        "{new_size} bytes, the old file {old_size}"
+    );
+
+    let trainee = ronet_model::training::Trainee {
+        network: again,
+        loss_weights: inside,
+    };
+    let with_loss = dir.path().join("run").join("model.bpk");
+    std::fs::create_dir_all(with_loss.parent().unwrap()).unwrap();
+    save_trainee(&trainee, &with_loss).unwrap();
+    assert!(loss_weights_path(&with_loss).is_file());
+    let back = load_trainee(&with_loss, &device).unwrap();
+    assert_eq!(back.loss_weight_values(), (w_t, w_q));
+    assert_eq!(outputs(&back.network, 3), outputs(&model, 3));
+}

@@ -9,7 +9,7 @@ use burn::module::{Module, ModuleVisitor, Param};
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
 use ronet_model::config::{ClipWindowMode, FeatureScaling, NormKind, WindowKind};
-use ronet_model::loss::{PoseTargets, TranslationNorm};
+use ronet_model::loss::{LossWeights, PoseTargets, TranslationNorm};
 use ronet_model::{CaoRonet, ModelConfig, PairBatch};
 
 use common::floats;
@@ -125,7 +125,9 @@ fn every_parameter_of_tiny_gets_a_finite_non_zero_gradient() {
     let model = config.init(&device);
     let (input, targets) = batch(&config, 5, 2, &device);
     let out = model.forward_clips(&input, 5);
-    let loss = model.loss(&out, &targets, TranslationNorm::L2).total;
+    let loss = LossWeights::new(&device)
+        .loss(&out, &targets, TranslationNorm::L2)
+        .total;
     let (problems, checked) = gradient_problems(&model, loss);
     eprintln!("{checked} trainable parameter tensors checked");
     assert!(checked > 50, "only {checked} parameters visited");
@@ -158,7 +160,9 @@ fn padded_frames_give_finite_gradients() {
         .unwrap();
     let targets = PoseTargets::from_poses(&targets, &device);
     let out = model.forward_clips(&input, 5);
-    let loss = model.loss(&out, &targets, TranslationNorm::L2).total;
+    let loss = LossWeights::new(&device)
+        .loss(&out, &targets, TranslationNorm::L2)
+        .total;
     let (problems, _) = gradient_problems(&model, loss);
     let non_finite: Vec<_> = problems
         .iter()
@@ -212,7 +216,9 @@ fn a_residual_rotation_head_learns() {
     let mut model = config.init(&device);
     let (input, targets) = batch(&config, 5, 2, &device);
     let out = model.forward_clips(&input, 5);
-    let loss = model.loss(&out, &targets, TranslationNorm::L2).total;
+    let loss = LossWeights::new(&device)
+        .loss(&out, &targets, TranslationNorm::L2)
+        .total;
     let grads = GradientsParams::from_grads(loss.backward(), &model);
     model = AdamConfig::new().init().step(1e-3, model, grads);
     let q = floats(model.forward_clips(&input, 5).rotation);
@@ -233,7 +239,7 @@ fn tiny_overfits_one_clip() {
     let mut optim = AdamConfig::new().init();
     let error = |model: &CaoRonet| {
         let out = model.forward_clips(&input, 5);
-        let parts = model.loss(&out, &targets, TranslationNorm::L2);
+        let parts = LossWeights::new(&device).loss(&out, &targets, TranslationNorm::L2);
         (
             parts.total,
             parts.translation.into_scalar::<f32>() + parts.rotation.into_scalar::<f32>(),
@@ -287,7 +293,9 @@ fn every_ablation_switch_builds_and_runs() {
         let (input, targets) = batch(&config, 5, 6, &device);
         let out = model.forward_clips(&input, 5);
         assert_eq!(out.translation.dims(), [5, 3], "{name}");
-        let loss = model.loss(&out, &targets, TranslationNorm::L1).total;
+        let loss = LossWeights::new(&device)
+            .loss(&out, &targets, TranslationNorm::L1)
+            .total;
         let value = loss.clone().into_scalar::<f32>();
         assert!(value.is_finite(), "{name}: loss {value}");
         let _ = loss.backward();

@@ -22,7 +22,7 @@ use ronet_model::train_step;
 
 /// Gradients whose exact value is 0, which the authors' float rounding leaves at noise level
 /// (≤ 4e-8 of the largest gradient of the network) and no other implementation can reproduce:
-/// a bias that a normalisation after it removes (a `Conv1d` bias before a BatchNorm with batch
+/// a bias that a normalization after it removes (a `Conv1d` bias before a BatchNorm with batch
 /// statistics — ronet folds it into the running mean —, a LayerNorm bias before such a BatchNorm's
 /// linear layer, the key LayerNorm's bias under the softmax over keys). For them both sides must be
 /// below 1e-6 of the network's largest gradient.
@@ -53,7 +53,7 @@ fn fixture() -> Option<PathBuf> {
 fn imported(fixture: &Path, dir: &Path) -> PathBuf {
     let model = import_pytorch(&fixture.join("weights.pth"), &Device::flex()).expect("import");
     let weights = dir.join(checkpoint::WEIGHTS_FILE);
-    checkpoint::save(&model, &weights).expect("save");
+    checkpoint::save_trainee(&model, &weights).expect("save");
     weights
 }
 

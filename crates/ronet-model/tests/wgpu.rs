@@ -13,7 +13,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use ronet_data::neighbors;
 use ronet_model::checkpoint::{load, save};
-use ronet_model::loss::{PoseTargets, TranslationNorm};
+use ronet_model::loss::{LossWeights, PoseTargets, TranslationNorm};
 use ronet_model::ops::{Grouping, ball_query, farthest_point_sample, knn};
 use ronet_model::{CaoRonet, ModelConfig, PairBatch};
 
@@ -149,7 +149,9 @@ fn one_training_step_on_wgpu_matches_flex() {
     for (model, device) in models.into_iter().zip([&flex, &gpu]) {
         let (input, targets) = batch(model.config(), device);
         let out = model.forward_clips(&input, 5);
-        let loss = model.loss(&out, &targets, TranslationNorm::L2).total;
+        let loss = LossWeights::new(&device)
+            .loss(&out, &targets, TranslationNorm::L2)
+            .total;
         let value = loss.clone().into_scalar::<f32>();
         let grads = GradientsParams::from_grads(loss.backward(), &model);
         let model = AdamConfig::new().init().step(1e-3, model, grads);

@@ -6,7 +6,7 @@
 //! ```
 //!
 //! `PAIRS` (default 50) training pairs, drawn with a fixed seed, run in training mode (a BatchNorm
-//! normalises with the statistics of the batch) inside `BATCHES` (default 5) different random
+//! normalizes with the statistics of the batch) inside `BATCHES` (default 5) different random
 //! batches: each batch holds five of them and five training clips drawn and augmented as the
 //! trainer draws them (sequence flips included), `training.batch_clips` × `clip_len` pairs in all
 //! when that is 10. Printed: the spread of each pair's predicted forward translation and yaw across

@@ -6,10 +6,10 @@
 //! ```
 //!
 //! The `PAIRS` (default 100) training pairs with the largest |yaw| (no augmentation) train a fresh
-//! model of the config (its norm, input scaling, rotation residual, optimiser and seed) for `STEPS`
+//! model of the config (its norm, input scaling, rotation residual, optimizer and seed) for `STEPS`
 //! (default 150) steps of `training.batch_clips` pairs at the config's constant `lr`, the pairs
 //! reshuffled every pass. Every 25 steps the same pairs are scored twice: in **training mode**
-//! (a BatchNorm normalises with the statistics of each batch; batches of the same size, one fixed
+//! (a BatchNorm normalizes with the statistics of each batch; batches of the same size, one fixed
 //! shuffle of the pairs) and in **inference mode** (running statistics, as `ronet-eval` runs it). Printed per mode: the yaw line (predicted on true, with an
 //! intercept) and RMS yaw error beside the true yaw RMS, and the RMS translation error beside the
 //! true translation RMS. A model that fits in training mode and not in inference mode has a norm
@@ -28,6 +28,7 @@ use ronet_data::geometry::Pose;
 use ronet_data::{Dataset, PairSample, load_sequences};
 use ronet_model::loss::PoseTargets;
 use ronet_model::pose::output_poses;
+use ronet_model::training::Trainee;
 use ronet_model::{Backend, CaoRonet, ModelConfig, PairBatch};
 use ronet_train::TrainConfig;
 use ronet_train::setup::feature_scaling;
@@ -157,7 +158,7 @@ fn run() -> anyhow::Result<()> {
     let device = Backend::Flex.device()?;
     let training_device = device.clone().autodiff();
     training_device.seed(config.seed);
-    let mut model: CaoRonet = model_config.init(&training_device);
+    let mut trainee = Trainee::new(model_config.init(&training_device), &training_device);
     let mut optim = config.optimizer();
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
     let mut order: Vec<usize> = (0..pairs.len()).collect();
@@ -187,12 +188,15 @@ fn run() -> anyhow::Result<()> {
             PairBatch::from_samples(chosen.iter().copied(), &model_config, &training_device)?;
         let poses: Vec<Pose> = chosen.iter().map(|p| p.target_from_source).collect();
         let targets = PoseTargets::from_poses(&poses, &training_device);
-        let output = model.forward_clips(&batch, 1);
-        let parts = model.loss(&output, &targets, config.training.translation_norm);
-        let grads = GradientsParams::from_grads(parts.total.backward(), &model);
-        model = optim.step(config.optimizer.lr, model, grads);
+        let output = trainee.network.forward_clips(&batch, 1);
+        let parts = trainee
+            .loss_weights
+            .loss(&output, &targets, config.training.translation_norm);
+        let grads = GradientsParams::from_grads(parts.total.backward(), &trainee);
+        trainee = optim.step(config.optimizer.lr, trainee, grads);
+        let model = &trainee.network;
         if step % 25 == 0 || step == steps {
-            let in_training = predict(&model, &model_config, &fixed, &training_device)?;
+            let in_training = predict(model, &model_config, &fixed, &training_device)?;
             let in_inference = predict(&model.valid(), &model_config, &fixed, &device)?;
             println!("step {step}:");
             println!("  {}", score("training mode ", &in_training, &fixed_truth));

@@ -30,6 +30,10 @@ pub struct TrainConfig {
     pub optimizer: OptimizerConfig,
     pub training: TrainingConfig,
     pub validation: ValidationConfig,
+    /// `[synth]` (optional): the simulated tree `data.root` is, which the quickstart generates
+    /// when the root is absent or from another simulator version.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub synth: Option<ronet_data::synth::SynthOptions>,
 }
 
 /// `[model]`: a preset, and keys of its config to change (any key of `configs/model/*.toml`).
@@ -113,7 +117,7 @@ impl std::fmt::Display for WeightDecayMode {
 #[serde(deny_unknown_fields)]
 pub struct TrainingConfig {
     pub epochs: usize,
-    /// Clips per optimiser step.
+    /// Clips per optimizer step.
     pub batch_clips: usize,
     /// Pairs per clip (L).
     pub clip_len: usize,
@@ -324,7 +328,7 @@ impl TrainConfig {
             .map_err(|e| config_error(e.to_string()))
     }
 
-    /// The optimiser as configured: Adam with coupled weight decay, or AdamW.
+    /// The optimizer as configured: Adam with coupled weight decay, or AdamW.
     pub fn optimizer(&self) -> ModuleOptimizer {
         let o = &self.optimizer;
         let clipping = (o.grad_clip_norm > 0.0)

@@ -21,7 +21,7 @@ pub struct TrainOptions {
     /// Draw progress bars on stderr; without them (not a terminal) a progress line is printed
     /// every tenth of an epoch.
     pub progress: bool,
-    /// Testing aid: return after this many optimiser steps of this invocation without any of the
+    /// Testing aid: return after this many optimizer steps of this invocation without any of the
     /// end-of-run work, as a crash there would.
     pub stop_after_steps: Option<usize>,
 }

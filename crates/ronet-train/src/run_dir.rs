@@ -1,14 +1,5 @@
-//! The run directory:
-//!
-//! ```text
-//! runs/NAME/config.toml         the experiment config as run (read by `ronet-eval --ckpt`)
-//! runs/NAME/model.bpk, .toml    the best checkpoint on validation
-//! runs/NAME/last/               the resumable state: model.bpk + model.toml, optimizer.bpk, state.toml
-//! runs/NAME/metrics.csv         one row per epoch
-//! runs/NAME/levels.csv          the classical methods' scores on the validation and fit sequences
-//! runs/NAME/curves.svg, .png    the learning curves (validation and fit against pairs seen)
-//! runs/NAME/train.log           what happened, in order
-//! ```
+//! Writing the run directory ([`ronet_data::run_layout`] names its entries and shows the layout):
+//! the config, the checkpoints, `last/` (swapped in whole), the metrics, the lock.
 //!
 //! Every file is written to a temporary name and renamed; `last/` is built beside itself and swapped
 //! in whole, so an interruption at any moment leaves either the previous or the new checkpoint, never
@@ -19,43 +10,23 @@ use std::path::{Path, PathBuf};
 
 use burn::optim::ModuleOptimizer;
 use ronet_data::output::{MARKER, OutputKind, StagedDir, check_replaceable, write_atomic};
+use ronet_data::run_layout::{self as layout, RunLayout};
 
-use ronet_model::{CaoRonet, checkpoint};
+use ronet_model::checkpoint;
+use ronet_model::training::Trainee;
 use serde::{Deserialize, Serialize};
 
 use crate::config::TrainConfig;
 use crate::error::{Result, TrainError};
 
-const OPTIMIZER_FILE: &str = "optimizer.bpk";
-const STATE_FILE: &str = "state.toml";
-
 /// The run's `last/` folder (model, optimizer and training state, written as one unit).
 const LAST_CHECKPOINT: OutputKind = OutputKind {
     name: "ronet-train last checkpoint",
-    unmarked_entries: &[
-        checkpoint::WEIGHTS_FILE,
-        "model.toml",
-        OPTIMIZER_FILE,
-        STATE_FILE,
-    ],
+    unmarked_entries: layout::LAST_ENTRIES,
 };
 
 /// Everything ronet-train writes into a run directory (and `eval/`, the quickstart's report).
-const RUN_ENTRIES: &[&str] = &[
-    ronet_data::experiment::RUN_CONFIG_FILE,
-    checkpoint::WEIGHTS_FILE,
-    "model.toml",
-    "last",
-    ".last.old",
-    ".last.partial",
-    "metrics.csv",
-    "levels.csv",
-    "curves.svg",
-    "curves.png",
-    "train.log",
-    "run.lock",
-    "eval",
-];
+const RUN_ENTRIES: &[&str] = layout::ENTRIES;
 
 /// A run directory: marked when created; an unmarked one holding only run entries is an earlier
 /// ronet-train's.
@@ -150,7 +121,7 @@ impl Best {
 pub struct EpochRow {
     /// 1-based.
     pub epoch: usize,
-    /// Optimiser steps so far.
+    /// Optimizer steps so far.
     pub step: usize,
     pub loss: f64,
     pub loss_t: f64,
@@ -244,39 +215,48 @@ impl RunDir {
         RunDir { path: path.into() }
     }
 
+    fn layout(&self) -> RunLayout {
+        RunLayout::new(&self.path)
+    }
+
     pub fn config(&self) -> PathBuf {
-        self.path.join(ronet_data::experiment::RUN_CONFIG_FILE)
+        self.layout().config()
     }
 
     /// The best checkpoint (what `ronet-eval --ckpt` takes).
     pub fn best(&self) -> PathBuf {
-        self.path.join(checkpoint::WEIGHTS_FILE)
+        self.layout().best()
     }
 
     pub fn last(&self) -> PathBuf {
-        self.path.join("last")
+        self.layout().last()
     }
 
     pub fn metrics(&self) -> PathBuf {
-        self.path.join("metrics.csv")
+        self.layout().metrics()
     }
 
     pub fn levels(&self) -> PathBuf {
-        self.path.join("levels.csv")
+        self.layout().levels()
     }
 
     /// `curves.svg` and `curves.png` without the extension.
     pub fn curves(&self) -> PathBuf {
-        self.path.join("curves")
+        self.layout().curves()
     }
 
     pub fn log_file(&self) -> PathBuf {
-        self.path.join("train.log")
+        self.layout().log_file()
     }
 
     /// The lock file held for the life of a run ([`RunDir::lock`]).
     pub fn lock_file(&self) -> PathBuf {
-        self.path.join("run.lock")
+        self.layout().lock_file()
+    }
+
+    /// The quickstart's report.
+    pub fn eval(&self) -> PathBuf {
+        self.layout().eval()
     }
 
     /// Locks the run directory for this process: an exclusive lock of the operating system on
@@ -369,17 +349,17 @@ impl RunDir {
         Ok(self
             .entries()?
             .into_iter()
-            .filter(|n| is_run_entry(n) && n != "run.lock" && n != MARKER)
+            .filter(|n| is_run_entry(n) && n != layout::LOCK && n != MARKER)
             .collect())
     }
 
     /// The folder holding the latest complete `last/` checkpoint, if any.
     pub fn last_complete(&self) -> Option<PathBuf> {
         let last = self.last();
-        let old = self.path.join(".last.old");
+        let old = self.layout().last_old();
         [last, old]
             .into_iter()
-            .find(|d| d.join(STATE_FILE).is_file())
+            .find(|d| d.join(layout::STATE).is_file())
     }
 
     /// Reads the state of the latest complete checkpoint.
@@ -387,7 +367,7 @@ impl RunDir {
         let Some(dir) = self.last_complete() else {
             return Ok(None);
         };
-        let path = dir.join(STATE_FILE);
+        let path = dir.join(layout::STATE);
         let text =
             std::fs::read_to_string(&path).map_err(|error| TrainError::io(path.clone(), error))?;
         let state = toml::from_str(&text).map_err(|e| TrainError::BadState {
@@ -397,37 +377,51 @@ impl RunDir {
         Ok(Some((state, dir)))
     }
 
-    /// Writes `last/` (model, optimizer state, training state) as one unit.
+    /// Writes `last/` (network, loss weights, optimizer state, training state) as one unit.
     pub fn write_last(
         &self,
-        model: &CaoRonet,
+        trainee: &Trainee,
         optim: &ModuleOptimizer,
         state: &TrainState,
     ) -> Result<()> {
         let staged = StagedDir::new(&self.last(), LAST_CHECKPOINT)?;
-        checkpoint::save(model, &staged.path().join(checkpoint::WEIGHTS_FILE))?;
-        let optim_path = staged.path().join(OPTIMIZER_FILE);
+        checkpoint::save_trainee(trainee, &staged.path().join(layout::WEIGHTS))?;
+        let optim_path = staged.path().join(layout::OPTIMIZER);
         let bytes = optim.into_bytes().map_err(|e| TrainError::BadState {
             path: optim_path.clone(),
             message: e.to_string(),
         })?;
         write_atomic(&optim_path, &bytes)?;
         let state_toml = toml::to_string(state).expect("train state serialises");
-        write_atomic(&staged.path().join(STATE_FILE), state_toml.as_bytes())?;
+        write_atomic(&staged.path().join(layout::STATE), state_toml.as_bytes())?;
         staged.publish()?;
         Ok(())
     }
 
-    /// The model and optimizer of the checkpoint folder `dir` ([`RunDir::read_state`]'s), the
-    /// optimizer's state read into `fresh` (the run's configured optimizer).
+    /// The network, loss weights and optimizer of the checkpoint folder `dir`
+    /// ([`RunDir::read_state`]'s), the optimizer's state read into `fresh` (the run's configured
+    /// optimizer).
     pub fn read_last(
         &self,
         dir: &Path,
         device: &burn::prelude::Device,
         fresh: ModuleOptimizer,
-    ) -> Result<(CaoRonet, ModuleOptimizer)> {
-        let model = checkpoint::load(&dir.join(checkpoint::WEIGHTS_FILE), device)?;
-        let path = dir.join(OPTIMIZER_FILE);
+    ) -> Result<(Trainee, ModuleOptimizer)> {
+        let weights = dir.join(layout::WEIGHTS);
+        let network = checkpoint::load(&weights, device)?;
+        let Some(loss_weights) = checkpoint::load_loss_weights(&weights, device)? else {
+            return Err(TrainError::BadState {
+                path: checkpoint::loss_weights_path(&weights),
+                message: "missing: the loss weights of the run (without them a resume would \
+                          restart the objective)"
+                    .into(),
+            });
+        };
+        let model = Trainee {
+            network,
+            loss_weights,
+        };
+        let path = dir.join(layout::OPTIMIZER);
         let bytes = std::fs::read(&path).map_err(|error| TrainError::io(path.clone(), error))?;
         let optim = fresh
             .from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
@@ -488,8 +482,8 @@ impl RunDir {
         Ok(())
     }
 
-    pub fn write_best(&self, model: &CaoRonet) -> Result<()> {
-        Ok(checkpoint::save(model, &self.best())?)
+    pub fn write_best(&self, trainee: &Trainee) -> Result<()> {
+        Ok(checkpoint::save_trainee(trainee, &self.best())?)
     }
 
     pub fn write_metrics(&self, rows: &[EpochRow]) -> Result<()> {

@@ -1,5 +1,5 @@
 //! The training loop (docs/architecture.md §4): clips of L pairs batched through the per-pair
-//! network, the clip-window optimiser over each clip's prefix windows, the learnable-weight loss,
+//! network, the clip-window optimizer over each clip's prefix windows, the learnable-weight loss,
 //! one Adam step per batch of clips, the learning rate decayed per epoch, validation with the real
 //! metric, the best checkpoint chosen on validation.
 //!
@@ -16,9 +16,9 @@ use rayon::prelude::*;
 use ronet_data::samples::{ClipSample, clip_rng, epoch_order, weighted_epoch_order};
 use ronet_eval::learned::Learned;
 use ronet_eval::{Odometer, evaluate};
+use ronet_model::PairBatch;
 use ronet_model::loss::PoseTargets;
-use ronet_model::training::{StepLoss, authors_clip_steps, optimizer_step};
-use ronet_model::{CaoRonet, PairBatch};
+use ronet_model::training::{StepLoss, Trainee, authors_clip_steps, optimizer_step};
 
 use crate::config::{TrainConfig, TrainingLoop};
 use crate::error::{Result, TrainError};
@@ -65,9 +65,10 @@ fn train_run(
     // checkpoint leaves nothing behind.
     let init = match (&resume_from, &config.training.init_from) {
         (None, Some(ckpt)) => {
-            let model = ronet_model::checkpoint::load(ckpt, &device)?;
-            setup.model_config = init_compatible(ckpt, model.config(), &setup.model_config)?;
-            Some(model)
+            let trainee = ronet_model::checkpoint::load_trainee(ckpt, &device)?;
+            setup.model_config =
+                init_compatible(ckpt, trainee.network.config(), &setup.model_config)?;
+            Some(trainee)
         }
         _ => None,
     };
@@ -84,12 +85,15 @@ fn train_run(
     state.config_crc32 = Some(crate::run_dir::config_crc32(config));
 
     device.seed(config.seed);
-    let (model, optim) = match (&resume_from, init) {
+    let (trainee, optim) = match (&resume_from, init) {
         (Some(dir), _) => run.read_last(dir, &device, config.optimizer())?,
-        (None, Some(model)) => (model, config.optimizer()),
-        (None, None) => (setup.model_config.init(&device), config.optimizer()),
+        (None, Some(trainee)) => (trainee, config.optimizer()),
+        (None, None) => (
+            Trainee::new(setup.model_config.init(&device), &device),
+            config.optimizer(),
+        ),
     };
-    if model.config() != &setup.model_config {
+    if trainee.network.config() != &setup.model_config {
         return Err(TrainError::ResumeConfigMismatch {
             run_dir: run.path.clone(),
             config: config_path.into(),
@@ -105,7 +109,7 @@ fn train_run(
         run,
         _lock: lock,
         device,
-        model,
+        trainee,
         optim,
         state,
         plan,
@@ -129,7 +133,7 @@ struct Training<'a> {
     run: RunDir,
     _lock: RunLock,
     device: Device,
-    model: CaoRonet,
+    trainee: Trainee,
     optim: ModuleOptimizer,
     state: TrainState,
     plan: Plan,
@@ -137,7 +141,7 @@ struct Training<'a> {
     steps_this_call: usize,
 }
 
-/// What one optimiser step measured.
+/// What one optimizer step measured.
 struct StepRecord {
     lr: f64,
     pairs: usize,
@@ -243,14 +247,15 @@ impl Training<'_> {
                     .is_multiple_of(t.checkpoint_every_steps)
                 && self.state.step_in_epoch < steps_per_epoch
             {
-                self.run.write_last(&self.model, &self.optim, &self.state)?;
+                self.run
+                    .write_last(&self.trainee, &self.optim, &self.state)?;
             }
         }
         self.end_epoch(lr, epoch_started)?;
         Ok(None)
     }
 
-    /// One optimiser step on the next `batch_clips` clips of the epoch's `order`.
+    /// One optimizer step on the next `batch_clips` clips of the epoch's `order`.
     fn train_step(&mut self, order: &[usize]) -> Result<StepRecord> {
         let (config, t, setup) = (self.config, &self.config.training, &self.setup);
         let (epoch, step) = (self.state.epoch, self.state.step_in_epoch);
@@ -279,18 +284,21 @@ impl Training<'_> {
         };
         let loss = match t.training_loop {
             TrainingLoop::ClipWindow => {
-                let output = self.model.forward_clips(&batch, t.clip_len);
-                let parts = self.model.loss(&output, &targets, t.translation_norm);
+                let output = self.trainee.network.forward_clips(&batch, t.clip_len);
+                let parts = self
+                    .trainee
+                    .loss_weights
+                    .loss(&output, &targets, t.translation_norm);
                 let loss = StepLoss::of(&parts);
                 if !loss.total.is_finite() {
                     return Err(non_finite(loss.total));
                 }
-                self.model = optimizer_step(self.model.clone(), &mut self.optim, lr, &parts);
+                self.trainee = optimizer_step(self.trainee.clone(), &mut self.optim, lr, &parts);
                 loss
             }
             TrainingLoop::Authors => {
-                let (model, losses) = authors_clip_steps(
-                    self.model.clone(),
+                let (trainee, losses) = authors_clip_steps(
+                    self.trainee.clone(),
                     &mut self.optim,
                     lr,
                     &batch,
@@ -299,7 +307,7 @@ impl Training<'_> {
                     t.translation_norm,
                 )
                 .map_err(|e| non_finite(e.loss))?;
-                self.model = model;
+                self.trainee = trainee;
                 StepLoss::mean(&losses)
             }
         };
@@ -397,7 +405,7 @@ impl Training<'_> {
             return Ok(None);
         }
         let learned = Learned::new(
-            self.model.clone(),
+            self.trainee.network.clone(),
             &self.device,
             data.preprocess.clone(),
             self.config.validation.batch_pairs,
@@ -429,7 +437,7 @@ impl Training<'_> {
         let eval_seconds = evaluated.elapsed().as_secs_f64();
         let state = &mut self.state;
         let sums = std::mem::take(&mut state.running);
-        let (w_t, w_q) = self.model.loss_weight_values();
+        let (w_t, w_q) = self.trainee.loss_weight_values();
         let steps = sums.steps.max(1) as f64;
         let busy = (sums.data_seconds + sums.model_seconds).max(1e-9);
         let row = EpochRow {
@@ -457,7 +465,7 @@ impl Training<'_> {
             _ => false,
         };
         if improved {
-            self.run.write_best(&self.model)?;
+            self.run.write_best(&self.trainee)?;
             state.best = validation.clone();
         }
         let line = format!(
@@ -484,7 +492,7 @@ impl Training<'_> {
         state.history.push(row);
         state.epoch += 1;
         state.step_in_epoch = 0;
-        self.run.write_last(&self.model, &self.optim, state)?;
+        self.run.write_last(&self.trainee, &self.optim, state)?;
         self.run.write_metrics(&state.history)?;
         if validates {
             crate::curves::write_run(&self.run)?;

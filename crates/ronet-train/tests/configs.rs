@@ -191,7 +191,7 @@ fn summary_prints_parameters_gflop_and_the_training_loop() {
         serde_json::from_slice(&out.stdout).unwrap()
     };
     let json = summary("synth.toml");
-    assert_eq!(json["parameters"], 1_229_591);
+    assert_eq!(json["parameters"], 1_229_589);
     let gflop = json["gflop_per_pair"].as_f64().unwrap();
     assert!((3.0..3.5).contains(&gflop), "{gflop}");
     assert!(json["modules"].as_array().unwrap().len() >= 7);

@@ -21,7 +21,7 @@ use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::clips::{ClipSpec, ClipTable, Split};
 use crate::cloud::{Field, PointCloud};
@@ -38,8 +38,10 @@ use world::World;
 /// VoD's radar runs at about 13 Hz.
 pub const FRAME_RATE_HZ: f64 = crate::sequence::VOD_FRAME_RATE_HZ;
 
-/// What to generate.
-#[derive(Debug, Clone, Serialize)]
+/// What to generate (also the `[synth]` table of an experiment config, which the quickstart
+/// generates its data root from).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct SynthOptions {
     pub profile: ProfileName,
     /// Replaces the preset's parameters when set (`--profile-file`); written as `[profile]` anyway.
@@ -50,7 +52,7 @@ pub struct SynthOptions {
     /// Further training drives after those (`synth_{sequences}`, ...; `--extra-train`): the first
     /// `sequences` drives and their split are byte-identical to a tree without them, so a model can
     /// train on more drives and be scored on the same test split.
-    #[serde(skip_serializing_if = "is_zero")]
+    #[serde(default, skip_serializing_if = "is_zero")]
     pub extra_train: usize,
     pub frames: usize,
     pub seed: u64,

@@ -130,10 +130,14 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Config { preset } => print_stdout(&ModelConfig::preset(&preset)?.to_toml())?,
         Command::Import { pytorch, out } => {
-            let model = import::import_pytorch(&pytorch, &Device::flex())?;
+            let trainee = import::import_pytorch(&pytorch, &Device::flex())?;
             let weights = out.join(checkpoint::WEIGHTS_FILE);
             // An import never replaces a file: neither a checkpoint nor a model.toml of anyone's.
-            for file in [weights.clone(), checkpoint::config_path(&weights)] {
+            for file in [
+                weights.clone(),
+                checkpoint::config_path(&weights),
+                checkpoint::loss_weights_path(&weights),
+            ] {
                 if std::fs::symlink_metadata(&file).is_ok() {
                     anyhow::bail!(
                         "{} exists; not replacing it (choose another --out)",
@@ -142,12 +146,14 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 }
             }
             std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-            checkpoint::save(&model, &weights)?;
+            // The loss weights go beside the network: `train-step` and a warm start read them.
+            checkpoint::save_trainee(&trainee, &weights)?;
             print_stdout(&format!(
-                "wrote {} and {} ({} parameters)\n",
+                "wrote {} and {} ({} parameters; the loss weights in {})\n",
                 weights.display(),
                 checkpoint::config_path(&weights).display(),
-                ronet_model::summary::count_trainable(&model)
+                ronet_model::summary::count_trainable(&trainee.network),
+                checkpoint::loss_weights_path(&weights).display()
             ))?;
         }
         Command::Forward {

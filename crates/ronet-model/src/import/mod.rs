@@ -20,9 +20,10 @@ use burn::store::ModuleSnapshot;
 use burn::store::pytorch_reader::{DType as TorchDType, PytorchReader};
 
 use crate::config::ModelConfig;
-use crate::network::CaoRonet;
+use crate::loss::LOSS_WEIGHTS;
 use crate::npy::Array;
 use crate::ops::scan::transpose;
+use crate::training::Trainee;
 
 mod weight_map;
 pub use weight_map::{is_unused, weight_map};
@@ -183,7 +184,7 @@ struct Source {
 
 /// Reads `path` (the authors' `state_dict`) into a ronet network of [`ModelConfig::authors_code`]
 /// on `device`.
-pub fn import_pytorch(path: &Path, device: &Device) -> Result<CaoRonet, ImportError> {
+pub fn import_pytorch(path: &Path, device: &Device) -> Result<Trainee, ImportError> {
     let reader = PytorchReader::new(path).map_err(|e| ImportError::Unreadable {
         path: path.into(),
         message: e.to_string(),
@@ -226,38 +227,44 @@ pub fn import_pytorch(path: &Path, device: &Device) -> Result<CaoRonet, ImportEr
         );
     }
 
-    let mut model = config.init(device);
-    let targets: BTreeMap<String, Vec<usize>> = model
-        .collect(None, None, false)
+    let mut trainee = Trainee::new(config.init(device), device);
+    let targets: BTreeMap<String, Vec<usize>> = trainee
+        .snapshots()
         .into_iter()
         .map(|t| (t.name.clone(), t.shape.to_vec()))
         .collect();
     if let Some(missing) = targets.keys().find(|k| !map.contains_key(*k)) {
         return Err(ImportError::Internal(missing.clone()));
     }
-    let mut packs = Vec::with_capacity(map.len());
+    let (mut packs, mut loss_packs) = (Vec::with_capacity(map.len()), Vec::new());
     for (ours, rule) in &map {
         let Some(expected) = targets.get(ours) else {
             return Err(ImportError::Internal(ours.clone()));
         };
         let values = convert(path, rule, expected, &sources)?;
         let (bytes, shape, dtype) = TensorData::new(values, expected.clone()).into_parts();
-        packs.push(burn_pack::Tensor::new(
-            ours.clone(),
-            dtype,
-            shape,
-            None,
-            bytes,
-        ));
+        let loss_weight = ours.strip_prefix(&format!("{LOSS_WEIGHTS}."));
+        let name = loss_weight.unwrap_or(ours).to_owned();
+        let pack = burn_pack::Tensor::new(name, dtype, shape, None, bytes);
+        if loss_weight.is_some() {
+            loss_packs.push(pack);
+        } else {
+            packs.push(pack);
+        }
     }
-    let result = model.apply(packs, None, None, false);
-    if !result.errors.is_empty() || !result.missing.is_empty() || !result.unused.is_empty() {
-        return Err(ImportError::Internal(format!(
-            "applying the weights: errors {:?}, missing {:?}, unused {:?}",
-            result.errors, result.missing, result.unused
-        )));
+    let results = [
+        trainee.network.apply(packs, None, None, false),
+        trainee.loss_weights.apply(loss_packs, None, None, false),
+    ];
+    for result in results {
+        if !result.errors.is_empty() || !result.missing.is_empty() || !result.unused.is_empty() {
+            return Err(ImportError::Internal(format!(
+                "applying the weights: errors {:?}, missing {:?}, unused {:?}",
+                result.errors, result.missing, result.unused
+            )));
+        }
     }
-    Ok(model)
+    Ok(trainee)
 }
 
 /// A float tensor's values as f32: float32 as it is, float64 rounded, float16 and bfloat16 (a
@@ -526,12 +533,9 @@ mod tests {
     #[test]
     fn the_map_covers_every_parameter_of_the_authors_network() {
         let config = ModelConfig::authors_code();
-        let model = config.init(&Device::flex());
-        let ours: BTreeSet<String> = model
-            .collect(None, None, false)
-            .into_iter()
-            .map(|t| t.name)
-            .collect();
+        let device = Device::flex();
+        let trainee = Trainee::new(config.init(&device), &device);
+        let ours: BTreeSet<String> = trainee.snapshots().into_iter().map(|t| t.name).collect();
         let mapped: BTreeSet<String> = weight_map(&config).into_keys().collect();
         assert_eq!(
             ours.difference(&mapped).collect::<Vec<_>>(),

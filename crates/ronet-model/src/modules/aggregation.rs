@@ -3,7 +3,7 @@
 //! The K nearest neighbours of each point within its own set (never the point itself) are ordered
 //! by x, by y and by z; the three orders make a 3K-long sequence of embeddings run through one
 //! Mamba block (`LN_f(e + Mamba(LN(e)))`, pre-LN, residual, final LN, as the code's `MixerModel`);
-//! the outputs are averaged with normalised inverse-distance weights `w_ij ∝ 1/(‖x_i − x_ij‖ + ε)`
+//! the outputs are averaged with normalized inverse-distance weights `w_ij ∝ 1/(‖x_i − x_ij‖ + ε)`
 //! and `ê_i = MLP([e_i; Σ_j w_ij ê_ij])`. (The code includes the point itself three times with
 //! 1/d² weights, so its aggregation collapses to a self read-out; we follow the paper's intent,
 //! and the code only with `compat = "authors-code"`.)

@@ -1,6 +1,6 @@
-//! COM, the clip-window optimiser (paper §III-D, Eq. 9–11; docs/architecture.md §3.9) — the
+//! COM, the clip-window optimizer (paper §III-D, Eq. 9–11; docs/architecture.md §3.9) — the
 //! state-space refinement of the current ego-motion state from the window's earlier states. (Named
-//! "clip-window optimiser" after the paper; it has nothing to do with the training optimiser.)
+//! "clip-window optimizer" after the paper; it has nothing to do with the training optimizer.)
 //!
 //! The window holds the raw states `g` in chronological order, current last. Each of the I blocks
 //! (bidirectional, the paper): `Ĝ = G + SSM(LN(G)) + flip(SSM(LN(flip(G))))`, `G ← Ĝ + FFN(LN(Ĝ))`,
@@ -19,7 +19,7 @@ use super::mamba::{Mamba, MambaConfig, MambaSizes};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ClipWindowMode {
-    /// No optimisation: `ĝ_t = g_t` (ablation A1–A3).
+    /// No optimization: `ĝ_t = g_t` (ablation A1–A3).
     Off,
     /// Forward-in-time SSM only (Tab. C2).
     Unidirectional,
@@ -39,7 +39,7 @@ pub enum WindowKind {
     Sliding,
 }
 
-/// COM, the clip-window optimiser (docs/architecture.md §3.9).
+/// COM, the clip-window optimizer (docs/architecture.md §3.9).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ClipWindowConfig {
@@ -102,14 +102,14 @@ pub struct AttentionBlock {
 }
 
 #[derive(Module, Debug)]
-pub struct ClipWindowOptimiser {
+pub struct ClipWindowOptimizer {
     ssm_blocks: Vec<SsmBlock>,
     attention_blocks: Vec<AttentionBlock>,
 }
 
 impl ClipWindowConfig {
     /// `d` = state size D_s.
-    pub fn init(&self, d: usize, device: &Device) -> ClipWindowOptimiser {
+    pub fn init(&self, d: usize, device: &Device) -> ClipWindowOptimizer {
         let ssm_block = |bidirectional| SsmBlock {
             norm: LayerNormConfig::new(d).init(device),
             ssm: MambaConfig::new(d, self.mamba).init(device),
@@ -133,14 +133,14 @@ impl ClipWindowConfig {
                 ClipWindowMode::CrossAttention => attention_blocks.push(attention_block()),
             }
         }
-        ClipWindowOptimiser {
+        ClipWindowOptimizer {
             ssm_blocks,
             attention_blocks,
         }
     }
 }
 
-impl ClipWindowOptimiser {
+impl ClipWindowOptimizer {
     /// The refined current state ĝ_t.
     ///
     /// # Shapes

@@ -22,7 +22,7 @@ pub fn linear_rows<const D: usize>(linear: &Linear, x: Tensor<D>) -> Tensor<D> {
     out.reshape(dims)
 }
 
-/// The normalisation of a [`PointMlp`] layer over the last axis of a channel-last tensor `[..., C]`
+/// The normalization of a [`PointMlp`] layer over the last axis of a channel-last tensor `[..., C]`
 /// ([`NormKind`]): BatchNorm (PyTorch defaults: ε 1e-5, momentum 0.1; batch statistics on autodiff
 /// devices, i.e. in training, running statistics otherwise), or a per-frame GroupNorm or a
 /// per-point LayerNorm, which compute the same statistics in training and inference and never mix

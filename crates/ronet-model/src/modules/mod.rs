@@ -2,8 +2,8 @@
 
 pub mod aggregation;
 pub mod clip_window;
+pub mod completion;
 pub mod layers;
-pub mod local_completion;
 pub mod mamba;
 pub mod pose_head;
 pub mod propagation;

@@ -13,15 +13,15 @@ use super::layers::{Activation, Mlp};
 pub struct PoseHeadConfig {
     /// Hidden widths shared by the quaternion and the translation head.
     pub hidden: Vec<usize>,
-    /// `0` (the paper and the authors' code): `q = normalise(raw)`. `s > 0` (ours, off in every
-    /// preset): `q = normalise((1 + raw_w, s·raw_x, s·raw_y, s·raw_z))`, a rotation that starts at the
+    /// `0` (the paper and the authors' code): `q = normalize(raw)`. `s > 0` (ours, off in every
+    /// preset): `q = normalize((1 + raw_w, s·raw_x, s·raw_y, s·raw_z))`, a rotation that starts at the
     /// identity (the quaternion layer is initialised to zero) and whose axis part moves `s` times
-    /// finer per optimiser step; absent = 0.
+    /// finer per optimizer step; absent = 0.
     #[serde(default)]
     pub rotation_residual_scale: f64,
 }
 
-/// The code's normalisation: `q / (sqrt(Σq² + 1e-10) + 1e-10)`.
+/// The code's normalization: `q / (sqrt(Σq² + 1e-10) + 1e-10)`.
 const QUAT_EPS: f64 = 1e-10;
 
 #[derive(Module, Debug)]

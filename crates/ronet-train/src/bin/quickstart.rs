@@ -1,7 +1,8 @@
 //! The quickstart: `cargo run --release -p ronet-train --bin quickstart`.
 //!
-//! 1. generates synthetic VoD data in `data/synth-vod` if it is not there, or replaces it when its
-//!    `synth.toml` is from another simulator version or other settings (seed 0, `vod-like`);
+//! 1. generates the synthetic VoD data of the config's `[synth]` table in its `data.root` if it is
+//!    not there, or replaces it when its `synth.toml` is from another simulator version or other
+//!    settings;
 //! 2. trains the `small` model with `configs/quickstart.toml` (150 steps, bounded by steps) into `runs/quickstart`;
 //! 3. evaluates its best checkpoint on the synthetic test split next to the zero-motion and
 //!    constant-velocity predictors and ICP point-to-point, prints the table and writes the report
@@ -16,7 +17,7 @@ use anyhow::Context as _;
 use burn::prelude::*;
 use clap::Parser;
 use ronet_data::output::print_stdout;
-use ronet_data::synth::{META_FILE, SynthOptions, generate, is_current};
+use ronet_data::synth::{META_FILE, generate, is_current};
 use ronet_eval::baselines::{BaselineConfig, Method, odometer};
 use ronet_eval::learned::Learned;
 use ronet_eval::output::{results_markdown, write_outputs};
@@ -47,8 +48,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     let started = Instant::now();
     let config = TrainConfig::read(&cli.config)?;
     let root = &config.data.root;
-    let options = SynthOptions::vod_like(5, 300, 0);
-    if is_current(root, &options) {
+    let Some(options) = &config.synth else {
+        anyhow::bail!(
+            "{}: the quickstart generates its data from the config's [synth] table, and this config has none",
+            cli.config.display()
+        );
+    };
+    if is_current(root, options) {
         eprintln!("[1/3] synthetic data: using {}", root.display());
     } else {
         // A tree from an older simulator (or other settings) is replaced: the results below are
@@ -60,7 +66,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             "generating"
         };
         eprintln!("[1/3] synthetic data: {verb} {} ...", root.display());
-        let report = generate(root, &options, replace)
+        let report = generate(root, options, replace)
             .with_context(|| format!("generating {}", root.display()))?;
         eprintln!(
             "      wrote {} frames in {:.1} s",
@@ -110,7 +116,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     }
     let protocol = Protocol::preset(config.validation.protocol);
     let (rows, tracks) = evaluate(&mut odometers, &test, &config.crop, &protocol)?;
-    let out = outcome.run_dir.join("eval");
+    let out = ronet_train::RunDir::new(&outcome.run_dir).eval();
     let json = methods_json(&rows);
     let files = write_outputs(&out, &rows, &tracks, &json)?;
     print_stdout(&results_markdown(&rows))?;

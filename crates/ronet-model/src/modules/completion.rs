@@ -22,7 +22,7 @@ use crate::ops::{
 /// LCM, local completion (docs/architecture.md §3.2).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct LocalCompletionConfig {
+pub struct CompletionConfig {
     /// `false` = LCM off (ablation A1/A6): Q is the N raw points.
     pub enabled: bool,
     /// Anchors M (FPS from the N points).
@@ -34,7 +34,7 @@ pub struct LocalCompletionConfig {
 }
 
 #[derive(Module, Debug)]
-pub struct LocalCompletion {
+pub struct Completion {
     feature_mlp: Option<Mlp>,
     norm_q: LayerNorm,
     norm_k: LayerNorm,
@@ -49,7 +49,7 @@ pub struct LocalCompletion {
     pub(crate) quirks: CodeQuirks,
 }
 
-impl LocalCompletionConfig {
+impl CompletionConfig {
     /// `channels` = C, the backbone's per-point width.
     pub fn init(
         &self,
@@ -57,7 +57,7 @@ impl LocalCompletionConfig {
         grouping: Grouping,
         quirks: CodeQuirks,
         device: &Device,
-    ) -> LocalCompletion {
+    ) -> Completion {
         let feature_mlp = self.feature_mlp.then(|| {
             Mlp::new(
                 channels,
@@ -67,7 +67,7 @@ impl LocalCompletionConfig {
                 device,
             )
         });
-        LocalCompletion {
+        Completion {
             feature_mlp,
             norm_q: LayerNormConfig::new(channels).init(device),
             norm_k: LayerNormConfig::new(channels).init(device),
@@ -86,7 +86,7 @@ impl LocalCompletionConfig {
     }
 }
 
-impl LocalCompletion {
+impl Completion {
     /// Returns Q = the raw points followed by the M new ones.
     ///
     /// # Shapes
