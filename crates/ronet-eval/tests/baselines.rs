@@ -568,3 +568,30 @@ fn ndt_tracks_sparse_scans_through_its_submap() {
         "submap {submap:.4} m (frame to frame {single:.4} m)"
     );
 }
+
+/// The predictors return their step from the second scan on, never a fallback.
+#[test]
+fn predictors_repeat_their_step_from_the_second_frame() {
+    let step = ronet_data::geometry::pose_from_ypr(Vector3::new(0.5, 0.0, 0.0), 0.0, 0.0, 0.0);
+    let cfg = BaselineConfig {
+        mean_step: Some(step),
+        ..BaselineConfig::default()
+    };
+    let frame = || Scan::from_points("empty/0", &[], None, 0.0);
+    for (method, expected) in [
+        (Method::ZeroMotion, Pose::identity()),
+        (Method::ConstantVelocity, step),
+    ] {
+        let mut odo = odometer(method, &cfg).unwrap();
+        assert!(
+            odo.push(&frame()).unwrap().is_none(),
+            "{method:?}: first frame"
+        );
+        for _ in 0..3 {
+            let got = odo.push(&frame()).unwrap().unwrap();
+            assert_eq!(got.target_from_source, expected, "{method:?}");
+            assert!(got.fallback.is_none());
+        }
+        assert_eq!(Method::parse(method.name()), Some(method));
+    }
+}

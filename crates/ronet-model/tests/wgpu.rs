@@ -149,7 +149,7 @@ fn one_training_step_on_wgpu_matches_flex() {
     for (model, device) in models.into_iter().zip([&flex, &gpu]) {
         let (input, targets) = batch(model.config(), device);
         let out = model.forward_clips(&input, 5);
-        let loss = LossWeights::new(&device)
+        let loss = LossWeights::new(device)
             .loss(&out, &targets, TranslationNorm::L2)
             .total;
         let value = loss.clone().into_scalar::<f32>();

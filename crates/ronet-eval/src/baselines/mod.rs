@@ -74,7 +74,6 @@ pub fn check_step(t: &Pose) -> Result<(), BaselineError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::odometry::Odometer;
     use nalgebra::Vector3;
 
     fn sequence(steps: &[Pose]) -> ronet_data::Sequence {
@@ -154,32 +153,6 @@ mod tests {
         c[(2, 2)] += 2e-7;
         let mean = mean_step(&[sequence(&[c, c])]).unwrap();
         assert!(mean.iter().all(|v| v.is_finite()), "{mean}");
-    }
-
-    #[test]
-    fn predictors_repeat_their_step_from_the_second_frame() {
-        let step = ronet_data::geometry::pose_from_ypr(Vector3::new(0.5, 0.0, 0.0), 0.0, 0.0, 0.0);
-        let cfg = BaselineConfig {
-            mean_step: Some(step),
-            ..BaselineConfig::default()
-        };
-        let frame = || crate::odometry::Scan::from_points("empty/0", &[], None, 0.0);
-        for (method, expected) in [
-            (Method::ZeroMotion, Pose::identity()),
-            (Method::ConstantVelocity, step),
-        ] {
-            let mut odo = odometer(method, &cfg).unwrap();
-            assert!(
-                odo.push(&frame()).unwrap().is_none(),
-                "{method:?}: first frame"
-            );
-            for _ in 0..3 {
-                let got = odo.push(&frame()).unwrap().unwrap();
-                assert_eq!(got.target_from_source, expected, "{method:?}");
-                assert!(got.fallback.is_none());
-            }
-            assert_eq!(Method::parse(method.name()), Some(method));
-        }
     }
 
     /// The defaults are the shipped file; a file with one key changes that key and nothing else;

@@ -27,7 +27,7 @@ pub struct ConvGrads {
 /// Pre-activations of one sequence, `[L, E]`.
 fn pre_activation(x: &[f32], weight: &[f32], bias: &[f32], dims: ConvDims) -> Vec<f32> {
     let ConvDims { l, e, k, .. } = dims;
-    // Row by row: a cycled iterator does not vectorise (it was 2.5 % of a `paper` forward).
+    // Row by row: a cycled iterator does not vectorise.
     let mut pre = Vec::with_capacity(l * e);
     for _ in 0..l {
         pre.extend_from_slice(&bias[..e]);

@@ -19,6 +19,8 @@ mod autodiff;
 pub mod conv;
 #[cfg(feature = "wgpu")]
 mod cube;
+#[cfg(feature = "wgpu")]
+mod fusion_meta;
 pub mod gather;
 pub mod host;
 pub mod leaky;
@@ -49,14 +51,14 @@ pub trait PointOps: Backend {
     const READ_FLOATS: host::ReadFloats<Self> = host::copied::<Self>;
 
     /// `points [B, N, 3]` → `[B, m]` FPS indices starting at point 0 (cycled when `m > N`).
-    #[fusion(meta = crate::ops::cube::fps_meta)]
+    #[fusion(meta = crate::ops::fusion_meta::fps_meta)]
     fn farthest_point_sample(points: FloatTensor<Self>, m: usize) -> IntTensor<Self> {
         host::farthest_point_sample::<Self>(points, m)
     }
 
     /// `points [B, N, 3]`, `queries [B, Q, 3]` → `[B, Q, k]` nearest points, nearest first.
     /// With `exclude_self` the queries are the points themselves and query i never returns i.
-    #[fusion(meta = crate::ops::cube::knn_meta)]
+    #[fusion(meta = crate::ops::fusion_meta::knn_meta)]
     fn knn(
         points: FloatTensor<Self>,
         queries: FloatTensor<Self>,
@@ -70,7 +72,7 @@ pub trait PointOps: Backend {
     /// padded with the nearest (see `ronet_data::neighbors::ball_query`), or with
     /// `first_in_order` the first k in point order, padded with the first
     /// (`ronet_data::neighbors::ball_query_first`, pointnet2's semantics).
-    #[fusion(meta = crate::ops::cube::ball_query_meta)]
+    #[fusion(meta = crate::ops::fusion_meta::ball_query_meta)]
     fn ball_query(
         points: FloatTensor<Self>,
         queries: FloatTensor<Self>,
@@ -92,7 +94,7 @@ pub trait PointOps: Backend {
     }
 
     /// Gradients of [`causal_conv_silu`] for `grad_out`: `(dx, dweight, dbias)`.
-    #[fusion(meta = crate::ops::cube::conv_backward_meta)]
+    #[fusion(meta = crate::ops::fusion_meta::conv_backward_meta)]
     fn causal_conv_silu_backward(
         x: FloatTensor<Self>,
         weight: FloatTensor<Self>,
@@ -122,7 +124,7 @@ pub trait PointOps: Backend {
     /// Gradients of [`selective_scan`] for `grad_out`, in input order. The hidden states are
     /// recomputed, never stored, so memory stays at the size of the inputs.
     #[allow(clippy::too_many_arguments, clippy::type_complexity)]
-    #[fusion(meta = crate::ops::cube::scan_backward_meta)]
+    #[fusion(meta = crate::ops::fusion_meta::scan_backward_meta)]
     fn selective_scan_backward(
         u: FloatTensor<Self>,
         delta: FloatTensor<Self>,
@@ -149,13 +151,13 @@ pub trait PointOps: Backend {
     }
 
     /// Rows of `values [R, C]` picked by `index [M]` → `[M, C]` (see [`gather_points`]).
-    #[fusion(meta = crate::ops::cube::gather_rows_meta)]
+    #[fusion(meta = crate::ops::fusion_meta::gather_rows_meta)]
     fn gather_rows(values: FloatTensor<Self>, index: IntTensor<Self>) -> FloatTensor<Self> {
         host::gather_rows::<Self>(values, index)
     }
 
     /// Gradient of [`gather_rows`] for `grad_out [M, C]`: `[rows, C]`.
-    #[fusion(meta = crate::ops::cube::gather_rows_backward_meta)]
+    #[fusion(meta = crate::ops::fusion_meta::gather_rows_backward_meta)]
     fn gather_rows_backward(
         index: IntTensor<Self>,
         grad_out: FloatTensor<Self>,
@@ -183,7 +185,7 @@ pub trait PointOps: Backend {
     /// Training-mode BatchNorm over the rows of `x [R, C]`, ReLU after it when `relu` (see
     /// [`batch_norm_rows`](fn@batch_norm_rows) and [`norm`]): the output and the batch statistics `[2, C]` (mean, then
     /// the biased variance).
-    #[fusion(meta = crate::ops::cube::norm_meta)]
+    #[fusion(meta = crate::ops::fusion_meta::norm_meta)]
     fn batch_norm_rows(
         x: FloatTensor<Self>,
         gamma: FloatTensor<Self>,
@@ -196,7 +198,7 @@ pub trait PointOps: Backend {
 
     /// Gradients of [`batch_norm_rows`] for `grad_out`, from its input, output and statistics:
     /// `(dx, dgamma, dbeta)`.
-    #[fusion(meta = crate::ops::cube::norm_backward_meta)]
+    #[fusion(meta = crate::ops::fusion_meta::norm_backward_meta)]
     fn batch_norm_rows_backward(
         x: FloatTensor<Self>,
         out: FloatTensor<Self>,

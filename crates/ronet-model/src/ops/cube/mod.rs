@@ -27,19 +27,15 @@ use cubecl::calculate_cube_count_elemwise;
 use cubecl::prelude::*;
 
 mod conv;
-mod meta;
 mod points;
 mod scan;
 
 use conv::*;
-pub(crate) use meta::*;
 use points::*;
 use scan::*;
 
 use super::PointOps;
-
-/// Index dtype of every index op on CubeCL backends (and of the Fusion metadata, `meta.rs`).
-pub(crate) const INDEX_DTYPE: DType = DType::I32;
+use super::fusion_meta::INDEX_DTYPE;
 
 /// Units per cube of the FPS kernel (a power of two).
 const FPS_BLOCK: usize = 256;

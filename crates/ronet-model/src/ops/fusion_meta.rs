@@ -1,9 +1,11 @@
-//! Fusion metadata: the output shapes and dtypes of the ops, known before the kernels run.
+//! Fusion metadata of the GPU ops (`cube`): the output shapes and dtypes, known before the kernels
+//! run; the `#[fusion(meta = …)]` of the [`super::PointOps`] methods name these functions.
 
 use burn::backend::fusion::custom::TensorSpec;
-use burn::tensor::Shape;
+use burn::tensor::{DType, Shape};
 
-use super::INDEX_DTYPE;
+/// Index dtype of every index op on CubeCL backends (and of the metadata here).
+pub(crate) const INDEX_DTYPE: DType = DType::I32;
 
 pub(crate) fn fps_meta(points: &TensorSpec, m: &usize) -> TensorSpec {
     TensorSpec::new(Shape::new([points.shape[0], *m]), INDEX_DTYPE)
