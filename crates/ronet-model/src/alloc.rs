@@ -1,5 +1,5 @@
 //! The memory allocator of ronet's binaries: mimalloc, keeping the memory it has freed for the next
-//! allocation instead of handing it back to the system (docs/performance.md, "Where it stands").
+//! allocation instead of handing it back to the system (docs/performance.md, "What makes it fast").
 //!
 //! A training step allocates and frees the same large tensors (up to ~40 MB) every step. glibc
 //! serves blocks over 32 MiB with `mmap` whatever its tuning, and mimalloc's default purges freed

@@ -47,7 +47,7 @@ impl Backend {
 ///    Values below 1.2e-38 become 0, which changes no result measurably.
 /// 2. This thread becomes worker 0 of the global pool (`use_current_thread`), so the ops' parallel
 ///    loops split from the thread that issues them instead of being injected from outside while it
-///    waits: ×1.1 the pairs/s of a `small` training step on 2 cores (docs/performance.md). The
+///    waits: ×1.1 the pairs/s of a `small` training step on 2 cores (docs/history.md). The
 ///    training steps still all run on this one thread, which the BatchNorm running statistics need:
 ///    Burn's `RunningState` keeps one value per thread and averages them, so steps run on
 ///    whichever worker was free (`rayon::scope` around each step) gave statistics that depended on
