@@ -140,6 +140,16 @@ fn import_then_forward_from_the_command_line() {
     let (ok, text) = run(&import);
     assert!(ok, "{text}");
     let written = std::fs::read(model.join("model.bpk")).unwrap();
+    // The network alone in model.bpk; the authors' w_x and w_q beside it, for train-step.
+    let weights_file = model.join("model.bpk");
+    let loss = ronet_model::checkpoint::load_loss_weights(&weights_file, &Device::flex())
+        .unwrap()
+        .expect("model.loss.bpk beside the import");
+    assert!(model.join("model.loss.bpk").is_file());
+    for (ours, name) in [(loss.w_t.val(), "out_a.w_x"), (loss.w_q.val(), "out_a.w_q")] {
+        let theirs = fixture.array(name).unwrap().values[0];
+        assert_eq!(ours.into_scalar::<f32>(), theirs, "{name}");
+    }
     // A second import does not replace the first.
     let (ok, text) = run(&import);
     assert!(!ok && text.contains("not replacing"), "{text}");
