@@ -77,23 +77,25 @@ pub fn save_trainee(trainee: &Trainee, path: &Path) -> Result<()> {
 /// weights of an older checkpoint; None when neither has them (a model for inference).
 pub fn load_loss_weights(path: &Path, device: &Device) -> Result<Option<LossWeights>> {
     let beside = loss_weights_path(path);
-    let (file, bytes) = if beside.is_file() {
-        (beside.clone(), read(&beside)?)
-    } else {
-        (path.to_path_buf(), read(path)?)
-    };
-    let record = record_of(&file, bytes)?.allow_unused(true);
+    if !beside.is_file() {
+        return loss_weights_in(path, read(path)?, device);
+    }
+    match loss_weights_in(&beside, read(&beside)?, device)? {
+        Some(weights) => Ok(Some(weights)),
+        None => Err(ModelError::BadWeights {
+            path: beside,
+            message: "holds no loss_weights.w_t and loss_weights.w_q".into(),
+        }),
+    }
+}
+
+/// The loss weights in the burnpack `bytes` of `file`, if it holds them.
+fn loss_weights_in(file: &Path, bytes: Vec<u8>, device: &Device) -> Result<Option<LossWeights>> {
+    let record = record_of(file, bytes)?.allow_unused(true);
     let fresh = NamedLossWeights {
         loss_weights: LossWeights::new(device),
     };
-    match fresh.try_load_record(record) {
-        Ok(named) => Ok(Some(named.loss_weights)),
-        Err(_) if file == path => Ok(None),
-        Err(e) => Err(ModelError::BadWeights {
-            path: beside,
-            message: e.to_string(),
-        }),
-    }
+    Ok(fresh.try_load_record(record).ok().map(|n| n.loss_weights))
 }
 
 /// The network of `path` with its loss weights ([`load_loss_weights`]), or fresh ones where it
@@ -231,8 +233,8 @@ pub fn load(path: &Path, device: &Device) -> Result<CaoRonet> {
     let held = record.len();
     network.clone().try_load_record(record).or_else(|strict| {
         // An older checkpoint: the network's tensors and exactly the two loss weights.
-        let legacy =
-            held == tensors + 2 && load_loss_weights(path, device).is_ok_and(|w| w.is_some());
+        let legacy = held == tensors + 2
+            && loss_weights_in(path, bytes.clone(), device).is_ok_and(|w| w.is_some());
         if !legacy {
             return Err(ModelError::Mismatch {
                 path: path.into(),

@@ -242,4 +242,16 @@ fn the_loss_weights_stay_out_of_an_inference_checkpoint_and_old_ones_still_load(
     let back = load_trainee(&with_loss, &device).unwrap();
     assert_eq!(back.loss_weight_values(), (w_t, w_q));
     assert_eq!(outputs(&back.network, 3), outputs(&model, 3));
+
+    // A damaged loss-weights file is named, not silently replaced by fresh weights.
+    std::fs::write(loss_weights_path(&with_loss), b"not a burnpack").unwrap();
+    let err = load_trainee(&with_loss, &device).unwrap_err().to_string();
+    assert!(err.contains("model.loss.bpk"), "{err}");
+    // Nor is a burnpack without them (here: the network's own weights).
+    std::fs::copy(&with_loss, loss_weights_path(&with_loss)).unwrap();
+    let err = load_trainee(&with_loss, &device).unwrap_err().to_string();
+    assert!(
+        err.contains("model.loss.bpk") && err.contains("loss_weights"),
+        "{err}"
+    );
 }
