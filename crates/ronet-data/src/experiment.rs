@@ -9,7 +9,6 @@ use serde::{Deserialize, Serialize};
 use crate::clips::Split;
 use crate::error::{DataError, Result};
 use crate::preprocess::CropConfig;
-use crate::run_layout::RunLayout;
 use crate::sequence::{Sequence, SequenceSet, is_part_of, load_sequences};
 
 /// Which sequences of a root a role takes.
@@ -199,12 +198,12 @@ pub struct RunExperiment {
 }
 
 impl RunExperiment {
-    /// The run config of the checkpoint `weights` ([`RunLayout::of_checkpoint`]); `None` when
-    /// there is none. Its `data.root` is as the run was given it: a relative root that is not there
+    /// The run config of the checkpoint `weights`
+    /// ([`crate::run_layout::config_of_checkpoint`]); `None` when there is none. Its `data.root` is as the run was given it: a relative root that is not there
     /// from the working directory is looked up from the run folder's parent folders (the folder
     /// the run was started in is one of them for a run directory below it, as `runs/NAME`).
     pub fn beside(weights: &Path) -> Result<Option<(PathBuf, RunExperiment)>> {
-        let Some(path) = RunLayout::of_checkpoint(weights).map(|run| run.config()) else {
+        let Some(path) = crate::run_layout::config_of_checkpoint(weights) else {
             return Ok(None);
         };
         let io = |error| DataError::Io {

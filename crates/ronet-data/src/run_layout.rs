@@ -1,6 +1,6 @@
 //! The run directory's layout, the one place its entries are named. `ronet-train` writes a run
 //! through `ronet_train::RunDir`, which takes every path from here; `ronet-eval --ckpt` finds the
-//! run of a checkpoint with [`RunLayout::of_checkpoint`].
+//! config of a checkpoint with [`config_of_checkpoint`].
 //!
 //! ```text
 //! runs/NAME/config.toml         the experiment config as run (ronet-eval --ckpt reads [data] and [crop])
@@ -67,69 +67,15 @@ pub const ENTRIES: &[&str] = &[
 /// Every entry of `last/`.
 pub const LAST_ENTRIES: &[&str] = &[WEIGHTS, WEIGHTS_CONFIG, LOSS_WEIGHTS, OPTIMIZER, STATE];
 
-/// The paths of one run directory.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct RunLayout {
-    pub path: PathBuf,
-}
-
-impl RunLayout {
-    pub fn new(path: &Path) -> RunLayout {
-        RunLayout { path: path.into() }
+/// The [`CONFIG`] that goes with the checkpoint `weights`: the one in its folder, else the run's
+/// above it when `weights` is in its `last/` (or `.last.old`). None when there is none.
+pub fn config_of_checkpoint(weights: &Path) -> Option<PathBuf> {
+    let dir = weights.parent().unwrap_or(Path::new("."));
+    let beside = dir.join(CONFIG);
+    if beside.is_file() {
+        return Some(beside);
     }
-
-    pub fn config(&self) -> PathBuf {
-        self.path.join(CONFIG)
-    }
-
-    /// The best checkpoint (what `ronet-eval --ckpt` takes).
-    pub fn best(&self) -> PathBuf {
-        self.path.join(WEIGHTS)
-    }
-
-    pub fn last(&self) -> PathBuf {
-        self.path.join(LAST)
-    }
-
-    pub fn last_old(&self) -> PathBuf {
-        self.path.join(LAST_OLD)
-    }
-
-    pub fn metrics(&self) -> PathBuf {
-        self.path.join(METRICS)
-    }
-
-    pub fn levels(&self) -> PathBuf {
-        self.path.join(LEVELS)
-    }
-
-    /// `curves.svg` and `curves.png` without the extension.
-    pub fn curves(&self) -> PathBuf {
-        self.path.join(CURVES)
-    }
-
-    pub fn log_file(&self) -> PathBuf {
-        self.path.join(LOG)
-    }
-
-    pub fn lock_file(&self) -> PathBuf {
-        self.path.join(LOCK)
-    }
-
-    pub fn eval(&self) -> PathBuf {
-        self.path.join(EVAL)
-    }
-
-    /// The run (or checkpoint folder) whose [`CONFIG`] goes with the checkpoint `weights`: the
-    /// folder of `weights` when it holds one, else the run above it when `weights` is in its `last/`
-    /// (or `.last.old`). None when there is no config.
-    pub fn of_checkpoint(weights: &Path) -> Option<RunLayout> {
-        let dir = weights.parent().unwrap_or(Path::new("."));
-        if dir.join(CONFIG).is_file() {
-            return Some(RunLayout::new(dir));
-        }
-        let in_last = dir.file_name().is_some_and(|n| n == LAST || n == LAST_OLD);
-        let run = dir.join("..");
-        (in_last && run.join(CONFIG).is_file()).then(|| RunLayout::new(&run))
-    }
+    let in_last = dir.file_name().is_some_and(|n| n == LAST || n == LAST_OLD);
+    let run = dir.join("..").join(CONFIG);
+    (in_last && run.is_file()).then_some(run)
 }

@@ -23,7 +23,7 @@ use ronet_data::output::write_atomic;
 
 use crate::config::ModelConfig;
 use crate::error::{ModelError, Result};
-use crate::loss::LossWeights;
+use crate::loss::{LossWeights, NamedLossWeights};
 use crate::network::CaoRonet;
 use crate::training::Trainee;
 
@@ -47,13 +47,6 @@ pub fn config_path(weights: &Path) -> PathBuf {
 /// The loss weights beside a weights file: `model.bpk` → `model.loss.bpk`.
 pub fn loss_weights_path(weights: &Path) -> PathBuf {
     weights.with_extension("loss.bpk")
-}
-
-/// The loss weights under their path in older checkpoints and in `NAME.loss.bpk`
-/// (`loss_weights.w_t`, `loss_weights.w_q`).
-#[derive(Module, Debug)]
-struct NamedLossWeights {
-    loss_weights: LossWeights,
 }
 
 /// [`save`] of the network, and its loss weights beside it ([`loss_weights_path`]).
@@ -228,11 +221,11 @@ pub fn load(path: &Path, device: &Device) -> Result<CaoRonet> {
         }
     }
     let network = config.init(device);
-    let tensors = network.clone().into_record().len();
     let record = record_of(path, bytes.clone())?;
     let held = record.len();
     network.clone().try_load_record(record).or_else(|strict| {
         // An older checkpoint: the network's tensors and exactly the two loss weights.
+        let tensors = network.clone().into_record().len();
         let legacy = held == tensors + 2
             && loss_weights_in(path, bytes.clone(), device).is_ok_and(|w| w.is_some());
         if !legacy {

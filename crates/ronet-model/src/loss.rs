@@ -32,9 +32,12 @@ pub struct LossWeights {
     pub w_q: Param<Tensor<1>>,
 }
 
-/// The path prefix of the loss weights in the import map, in `loss_weights.bpk` and in checkpoints
-/// written while the weights were part of the network.
-pub const LOSS_WEIGHTS: &str = "loss_weights";
+/// The loss weights under the paths the import map, `NAME.loss.bpk` and checkpoints written while
+/// they were part of the network give them: `loss_weights.w_t`, `loss_weights.w_q`.
+#[derive(Module, Debug)]
+pub(crate) struct NamedLossWeights {
+    pub(crate) loss_weights: LossWeights,
+}
 
 impl LossWeights {
     pub fn new(device: &Device) -> LossWeights {

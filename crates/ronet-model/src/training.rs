@@ -24,7 +24,7 @@ use burn::store::ModuleSnapshot;
 
 use crate::batch::PairBatch;
 use crate::config::Compat;
-use crate::loss::{LossParts, LossWeights, PoseTargets, TranslationNorm};
+use crate::loss::{LossParts, LossWeights, NamedLossWeights, PoseTargets, TranslationNorm};
 use crate::network::{CaoRonet, Window};
 use crate::npy::Array;
 
@@ -57,16 +57,11 @@ impl Trainee {
     /// Every tensor by the path the import map and older checkpoints give it: the network's own
     /// paths, and `loss_weights.w_t` / `loss_weights.w_q`.
     pub(crate) fn snapshots(&self) -> Vec<burn::store::burn_pack::Tensor> {
+        let named = NamedLossWeights {
+            loss_weights: self.loss_weights.clone(),
+        };
         let mut all = self.network.collect(None, None, false);
-        all.extend(
-            self.loss_weights
-                .collect(None, None, false)
-                .into_iter()
-                .map(|mut t| {
-                    t.name = format!("{}.{}", crate::loss::LOSS_WEIGHTS, t.name);
-                    t
-                }),
-        );
+        all.extend(named.collect(None, None, false));
         all
     }
 }

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 
 use burn::optim::ModuleOptimizer;
 use ronet_data::output::{MARKER, OutputKind, StagedDir, check_replaceable, write_atomic};
-use ronet_data::run_layout::{self as layout, RunLayout};
+use ronet_data::run_layout as layout;
 
 use ronet_model::checkpoint;
 use ronet_model::training::Trainee;
@@ -215,48 +215,44 @@ impl RunDir {
         RunDir { path: path.into() }
     }
 
-    fn layout(&self) -> RunLayout {
-        RunLayout::new(&self.path)
-    }
-
     pub fn config(&self) -> PathBuf {
-        self.layout().config()
+        self.path.join(layout::CONFIG)
     }
 
     /// The best checkpoint (what `ronet-eval --ckpt` takes).
     pub fn best(&self) -> PathBuf {
-        self.layout().best()
+        self.path.join(layout::WEIGHTS)
     }
 
     pub fn last(&self) -> PathBuf {
-        self.layout().last()
+        self.path.join(layout::LAST)
     }
 
     pub fn metrics(&self) -> PathBuf {
-        self.layout().metrics()
+        self.path.join(layout::METRICS)
     }
 
     pub fn levels(&self) -> PathBuf {
-        self.layout().levels()
+        self.path.join(layout::LEVELS)
     }
 
     /// `curves.svg` and `curves.png` without the extension.
     pub fn curves(&self) -> PathBuf {
-        self.layout().curves()
+        self.path.join(layout::CURVES)
     }
 
     pub fn log_file(&self) -> PathBuf {
-        self.layout().log_file()
+        self.path.join(layout::LOG)
     }
 
     /// The lock file held for the life of a run ([`RunDir::lock`]).
     pub fn lock_file(&self) -> PathBuf {
-        self.layout().lock_file()
+        self.path.join(layout::LOCK)
     }
 
     /// The quickstart's report.
     pub fn eval(&self) -> PathBuf {
-        self.layout().eval()
+        self.path.join(layout::EVAL)
     }
 
     /// Locks the run directory for this process: an exclusive lock of the operating system on
@@ -356,7 +352,7 @@ impl RunDir {
     /// The folder holding the latest complete `last/` checkpoint, if any.
     pub fn last_complete(&self) -> Option<PathBuf> {
         let last = self.last();
-        let old = self.layout().last_old();
+        let old = self.path.join(layout::LAST_OLD);
         [last, old]
             .into_iter()
             .find(|d| d.join(layout::STATE).is_file())

@@ -20,7 +20,7 @@ use burn::store::ModuleSnapshot;
 use burn::store::pytorch_reader::{DType as TorchDType, PytorchReader};
 
 use crate::config::ModelConfig;
-use crate::loss::LOSS_WEIGHTS;
+use crate::loss::{LossWeights, NamedLossWeights};
 use crate::npy::Array;
 use crate::ops::scan::transpose;
 use crate::training::Trainee;
@@ -227,10 +227,19 @@ pub fn import_pytorch(path: &Path, device: &Device) -> Result<Trainee, ImportErr
         );
     }
 
-    let mut trainee = Trainee::new(config.init(device), device);
-    let targets: BTreeMap<String, Vec<usize>> = trainee
-        .snapshots()
+    let mut network = config.init(device);
+    let mut named = NamedLossWeights {
+        loss_weights: LossWeights::new(device),
+    };
+    let loss_names: BTreeSet<String> = named
+        .collect(None, None, false)
         .into_iter()
+        .map(|t| t.name)
+        .collect();
+    let targets: BTreeMap<String, Vec<usize>> = network
+        .collect(None, None, false)
+        .into_iter()
+        .chain(named.collect(None, None, false))
         .map(|t| (t.name.clone(), t.shape.to_vec()))
         .collect();
     if let Some(missing) = targets.keys().find(|k| !map.contains_key(*k)) {
@@ -243,18 +252,16 @@ pub fn import_pytorch(path: &Path, device: &Device) -> Result<Trainee, ImportErr
         };
         let values = convert(path, rule, expected, &sources)?;
         let (bytes, shape, dtype) = TensorData::new(values, expected.clone()).into_parts();
-        let loss_weight = ours.strip_prefix(&format!("{LOSS_WEIGHTS}."));
-        let name = loss_weight.unwrap_or(ours).to_owned();
-        let pack = burn_pack::Tensor::new(name, dtype, shape, None, bytes);
-        if loss_weight.is_some() {
+        let pack = burn_pack::Tensor::new(ours.clone(), dtype, shape, None, bytes);
+        if loss_names.contains(ours) {
             loss_packs.push(pack);
         } else {
             packs.push(pack);
         }
     }
     let results = [
-        trainee.network.apply(packs, None, None, false),
-        trainee.loss_weights.apply(loss_packs, None, None, false),
+        network.apply(packs, None, None, false),
+        named.apply(loss_packs, None, None, false),
     ];
     for result in results {
         if !result.errors.is_empty() || !result.missing.is_empty() || !result.unused.is_empty() {
@@ -264,7 +271,10 @@ pub fn import_pytorch(path: &Path, device: &Device) -> Result<Trainee, ImportErr
             )));
         }
     }
-    Ok(trainee)
+    Ok(Trainee {
+        network,
+        loss_weights: named.loss_weights,
+    })
 }
 
 /// A float tensor's values as f32: float32 as it is, float64 rounded, float16 and bfloat16 (a
