@@ -4,7 +4,8 @@
 //! * [`metric`]: the protocol (presets `vod` and `kitti`), segments, RTE/RAE, ATE;
 //! * [`align`]: Umeyama SE(3) alignment;
 //! * [`odometry`]: the one [`Odometer`] interface of every method, and [`evaluate`]: odometers
-//!   over sequences, scored;
+//!   over sequences, scored ([`evaluate_seeded`]: a randomized method's runs with several seeds,
+//!   as their mean);
 //! * [`baselines`]: the classical radar odometry methods;
 //! * [`learned`]: a CAO-RONet checkpoint as an odometer;
 //! * [`report`]: [`score`] (trajectories → [`Report`]), tables, CSV, JSON;
@@ -26,6 +27,6 @@ pub mod trajectory;
 
 pub use error::{EvalError, Result};
 pub use metric::{Alignment, Averaging, Preset, Protocol, RotationForm};
-pub use odometry::{Odometer, Scan, Step, evaluate};
+pub use odometry::{Odometer, Scan, Step, evaluate, evaluate_seeded};
 pub use report::{EvalOptions, MethodReport, Report, SequenceInput, score};
 pub use trajectory::{Trajectory, TrajectoryFormat};

@@ -15,7 +15,7 @@ use crate::baselines::BaselineError;
 use crate::baselines::solver::Unobservable;
 use crate::error::{EvalError, Result};
 use crate::output::SequenceTracks;
-use crate::report::{EvalOptions, MethodReport, SequenceInput, score};
+use crate::report::{EvalOptions, MethodReport, SequenceInput, mean_of_runs, score};
 use crate::trajectory::Trajectory;
 
 /// One radar scan as every method receives it: the cropped cloud with all the data's fields, in
@@ -233,9 +233,50 @@ pub fn evaluate(
             method: odometer.name().to_owned(),
             report,
             ms_per_frame: Some(1000.0 * seconds / frames.max(1) as f64),
+            runs: Vec::new(),
         });
     }
     Ok((reports, tracks))
+}
+
+/// [`evaluate`] where some odometers are runs of one randomized method with different seeds:
+/// `seeds[i]` is odometer `i`'s seed when it is one of those runs (consecutive, of one name), else
+/// `None`. The rows of a method's runs become one, their mean ([`mean_of_runs`]); the tracks keep
+/// the first run's trajectories.
+pub fn evaluate_seeded(
+    odometers: &mut [Box<dyn Odometer + '_>],
+    seeds: &[Option<u64>],
+    sequences: &[Sequence],
+    crop: &CropConfig,
+    protocol: &Protocol,
+) -> Result<(Vec<MethodReport>, Vec<SequenceTracks>)> {
+    assert_eq!(
+        odometers.len(),
+        seeds.len(),
+        "one seed (or None) per odometer"
+    );
+    let (rows, mut tracks) = evaluate(odometers, sequences, crop, protocol)?;
+    let mut merged: Vec<MethodReport> = Vec::with_capacity(rows.len());
+    let mut keep = Vec::with_capacity(rows.len());
+    let mut group: Vec<(u64, MethodReport)> = Vec::new();
+    for (row, seed) in rows.into_iter().zip(seeds) {
+        let continues =
+            seed.is_some() && group.first().is_some_and(|(_, g)| g.method == row.method);
+        if !continues {
+            merged.extend(mean_of_runs(&std::mem::take(&mut group)));
+        }
+        keep.push(!continues);
+        match seed {
+            Some(seed) => group.push((*seed, row)),
+            None => merged.push(row),
+        }
+    }
+    merged.extend(mean_of_runs(&group));
+    for t in &mut tracks {
+        let mut kept = keep.iter();
+        t.estimates.retain(|_| *kept.next().unwrap_or(&true));
+    }
+    Ok((merged, tracks))
 }
 
 /// The notes of one run: how many steps kept the guess, and how many could not determine some

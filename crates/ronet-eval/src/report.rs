@@ -220,6 +220,167 @@ pub struct MethodReport {
     pub report: Report,
     /// Time per frame of the method, where it was measured.
     pub ms_per_frame: Option<f64>,
+    /// For a randomized method run with several seeds (`ronet-eval --seeds`), each run: `report`
+    /// is then their mean. Empty for a single run.
+    pub runs: Vec<SeededRun>,
+}
+
+/// One run of a randomized method among several: its seed and what it scored.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SeededRun {
+    pub seed: u64,
+    /// Per sequence, in the report's order.
+    pub t_rel: Vec<Option<f64>>,
+    pub r_rel: Vec<Option<f64>>,
+    pub mean_t_rel: Option<f64>,
+    pub mean_r_rel: Option<f64>,
+    pub ms_per_frame: Option<f64>,
+    pub notes: Vec<String>,
+}
+
+fn mean_of(values: impl Iterator<Item = Option<f64>>) -> Option<f64> {
+    mean(values.flatten())
+}
+
+fn mean_stats(stats: &[Option<ErrorStats>]) -> Option<ErrorStats> {
+    let all: Vec<&ErrorStats> = stats.iter().flatten().collect();
+    let m = |f: fn(&ErrorStats) -> f64| mean(all.iter().map(|s| f(s)));
+    Some(ErrorStats {
+        mean: m(|s| s.mean)?,
+        median: m(|s| s.median)?,
+        rmse: m(|s| s.rmse)?,
+        max: m(|s| s.max)?,
+    })
+}
+
+fn mean_lengths(lengths: &[&[LengthResult]]) -> Vec<LengthResult> {
+    lengths[0]
+        .iter()
+        .enumerate()
+        .map(|(i, first)| LengthResult {
+            length_m: first.length_m,
+            segments: first.segments,
+            t_rel: mean_of(lengths.iter().map(|l| l[i].t_rel)),
+            r_rel: mean_of(lengths.iter().map(|l| l[i].r_rel)),
+        })
+        .collect()
+}
+
+/// The runs of one method with different seeds (the same sequences and protocol) as one report:
+/// every number the mean over the runs (the statistics of each sequence's errors too: the mean of
+/// each run's median, and so on); the notes say how many runs, their seeds and each sequence's
+/// range of t_rel, then the first run's own notes. `None` for no runs.
+pub fn mean_of_runs(runs: &[(u64, MethodReport)]) -> Option<MethodReport> {
+    let (first_seed, first) = runs.first()?;
+    let reports: Vec<&Report> = runs.iter().map(|(_, r)| &r.report).collect();
+    let sequences = first
+        .report
+        .sequences
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            let of = |f: fn(&SequenceResult) -> Option<f64>| {
+                mean_of(reports.iter().map(|r| f(&r.sequences[i])))
+            };
+            let stats = |f: fn(&SequenceResult) -> Option<ErrorStats>| {
+                mean_stats(
+                    &reports
+                        .iter()
+                        .map(|r| f(&r.sequences[i]))
+                        .collect::<Vec<_>>(),
+                )
+            };
+            let lengths: Vec<&[LengthResult]> = reports
+                .iter()
+                .map(|r| &r.sequences[i].per_length[..])
+                .collect();
+            SequenceResult {
+                name: s.name.clone(),
+                frames_gt: s.frames_gt,
+                frames_est: s.frames_est,
+                path_length_m: s.path_length_m,
+                segments: s.segments,
+                t_rel: of(|s| s.t_rel),
+                r_rel: of(|s| s.r_rel),
+                t_rel_percent: of(|s| s.t_rel_percent),
+                r_rel_deg_per_100m: of(|s| s.r_rel_deg_per_100m),
+                per_length: mean_lengths(&lengths),
+                rte_m: stats(|s| s.rte_m),
+                rae_deg: stats(|s| s.rae_deg),
+                ate_m: stats(|s| s.ate_m),
+                segment_list: Vec::new(),
+            }
+        })
+        .collect::<Vec<_>>();
+    let means = |f: fn(&MeanResult) -> Option<f64>| mean_of(reports.iter().map(|r| f(&r.mean)));
+    let mean = MeanResult {
+        t_rel: means(|m| m.t_rel),
+        r_rel: means(|m| m.r_rel),
+        t_rel_percent: means(|m| m.t_rel_percent),
+        r_rel_deg_per_100m: means(|m| m.r_rel_deg_per_100m),
+        ..first.report.mean.clone()
+    };
+    let seeds: Vec<u64> = runs.iter().map(|(seed, _)| *seed).collect();
+    let ranges: Vec<String> = sequences
+        .iter()
+        .enumerate()
+        .filter_map(|(i, s)| {
+            let t: Vec<f64> = reports
+                .iter()
+                .filter_map(|r| r.sequences[i].t_rel)
+                .collect();
+            let lo = t.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = t.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            (!t.is_empty()).then(|| format!("{} {lo:.4}–{hi:.4}", s.name))
+        })
+        .collect();
+    let mut notes = vec![format!(
+        "mean of {} runs with the seeds {} (the trajectories and plots are the first's); t_rel per sequence from the best run to the worst: {}",
+        runs.len(),
+        seeds
+            .iter()
+            .map(u64::to_string)
+            .collect::<Vec<_>>()
+            .join(", "),
+        ranges.join(", ")
+    )];
+    notes.extend(
+        first
+            .report
+            .notes
+            .iter()
+            .map(|n| format!("seed {first_seed}: {n}")),
+    );
+    let report = Report {
+        preset: first.report.preset.clone(),
+        protocol: first.report.protocol.clone(),
+        per_length: mean_lengths(
+            &reports
+                .iter()
+                .map(|r| &r.per_length[..])
+                .collect::<Vec<_>>(),
+        ),
+        sequences,
+        mean,
+        notes,
+    };
+    Some(MethodReport {
+        method: first.method.clone(),
+        report,
+        ms_per_frame: mean_of(runs.iter().map(|(_, r)| r.ms_per_frame)),
+        runs: runs
+            .iter()
+            .map(|(seed, r)| SeededRun {
+                seed: *seed,
+                t_rel: r.report.sequences.iter().map(|s| s.t_rel).collect(),
+                r_rel: r.report.sequences.iter().map(|s| s.r_rel).collect(),
+                mean_t_rel: r.report.mean.t_rel,
+                mean_r_rel: r.report.mean.r_rel,
+                ms_per_frame: r.ms_per_frame,
+                notes: r.report.notes.clone(),
+            })
+            .collect(),
+    })
 }
 
 fn cell(v: Option<f64>, digits: usize) -> String {
@@ -246,7 +407,14 @@ pub fn markdown_table(rows: &[MethodReport]) -> String {
     out.push_str(&"---|---|".repeat(names.len() + 1));
     out.push_str("---|\n");
     for row in rows {
-        let _ = write!(out, "| {} |", row.method);
+        match row.runs.len() {
+            0 => {
+                let _ = write!(out, "| {} |", row.method);
+            }
+            n => {
+                let _ = write!(out, "| {} (mean of {n} seeds) |", row.method);
+            }
+        }
         for s in &row.report.sequences {
             let _ = write!(out, " {} | {} |", cell(s.t_rel, 4), cell(s.r_rel, 4));
         }
@@ -348,7 +516,7 @@ pub fn report_json(report: &Report) -> serde_json::Value {
 }
 
 /// The JSON document for several methods: `{"preset", "methods": [{"method", "sequences", "mean",
-/// "ms_per_frame"}]}`.
+/// "ms_per_frame", "notes", "runs"}]}` (`runs`: each seed's scores with `--seeds`, else empty).
 pub fn methods_json(rows: &[MethodReport]) -> serde_json::Value {
     let methods: Vec<serde_json::Value> = rows
         .iter()
@@ -359,6 +527,7 @@ pub fn methods_json(rows: &[MethodReport]) -> serde_json::Value {
                 "mean": r.report.mean,
                 "ms_per_frame": r.ms_per_frame,
                 "notes": r.report.notes,
+                "runs": r.runs,
             })
         })
         .collect();

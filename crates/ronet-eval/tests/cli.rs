@@ -9,6 +9,24 @@ use ronet_eval::Trajectory;
 mod cli_common;
 use cli_common::*;
 
+/// `ronet-eval --method METHODS --json` on the five forward-looking sequences of
+/// `../shared/data/doppler-real` (the three nuScenes front radars, RadarScenes radar2 and radar3).
+fn on_forward_real_sequences(root: &Path, methods: &str, extra: &[&str]) -> serde_json::Value {
+    let mut args: Vec<&std::ffi::OsStr> = vec![
+        "--method".as_ref(),
+        methods.as_ref(),
+        "--data".as_ref(),
+        root.as_os_str(),
+        "--split".as_ref(),
+        "all".as_ref(),
+        "--seqs".as_ref(),
+        "nus_0061_front,nus_0103_front,nus_0655_front,rs105_radar2,rs105_radar3".as_ref(),
+        "--json".as_ref(),
+    ];
+    args.extend(extra.iter().map(std::ffi::OsStr::new));
+    json(&eval(&args))
+}
+
 /// The line for the registration methods: on every forward-looking real sequence (the three
 /// nuScenes front radars and RadarScenes radar2 / radar3) no t_rel above 0.5 m/m. Before the
 /// in-plane normals point-to-plane was at 1.00 on all five (no motion, silently); before its submap
@@ -21,17 +39,7 @@ fn registration_on_the_real_forward_radars_stays_below_half_the_distance() {
     let Some(root) = shared("doppler-real") else {
         return;
     };
-    let v = json(&eval(&[
-        "--method".as_ref(),
-        "icp-po2pl,gicp,ndt".as_ref(),
-        "--data".as_ref(),
-        root.as_os_str(),
-        "--split".as_ref(),
-        "all".as_ref(),
-        "--seqs".as_ref(),
-        "nus_0061_front,nus_0103_front,nus_0655_front,rs105_radar2,rs105_radar3".as_ref(),
-        "--json".as_ref(),
-    ]));
+    let v = on_forward_real_sequences(&root, "icp-po2pl,gicp,ndt", &[]);
     let methods = v["methods"].as_array().unwrap();
     assert_eq!(methods.len(), 3, "{v}");
     for m in methods {
@@ -381,6 +389,47 @@ fn conflicting_modes_are_named() {
         "--method needs --data",
     );
     fails_with(&["--data".as_ref(), p], "--data needs --method");
+}
+
+/// `--seeds` is refused where there is nothing to run again and score: trajectory files, a
+/// sequence without ground truth, and a count of 0.
+#[test]
+fn seeds_are_refused_where_nothing_is_repeated() {
+    let dir = tempfile::tempdir().unwrap();
+    let (gt, est) = gt_and_est_dirs(dir.path());
+    write_traj(&gt.join("a.txt"), &curve(30, 0.01));
+    write_traj(&est.join("a.txt"), &curve(30, 0.01));
+    fails_with(
+        &[
+            "--est".as_ref(),
+            est.as_os_str(),
+            "--gt".as_ref(),
+            gt.as_os_str(),
+            "--seeds".as_ref(),
+            "3".as_ref(),
+        ],
+        "trajectory files (--est, --gt) are scored once",
+    );
+    let seq = dir.path().join("seq");
+    folder(&seq, 12, None);
+    std::fs::remove_file(seq.join("poses.txt")).unwrap();
+    fails_with(
+        &[
+            "--method".as_ref(),
+            "icp-po2po".as_ref(),
+            "--data".as_ref(),
+            seq.as_os_str(),
+            "--seeds".as_ref(),
+            "2".as_ref(),
+        ],
+        "no scores for --seeds to average",
+    );
+    let out = eval(&["--seeds".as_ref(), "0".as_ref()]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("--seeds") && err.contains("at least 1"),
+        "{err}"
+    );
 }
 
 /// A huge finite coordinate is refused where it is read, naming the file and the

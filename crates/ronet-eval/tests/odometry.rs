@@ -1,5 +1,6 @@
 //! The one odometer interface: the network and a classical method evaluated side by side through
-//! `ronet_eval::evaluate`, and each method's batched `run` equal to pushing the scans one by one.
+//! `ronet_eval::evaluate`, each method's batched `run` equal to pushing the scans one by one, and a
+//! randomized method run with several seeds.
 
 use burn::prelude::*;
 use ronet_data::synth::{SynthOptions, generate};
@@ -7,7 +8,7 @@ use ronet_data::{CropConfig, DataConfig, SplitSelection};
 use ronet_eval::baselines::{BaselineConfig, Method, odometer};
 use ronet_eval::learned::Learned;
 use ronet_eval::odometry::read_scans;
-use ronet_eval::{Odometer, Preset, Protocol, evaluate};
+use ronet_eval::{Odometer, Preset, Protocol, evaluate, evaluate_seeded};
 use ronet_model::ModelConfig;
 
 fn pushed(odometer: &mut dyn Odometer, scans: &[ronet_eval::Scan]) -> Vec<ronet_data::Pose> {
@@ -88,4 +89,86 @@ fn the_network_and_a_classical_method_run_through_the_same_interface() {
         err.contains("doppler") && err.contains("v_r") && err.contains(&without_vr[0].name),
         "{err}"
     );
+}
+
+/// `ronet-eval --seeds`: a randomized method's runs with several seeds become one row whose every
+/// number is the mean of the runs; the first run is the method run once with its configured seed,
+/// and only its trajectories stay in the tracks.
+#[test]
+fn runs_with_several_seeds_report_their_mean() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("synth");
+    generate(&root, &SynthOptions::vod_like(2, 150, 5), false).unwrap();
+    let crop = CropConfig::default();
+    let (_, sequences) = DataConfig::of_root(&root)
+        .load(&crop, SplitSelection::All)
+        .unwrap();
+    let protocol = Protocol::preset(Preset::Vod);
+    let base = BaselineConfig::default();
+    let seeded: Vec<BaselineConfig> = (0..3).map(|k| base.with_seed_offset(k)).collect();
+    let first_seed = base.kiss_doppler.velocity.seed;
+    assert_eq!(seeded[2].kiss_doppler.velocity.seed, first_seed + 2);
+    assert_eq!(
+        seeded[2].doppler.velocity.seed,
+        base.doppler.velocity.seed + 2
+    );
+
+    let mut odometers: Vec<Box<dyn Odometer>> =
+        vec![Box::new(odometer(Method::Kiss, &base).unwrap())];
+    let mut seeds = vec![None];
+    for (k, config) in seeded.iter().enumerate() {
+        odometers.push(Box::new(odometer(Method::KissDoppler, config).unwrap()));
+        seeds.push(Some(first_seed + k as u64));
+    }
+    let (rows, tracks) =
+        evaluate_seeded(&mut odometers, &seeds, &sequences, &crop, &protocol).unwrap();
+    let names: Vec<&str> = rows.iter().map(|r| r.method.as_str()).collect();
+    assert_eq!(names, ["kiss", "kiss-doppler"]);
+    assert!(rows[0].runs.is_empty());
+    let merged = &rows[1];
+    let run_seeds: Vec<u64> = merged.runs.iter().map(|r| r.seed).collect();
+    assert_eq!(run_seeds, [first_seed, first_seed + 1, first_seed + 2]);
+    for (i, s) in merged.report.sequences.iter().enumerate() {
+        let runs: Vec<f64> = merged.runs.iter().map(|r| r.t_rel[i].unwrap()).collect();
+        let mean = runs.iter().sum::<f64>() / 3.0;
+        assert!(
+            (s.t_rel.unwrap() - mean).abs() < 1e-12,
+            "{}: {runs:?}",
+            s.name
+        );
+        let r_mean = merged.runs.iter().map(|r| r.r_rel[i].unwrap()).sum::<f64>() / 3.0;
+        assert!((s.r_rel.unwrap() - r_mean).abs() < 1e-12);
+    }
+    let means = merged
+        .runs
+        .iter()
+        .map(|r| r.mean_t_rel.unwrap())
+        .sum::<f64>()
+        / 3.0;
+    assert!((merged.report.mean.t_rel.unwrap() - means).abs() < 1e-12);
+    assert!(
+        merged.report.notes[0].starts_with("mean of 3 runs"),
+        "{:?}",
+        merged.report.notes
+    );
+    let table = ronet_eval::report::markdown_table(&rows);
+    assert!(
+        table.contains("| kiss-doppler (mean of 3 seeds) |"),
+        "{table}"
+    );
+    assert!(table.contains("| kiss |"), "{table}");
+
+    // The first run is the method run once, with its configured seed; the tracks hold its
+    // trajectories and kiss's, no others.
+    let mut once: Vec<Box<dyn Odometer>> =
+        vec![Box::new(odometer(Method::KissDoppler, &base).unwrap())];
+    let (single, single_tracks) = evaluate(&mut once, &sequences, &crop, &protocol).unwrap();
+    for (i, s) in single[0].report.sequences.iter().enumerate() {
+        assert_eq!(s.t_rel, merged.runs[0].t_rel[i]);
+    }
+    for (track, alone) in tracks.iter().zip(&single_tracks) {
+        let names: Vec<&str> = track.estimates.iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(names, ["kiss", "kiss-doppler"]);
+        assert_eq!(track.estimates[1].1, alone.estimates[0].1);
+    }
 }

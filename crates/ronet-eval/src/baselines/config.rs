@@ -47,6 +47,22 @@ fn defaults_table() -> toml::Table {
     toml::from_str(DEFAULTS_TOML).expect("configs/baselines.toml is valid TOML (tested)")
 }
 
+impl BaselineConfig {
+    /// The same parameters with every RANSAC seed moved on by `offset` (run `offset` of
+    /// `ronet-eval --seeds`).
+    pub fn with_seed_offset(&self, offset: u64) -> BaselineConfig {
+        let mut config = self.clone();
+        for velocity in [
+            &mut config.doppler.velocity,
+            &mut config.doppler_icp.velocity,
+            &mut config.kiss_doppler.velocity,
+        ] {
+            velocity.seed = velocity.seed.wrapping_add(offset);
+        }
+        config
+    }
+}
+
 impl Default for BaselineConfig {
     /// `configs/baselines.toml`.
     fn default() -> Self {

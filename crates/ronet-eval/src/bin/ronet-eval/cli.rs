@@ -80,6 +80,12 @@ pub struct Cli {
     /// Method parameters (TOML with [icp_po2po], [gicp], ... tables; defaults for what is left out).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Run each randomized method (doppler, doppler-icp, kiss-doppler: the RANSAC of their ego
+    /// velocity) this many times, with its configured seed and the next ones, and report the mean
+    /// over the runs (each run's scores in the notes and the JSON). On sparse scans one seed's
+    /// trajectory can be a lucky or an unlucky draw.
+    #[arg(long, default_value_t = 1, value_parser = at_least_one)]
+    pub seeds: usize,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]

@@ -17,7 +17,7 @@ use ronet_eval::output::{RESULTS, SequenceTracks, results_markdown, write_output
 use ronet_eval::report::{methods_json, report_json};
 use ronet_eval::trajectory::associate_by_time;
 use ronet_eval::{
-    EvalError, EvalOptions, MethodReport, Odometer, Protocol, SequenceInput, evaluate, score,
+    EvalError, EvalOptions, MethodReport, Odometer, Protocol, SequenceInput, evaluate_seeded, score,
 };
 mod cli;
 use cli::{Cli, SplitArg, mode_conflict};
@@ -113,6 +113,7 @@ fn from_files(
             method,
             report,
             ms_per_frame: None,
+            runs: Vec::new(),
         }],
         tracks,
         json,
@@ -158,15 +159,52 @@ fn select_sequences(
     Ok((chosen, training))
 }
 
+/// Methods as odometers, in `--method`'s order.
+type Odometers<'a> = Vec<Box<dyn Odometer + 'a>>;
+
 /// `--method`'s classical methods as odometers.
-fn classical<'a>(
-    methods: &[Method],
-    config: &'a BaselineConfig,
-) -> anyhow::Result<Vec<Box<dyn Odometer + 'a>>> {
+fn classical<'a>(methods: &[Method], config: &'a BaselineConfig) -> anyhow::Result<Odometers<'a>> {
     methods
         .iter()
         .map(|&m| Ok(Box::new(odometer(m, config)?) as Box<dyn Odometer>))
         .collect()
+}
+
+/// The configs of `--seeds N`'s runs: `config` with its seeds moved on by 0, 1, … N − 1.
+fn seeded_configs(cli: &Cli, config: &BaselineConfig) -> Vec<BaselineConfig> {
+    (0..cli.seeds as u64)
+        .map(|k| config.with_seed_offset(k))
+        .collect()
+}
+
+/// `--method`'s classical methods as odometers, a randomized one once per config of `seeded`
+/// (tagged with its seed) when there is more than one; the others once, untagged.
+fn classical_seeded<'a>(
+    methods: &[Method],
+    seeded: &'a [BaselineConfig],
+) -> anyhow::Result<(Odometers<'a>, Vec<Option<u64>>)> {
+    let (mut odometers, mut seeds) = (Vec::new(), Vec::new());
+    for &m in methods {
+        if m.is_randomized() && seeded.len() > 1 {
+            for config in seeded {
+                odometers.push(Box::new(odometer(m, config)?) as Box<dyn Odometer>);
+                seeds.push(Some(run_seed(m, config)));
+            }
+        } else {
+            odometers.push(Box::new(odometer(m, &seeded[0])?) as Box<dyn Odometer>);
+            seeds.push(None);
+        }
+    }
+    Ok((odometers, seeds))
+}
+
+/// The RANSAC seed that a randomized method runs with under `config`.
+fn run_seed(method: Method, config: &BaselineConfig) -> u64 {
+    match method {
+        Method::Doppler => config.doppler.velocity.seed,
+        Method::DopplerIcp => config.doppler_icp.velocity.seed,
+        _ => config.kiss_doppler.velocity.seed,
+    }
 }
 
 fn parse_methods(cli: &Cli) -> anyhow::Result<Vec<Method>> {
@@ -236,11 +274,12 @@ fn from_checkpoint(cli: &Cli, ckpt: &Path, protocol: &Protocol) -> anyhow::Resul
     let (sequences, training) = select_sequences(cli, &data, selection, &crop)?;
     let device = cli.backend.device()?;
     let methods = parse_methods(cli)?;
-    let config = baseline_config(cli, &training)?;
-    let mut odometers: Vec<Box<dyn Odometer>> =
-        vec![Box::new(Learned::load(ckpt, &device, &crop, cli.batch)?)];
-    odometers.extend(classical(&methods, &config)?);
-    let (rows, tracks) = evaluate(&mut odometers, &sequences, &crop, protocol)?;
+    let seeded = seeded_configs(cli, &baseline_config(cli, &training)?);
+    let mut odometers: Odometers = vec![Box::new(Learned::load(ckpt, &device, &crop, cli.batch)?)];
+    let (classical, mut seeds) = classical_seeded(&methods, &seeded)?;
+    odometers.extend(classical);
+    seeds.insert(0, None);
+    let (rows, tracks) = evaluate_seeded(&mut odometers, &seeds, &sequences, &crop, protocol)?;
     let json = methods_json(&rows);
     Ok(Evaluated { rows, tracks, json })
 }
@@ -256,9 +295,9 @@ fn from_methods(cli: &Cli, root: &Path, protocol: &Protocol) -> anyhow::Result<E
     };
     let crop = CropConfig::default();
     let (sequences, training) = select_sequences(cli, &data, selection, &crop)?;
-    let config = baseline_config(cli, &training)?;
-    let mut odometers = classical(&methods, &config)?;
-    let (rows, tracks) = evaluate(&mut odometers, &sequences, &crop, protocol)?;
+    let seeded = seeded_configs(cli, &baseline_config(cli, &training)?);
+    let (mut odometers, seeds) = classical_seeded(&methods, &seeded)?;
+    let (rows, tracks) = evaluate_seeded(&mut odometers, &seeds, &sequences, &crop, protocol)?;
     let json = methods_json(&rows);
     Ok(Evaluated { rows, tracks, json })
 }
@@ -274,6 +313,13 @@ fn odometry_only(cli: &Cli, dir: &Path) -> anyhow::Result<()> {
         bail!(
             "{}: no ground truth (no poses.txt), so nothing to score: --method NAME[,NAME...] runs \
              the odometry and --out DIR writes the trajectories",
+            dir.display()
+        );
+    }
+    if cli.seeds > 1 {
+        bail!(
+            "{}: no ground truth (no poses.txt), so there are no scores for --seeds to average: \
+             leave it out (each method runs once, with the seed of its config)",
             dir.display()
         );
     }
@@ -388,6 +434,12 @@ fn run() -> anyhow::Result<()> {
                     "--split {}: selects sequences of --data or --ckpt; with --est and --gt every \
                      trajectory given is scored (pass folders holding only those to score)",
                     split.selection().name()
+                );
+            }
+            if cli.seeds > 1 {
+                bail!(
+                    "--seeds repeats the randomized methods of --method; trajectory files \
+                     (--est, --gt) are scored once"
                 );
             }
             from_files(&cli, est, gt, &protocol)?
