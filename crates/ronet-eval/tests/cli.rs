@@ -432,6 +432,50 @@ fn seeds_are_refused_where_nothing_is_repeated() {
     );
 }
 
+/// kiss-doppler with its default noise levels, over three seeds: below kiss on t_rel on every
+/// forward-looking real sequence in each run, and on the forward mean of both metrics
+/// (docs/doppler-real.md: the levels hold on a dataset they were not chosen on).
+#[test]
+fn kiss_doppler_is_below_kiss_on_every_forward_real_sequence() {
+    let Some(root) = shared("doppler-real") else {
+        return;
+    };
+    let v = on_forward_real_sequences(&root, "kiss,kiss-doppler", &["--seeds", "3"]);
+    let (kiss, doppler) = (&v["methods"][0], &v["methods"][1]);
+    assert_eq!(doppler["method"], "kiss-doppler", "{v}");
+    let runs = doppler["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 3, "{v}");
+    let kiss_t: Vec<f64> = kiss["sequences"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["t_rel"].as_f64().unwrap())
+        .collect();
+    assert_eq!(kiss_t.len(), 5);
+    for run in runs {
+        for (i, t) in run["t_rel"].as_array().unwrap().iter().enumerate() {
+            let t = t.as_f64().unwrap();
+            assert!(
+                t < kiss_t[i],
+                "seed {}: {}: kiss-doppler {t} against kiss {}",
+                run["seed"],
+                kiss["sequences"][i]["name"],
+                kiss_t[i]
+            );
+        }
+    }
+    for metric in ["t_rel", "r_rel"] {
+        let (k, d) = (
+            kiss["mean"][metric].as_f64().unwrap(),
+            doppler["mean"][metric].as_f64().unwrap(),
+        );
+        assert!(
+            d < k,
+            "forward mean {metric}: kiss-doppler {d} against kiss {k}"
+        );
+    }
+}
+
 /// A huge finite coordinate is refused where it is read, naming the file and the
 /// point (it made kNN panic at 1e20 and the poses NaN at 1e19).
 #[test]

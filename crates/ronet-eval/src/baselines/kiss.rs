@@ -49,11 +49,11 @@ pub struct KissDopplerConfig {
     /// σ of a point's position (m): the scale of the geometric residuals against the Doppler term,
     /// and the floor of the adaptive threshold.
     pub position_noise_m: f64,
-    /// σ of a radial velocity as the Doppler term counts it (m/s): its weight. The raw noise of a
-    /// radar's v_r is ~0.1 m/s, but what a frame's points share (scan timing, mounting angle,
-    /// multipath) makes the ego velocity far less certain than that over √N points; 1.0 was best
-    /// on the real sequences (docs/doppler-real.md: 0.1 0.0835 / 0.1257 mean, 0.3 0.0672 / 0.0972,
-    /// 1.0 0.0878 / 0.1307 with the forward radars best, 3.0 0.1105 / 0.1591).
+    /// σ of a radial velocity as the Doppler term counts it (m/s): its weight, relative to
+    /// `position_noise_m`. The raw noise of a radar's v_r is ~0.1 m/s, but what a frame's points
+    /// share (scan timing, mounting angle, multipath) makes the ego velocity far less certain than
+    /// that over √N points. Estimates of either level from a sequence's own residuals do worse
+    /// than the constants (docs/doppler-real.md).
     pub velocity_noise_mps: f64,
     /// A point whose v_r misses the one the ego velocity implies by more than this (m/s) is
     /// moving, and is neither registered nor mapped.
