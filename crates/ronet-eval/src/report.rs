@@ -469,18 +469,20 @@ pub fn details_table(report: &Report) -> String {
     out
 }
 
-/// One CSV row per method and sequence, plus a `mean` row per method.
+/// One CSV row per method and sequence, plus a `mean` row per method; `seeds` is how many runs
+/// (`--seeds`) each number is the mean of.
 pub fn csv(rows: &[MethodReport]) -> String {
     let mut out = String::from(
-        "method,sequence,frames,segments,t_rel_m_per_m,r_rel_deg_per_m,t_rel_percent,r_rel_deg_per_100m,rte_mean_m,rae_mean_deg,ate_rmse_m,ms_per_frame\n",
+        "method,sequence,frames,segments,t_rel_m_per_m,r_rel_deg_per_m,t_rel_percent,r_rel_deg_per_100m,rte_mean_m,rae_mean_deg,ate_rmse_m,ms_per_frame,seeds\n",
     );
     let f = |v: Option<f64>| v.map_or_else(String::new, |x| format!("{x}"));
     for row in rows {
         let ms = f(row.ms_per_frame);
+        let seeds = row.runs.len().max(1);
         for s in &row.report.sequences {
             let _ = writeln!(
                 out,
-                "{},{},{},{},{},{},{},{},{},{},{},{ms}",
+                "{},{},{},{},{},{},{},{},{},{},{},{ms},{seeds}",
                 row.method,
                 s.name,
                 s.frames_gt,
@@ -497,7 +499,7 @@ pub fn csv(rows: &[MethodReport]) -> String {
         let m = &row.report.mean;
         let _ = writeln!(
             out,
-            "{},mean,,{},{},{},{},{},,,,{ms}",
+            "{},mean,,{},{},{},{},{},,,,{ms},{seeds}",
             row.method,
             m.segments,
             f(m.t_rel),

@@ -157,6 +157,19 @@ fn runs_with_several_seeds_report_their_mean() {
         "{table}"
     );
     assert!(table.contains("| kiss |"), "{table}");
+    let csv = ronet_eval::report::csv(&rows);
+    assert!(
+        csv.lines().next().unwrap().ends_with(",ms_per_frame,seeds"),
+        "{csv}"
+    );
+    for line in csv.lines().skip(1) {
+        let seeds = if line.starts_with("kiss-doppler,") {
+            "3"
+        } else {
+            "1"
+        };
+        assert!(line.ends_with(&format!(",{seeds}")), "{line}");
+    }
 
     // The first run is the method run once, with its configured seed; the tracks hold its
     // trajectories and kiss's, no others.
