@@ -107,6 +107,8 @@ fn runs_with_several_seeds_report_their_mean() {
     let base = BaselineConfig::default();
     let seeded: Vec<BaselineConfig> = (0..3).map(|k| base.with_seed_offset(k)).collect();
     let first_seed = base.kiss_doppler.velocity.seed;
+    assert_eq!(base.seed_of(Method::KissDoppler), Some(first_seed));
+    assert_eq!(base.seed_of(Method::Kiss), None, "kiss has no seed");
     assert_eq!(seeded[2].kiss_doppler.velocity.seed, first_seed + 2);
     assert_eq!(
         seeded[2].doppler.velocity.seed,

@@ -11,6 +11,7 @@ use super::doppler::{DopplerConfig, DopplerIcpConfig, VelocityConfig};
 use super::gicp::GicpConfig;
 use super::icp::{IterationConfig, Po2plConfig, Po2poConfig};
 use super::kiss::{KissConfig, KissDopplerConfig};
+use super::method::Method;
 use super::ndt::NdtConfig;
 
 /// What the methods see of each frame: the crop of the network's preprocessing, then at most
@@ -48,6 +49,17 @@ fn defaults_table() -> toml::Table {
 }
 
 impl BaselineConfig {
+    /// The seed of `method`'s RANSAC (its ego velocity's `velocity.seed`); `None` for the methods
+    /// whose result does not depend on a seed.
+    pub fn seed_of(&self, method: Method) -> Option<u64> {
+        match method {
+            Method::Doppler => Some(self.doppler.velocity.seed),
+            Method::DopplerIcp => Some(self.doppler_icp.velocity.seed),
+            Method::KissDoppler => Some(self.kiss_doppler.velocity.seed),
+            _ => None,
+        }
+    }
+
     /// The same parameters with every RANSAC seed moved on by `offset` (run `offset` of
     /// `ronet-eval --seeds`).
     pub fn with_seed_offset(&self, offset: u64) -> BaselineConfig {

@@ -68,12 +68,6 @@ impl Method {
             .find(|m| m.name() == name)
     }
 
-    /// True for the methods whose result depends on a seed (the RANSAC of the Doppler ego
-    /// velocity: `velocity.seed` in their config).
-    pub fn is_randomized(self) -> bool {
-        self.needs_velocity()
-    }
-
     /// True for the methods that need radial velocities.
     pub fn needs_velocity(self) -> bool {
         matches!(

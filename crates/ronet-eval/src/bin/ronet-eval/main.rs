@@ -185,10 +185,10 @@ fn classical_seeded<'a>(
 ) -> anyhow::Result<(Odometers<'a>, Vec<Option<u64>>)> {
     let (mut odometers, mut seeds) = (Vec::new(), Vec::new());
     for &m in methods {
-        if m.is_randomized() && seeded.len() > 1 {
+        if seeded[0].seed_of(m).is_some() && seeded.len() > 1 {
             for config in seeded {
                 odometers.push(Box::new(odometer(m, config)?) as Box<dyn Odometer>);
-                seeds.push(Some(run_seed(m, config)));
+                seeds.push(config.seed_of(m));
             }
         } else {
             odometers.push(Box::new(odometer(m, &seeded[0])?) as Box<dyn Odometer>);
@@ -196,15 +196,6 @@ fn classical_seeded<'a>(
         }
     }
     Ok((odometers, seeds))
-}
-
-/// The RANSAC seed that a randomized method runs with under `config`.
-fn run_seed(method: Method, config: &BaselineConfig) -> u64 {
-    match method {
-        Method::Doppler => config.doppler.velocity.seed,
-        Method::DopplerIcp => config.doppler_icp.velocity.seed,
-        _ => config.kiss_doppler.velocity.seed,
-    }
 }
 
 fn parse_methods(cli: &Cli) -> anyhow::Result<Vec<Method>> {
