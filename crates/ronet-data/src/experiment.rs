@@ -198,9 +198,9 @@ pub struct RunExperiment {
 }
 
 impl RunExperiment {
-    /// The run config of the checkpoint `weights`
-    /// ([`crate::run_layout::config_of_checkpoint`]); `None` when there is none. Its `data.root` is as the run was given it: a relative root that is not there
-    /// from the working directory is looked up from the run folder's parent folders (the folder
+    /// The run config of the checkpoint `weights` ([`crate::run_layout::config_of_checkpoint`]);
+    /// `None` when there is none. Its `data.root` is as the run was given it: a relative root that
+    /// is not there from the working directory is looked up from the run folder's parent folders (the folder
     /// the run was started in is one of them for a run directory below it, as `runs/NAME`).
     pub fn beside(weights: &Path) -> Result<Option<(PathBuf, RunExperiment)>> {
         let Some(path) = crate::run_layout::config_of_checkpoint(weights) else {

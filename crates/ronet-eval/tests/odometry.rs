@@ -20,15 +20,21 @@ fn pushed(odometer: &mut dyn Odometer, scans: &[ronet_eval::Scan]) -> Vec<ronet_
         .collect()
 }
 
+/// A synthetic tree generated under `dir`, every sequence loaded with the default crop.
+fn synth_sequences(dir: &std::path::Path, options: &SynthOptions) -> Vec<ronet_data::Sequence> {
+    let root = dir.join("synth");
+    generate(&root, options, false).unwrap();
+    let (_, sequences) = DataConfig::of_root(&root)
+        .load(&CropConfig::default(), SplitSelection::All)
+        .unwrap();
+    sequences
+}
+
 #[test]
 fn the_network_and_a_classical_method_run_through_the_same_interface() {
     let dir = tempfile::tempdir().unwrap();
-    let root = dir.path().join("synth");
-    generate(&root, &SynthOptions::vod_like(1, 40, 3), false).unwrap();
+    let sequences = synth_sequences(dir.path(), &SynthOptions::vod_like(1, 40, 3));
     let crop = CropConfig::default();
-    let (_, sequences) = DataConfig::of_root(&root)
-        .load(&crop, SplitSelection::All)
-        .unwrap();
     let device = Device::flex();
     device.seed(0);
     let model = ModelConfig::tiny().init(&device);
@@ -97,12 +103,8 @@ fn the_network_and_a_classical_method_run_through_the_same_interface() {
 #[test]
 fn runs_with_several_seeds_report_their_mean() {
     let dir = tempfile::tempdir().unwrap();
-    let root = dir.path().join("synth");
-    generate(&root, &SynthOptions::vod_like(2, 150, 5), false).unwrap();
+    let sequences = synth_sequences(dir.path(), &SynthOptions::vod_like(2, 150, 5));
     let crop = CropConfig::default();
-    let (_, sequences) = DataConfig::of_root(&root)
-        .load(&crop, SplitSelection::All)
-        .unwrap();
     let protocol = Protocol::preset(Preset::Vod);
     let base = BaselineConfig::default();
     let seeded: Vec<BaselineConfig> = (0..3).map(|k| base.with_seed_offset(k)).collect();

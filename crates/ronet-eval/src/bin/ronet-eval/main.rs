@@ -162,14 +162,6 @@ fn select_sequences(
 /// Methods as odometers, in `--method`'s order.
 type Odometers<'a> = Vec<Box<dyn Odometer + 'a>>;
 
-/// `--method`'s classical methods as odometers.
-fn classical<'a>(methods: &[Method], config: &'a BaselineConfig) -> anyhow::Result<Odometers<'a>> {
-    methods
-        .iter()
-        .map(|&m| Ok(Box::new(odometer(m, config)?) as Box<dyn Odometer>))
-        .collect()
-}
-
 /// The configs of `--seeds N`'s runs: `config` with its seeds moved on by 0, 1, … N − 1.
 fn seeded_configs(cli: &Cli, config: &BaselineConfig) -> Vec<BaselineConfig> {
     (0..cli.seeds as u64)
@@ -177,9 +169,10 @@ fn seeded_configs(cli: &Cli, config: &BaselineConfig) -> Vec<BaselineConfig> {
         .collect()
 }
 
-/// `--method`'s classical methods as odometers, a randomized one once per config of `seeded`
-/// (tagged with its seed) when there is more than one; the others once, untagged.
-fn classical_seeded<'a>(
+/// `--method`'s classical methods as odometers with the config `seeded[0]`, a randomized one once
+/// per config of `seeded` (tagged with its seed) when there is more than one; the others once,
+/// untagged.
+fn classical<'a>(
     methods: &[Method],
     seeded: &'a [BaselineConfig],
 ) -> anyhow::Result<(Odometers<'a>, Vec<Option<u64>>)> {
@@ -267,7 +260,7 @@ fn from_checkpoint(cli: &Cli, ckpt: &Path, protocol: &Protocol) -> anyhow::Resul
     let methods = parse_methods(cli)?;
     let seeded = seeded_configs(cli, &baseline_config(cli, &training)?);
     let mut odometers: Odometers = vec![Box::new(Learned::load(ckpt, &device, &crop, cli.batch)?)];
-    let (classical, mut seeds) = classical_seeded(&methods, &seeded)?;
+    let (classical, mut seeds) = classical(&methods, &seeded)?;
     odometers.extend(classical);
     seeds.insert(0, None);
     let (rows, tracks) = evaluate_seeded(&mut odometers, &seeds, &sequences, &crop, protocol)?;
@@ -287,7 +280,7 @@ fn from_methods(cli: &Cli, root: &Path, protocol: &Protocol) -> anyhow::Result<E
     let crop = CropConfig::default();
     let (sequences, training) = select_sequences(cli, &data, selection, &crop)?;
     let seeded = seeded_configs(cli, &baseline_config(cli, &training)?);
-    let (mut odometers, seeds) = classical_seeded(&methods, &seeded)?;
+    let (mut odometers, seeds) = classical(&methods, &seeded)?;
     let (rows, tracks) = evaluate_seeded(&mut odometers, &seeds, &sequences, &crop, protocol)?;
     let json = methods_json(&rows);
     Ok(Evaluated { rows, tracks, json })
@@ -340,7 +333,10 @@ fn odometry_only(cli: &Cli, dir: &Path) -> anyhow::Result<()> {
         "{}: {} frames, no ground truth: odometry only\n\n| method | frames | path of the estimate (m) | ms/frame | guessed steps |\n|---|---:|---:|---:|---:|\n",
         seq.meta.name, seq.meta.frames
     );
-    for (method, mut odometer) in methods.iter().zip(classical(&methods, &config)?) {
+    for (method, mut odometer) in methods
+        .iter()
+        .zip(classical(&methods, std::slice::from_ref(&config))?.0)
+    {
         let run = run_sequence(odometer.as_mut(), &seq.meta.name, &scans)?;
         let path = ronet_data::geometry::path_length(&run.poses);
         text.push_str(&format!(
